@@ -1,0 +1,7 @@
+//! Pure-Rust core of MG-Nav: the Sparse Spatial Memory Graph (paper section 3.2), hybrid retrieval (3.3.1),
+//! A* node planning (3.3.2), the dual-frequency scheduler (3.5), collision queries and navigation grids.
+//! Nothing here knows about Python, torch or the simulator.
+
+pub mod error;
+
+pub use error::{CoreError, Result};

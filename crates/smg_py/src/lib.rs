@@ -1,0 +1,12 @@
+//! `mgnav._core`: thin pyo3 bindings over `smg_core`. Each area lives in its own module with a `register`
+//! function; errors cross the boundary only through `errors::to_py`.
+
+use pyo3::prelude::*;
+
+mod errors;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
