@@ -4,4 +4,14 @@
 
 pub mod error;
 
+pub mod build;
+pub mod graph;
+pub mod io;
+pub mod plan;
+pub mod retrieval;
+pub mod schedule;
+
+pub mod collision;
+pub mod grid;
+
 pub use error::{CoreError, Result};

@@ -5,8 +5,18 @@ use pyo3::prelude::*;
 
 mod errors;
 
+mod graph;
+mod schedule;
+
+mod collision;
+mod grid;
+
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    graph::register(m)?;
+    schedule::register(m)?;
+    collision::register(m)?;
+    grid::register(m)?;
     Ok(())
 }
