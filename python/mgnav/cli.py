@@ -22,6 +22,8 @@ COMMANDS: dict[str, str] = {
     "eval": "mgnav.eval.cli_eval",
     "table": "mgnav.eval.cli_table",
     "viz": "mgnav.viz.cli_viz",
+    "recall": "mgnav.perception.cli_recall",
+    "policy-eval": "mgnav.policy.cli_policy_eval",
 }
 
 # Commands with sub-commands: `mgnav train encoder`, `mgnav bench core`, ...
