@@ -1,0 +1,338 @@
+"""The MG-Nav agent: the paper's dual-scale loop (sections 3.3 to 3.5).
+
+Global scale (slow, every `T_g` steps, on a confidence drop or a blocked edge): encode the observation, localize
+it on the Sparse Spatial Memory Graph by hybrid retrieval, re-estimate the map pose, and re-plan the node path
+with A*. Local scale (every step): the diffusion policy drives to the next node in point-goal mode; on the last
+leg it switches to image-goal mode and decides to stop by itself.
+
+The agent reads only what a robot has: RGB, depth, GPS and compass (odometry from the episode start). Node
+positions live in the map frame of the tour, so the agent keeps an estimate of the map pose of its odometry
+origin: at each re-localization it takes the best-matching keyframe of the localized node (whose tour pose is in
+the graph) and, when a geometry model is given, the relative camera pose predicted between the observation and
+that keyframe image; without one it falls back to the keyframe pose itself (error up to the node radius).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from mgnav import frames
+from mgnav.errors import ConfigError, InvalidInputError, NoPathError
+
+STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
+
+VARIANTS = ("full", "no-adapter", "keyframe-only", "object-only", "policy-only")
+RETRIEVAL_MODE = {"full": "hybrid", "no-adapter": "hybrid", "keyframe-only": "keyframe", "object-only": "object"}
+
+
+class PoseEstimator(Protocol):
+    """Relative camera pose of `other` seen from `obs`: (forward, left, dyaw) in obs's robot frame."""
+
+    def relative_pose(self, obs_rgb: np.ndarray, other_rgb: np.ndarray) -> tuple[float, float, float]: ...
+
+
+@dataclass
+class AgentConfig:
+    """Knobs of the dual-scale loop. Defaults are the ones the benchmark uses."""
+
+    variant: str = "full"
+    t_global: int = 10  # T_g: local steps between global re-localizations
+    t_local: int = 1  # T_l: steps between policy calls (the chosen trajectory is reused in between)
+    confidence_threshold: float = 0.35  # retrieval score below which the loop re-localizes early
+    hysteresis: float = 0.03  # score margin a new node needs to replace the current one
+    goal_min_score: float = 0.2  # below this the goal is not placed on the graph (policy-only fallback)
+    arrive_radius: float = 0.45  # metres to a node centre that count as arrival
+    stall_steps: int = 24  # steps without 0.25 m of progress toward the next node => edge blocked
+    image_goal_hops: int = 0  # switch to image-goal mode this many hops before the goal node
+    max_pose_jump: float = 1.5  # metres; a re-localized pose further than this from odometry needs 2 votes
+
+    def __post_init__(self) -> None:
+        if self.variant not in VARIANTS:
+            raise ConfigError(f"unknown variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
+        for name in ("t_global", "t_local", "stall_steps"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
+
+
+@dataclass
+class AgentState:
+    """What the agent believes; exposed for pictures and logs."""
+
+    mode: str = "point-goal"
+    path: list[int] = field(default_factory=list)  # remaining node path, next node first
+    current_node: int | None = None
+    goal_node: int | None = None
+    goal_score: float = 0.0
+    map_from_odom: tuple[float, float, float] | None = None  # map pose of the odometry origin
+    map_pose: tuple[float, float, float] | None = None
+    relocalizations: int = 0
+    replans: int = 0
+    blocked: list[tuple[int, int]] = field(default_factory=list)
+    trajectory: list[tuple[float, float]] = field(default_factory=list)  # estimated map (x, z) per step
+
+
+def odometry_pose(observation: dict[str, Any]) -> tuple[float, float, float]:
+    """Episode-start-frame planar pose (forward, left, yaw) from Habitat-style GPS and compass."""
+    from mgnav.sim.sensors import gps_compass_to_pose
+
+    return gps_compass_to_pose(np.asarray(observation["gps"]), np.asarray(observation["compass"]))
+
+
+class MGNavAgent:
+    """`reset(goal_image, ...)` then `act(observation) -> action` until it returns `STOP` (0)."""
+
+    def __init__(
+        self,
+        graph,
+        encoder,
+        policy,
+        segmenter=None,
+        object_embedder=None,
+        pose_estimator: PoseEstimator | None = None,
+        keyframe_images: np.ndarray | None = None,
+        config: AgentConfig | None = None,
+    ) -> None:
+        self.graph = graph
+        self.encoder = encoder
+        self.policy = policy
+        self.segmenter = segmenter
+        self.object_embedder = object_embedder
+        self.pose_estimator = pose_estimator
+        self.keyframe_images = keyframe_images
+        self.config = config or AgentConfig()
+        if keyframe_images is not None and graph is not None and len(keyframe_images) != len(graph.keyframes):
+            raise InvalidInputError(
+                f"keyframe_images has {len(keyframe_images)} images but the graph has {len(graph.keyframes)} keyframes"
+            )
+        if self.config.variant != "policy-only" and graph is None:
+            raise ConfigError(f"variant {self.config.variant!r} needs a graph; only 'policy-only' runs without one")
+        self.timings: dict[str, float] = defaultdict(float)
+        self._goal_rgb: np.ndarray | None = None
+        self.state = AgentState()
+
+    # ----------------------------------------------------------------------------------------- episode
+    def reset(self, goal_image: np.ndarray, goal_instances=None, start_pose=None) -> None:
+        """Starts an episode toward `goal_image`. `goal_instances` are the segmenter's hints for the goal
+        image (the simulator's instance buffer for the ground-truth segmenter). `start_pose`, a map-frame
+        (x, z, yaw), is an oracle for ablations only; by default the agent localizes itself."""
+        goal_image = _check_rgb(goal_image, "goal_image")
+        self._goal_rgb = goal_image
+        self.timings = defaultdict(float)
+        self.state = AgentState()
+        self._steps = 0
+        self._since_global = 0
+        self._progress_ref: tuple[int, float] | None = None
+        self._pending_jump: tuple[float, float, float] | None = None
+        self._waypoints: np.ndarray | None = None
+        self._waypoints_age = 0
+        self.policy.reset()
+        if start_pose is not None:
+            self.state.map_from_odom = tuple(float(v) for v in start_pose)
+        if self.config.variant == "policy-only":
+            self.state.mode = "image-goal"
+            return
+        cls, objects = self._describe(goal_image, goal_instances)
+        loc = self._localize(cls, objects)
+        self.state.goal_score = float(loc.score)
+        if loc.score < self.config.goal_min_score:
+            # Documented fallback: a goal the graph cannot place is pursued by the policy alone.
+            self.state.mode = "image-goal"
+            return
+        self.state.goal_node = int(loc.node)
+
+    def act(self, observation: dict[str, Any]) -> int:
+        rgb = _check_rgb(observation["rgb"], "observation['rgb']")
+        odom = odometry_pose(observation)
+        self._steps += 1
+        self._since_global += 1
+        if self.config.variant != "policy-only" and self._global_due():
+            self._global_update(rgb, observation.get("instance"), odom)
+        if self.state.map_from_odom is not None:
+            self.state.map_pose = frames.compose(self.state.map_from_odom, odom)
+            self.state.trajectory.append(self.state.map_pose[:2])
+        if self.state.mode == "point-goal":
+            self._advance_along_path()
+        return self._local_step(rgb, observation["depth"])
+
+    # ----------------------------------------------------------------------------------------- global scale
+    def _global_due(self) -> bool:
+        s = self.state
+        if s.map_from_odom is None or s.current_node is None:
+            return True
+        return self._since_global >= self.config.t_global
+
+    def _global_update(self, rgb: np.ndarray, instance_ids, odom) -> None:
+        self._since_global = 0
+        cls, objects = self._describe(rgb, instance_ids)
+        loc = self._localize(cls, objects)
+        s = self.state
+        s.relocalizations += 1
+        node = self._with_hysteresis(loc)
+        estimate = self._map_pose_from_node(rgb, loc, node)
+        if estimate is not None:
+            self._accept_pose(estimate, odom, loc.score)
+        changed = node != s.current_node
+        s.current_node = node
+        if s.goal_node is not None and (changed or not s.path):
+            self._replan()
+
+    def _with_hysteresis(self, loc) -> int:
+        """Keeps the current node unless another candidate beats it by `hysteresis` (no flicker at rest)."""
+        cur = self.state.current_node
+        if cur is None:
+            return int(loc.node)
+        scores = dict(zip((int(c) for c in loc.candidates), (float(v) for v in loc.candidate_scores)))
+        if cur in scores and scores[int(loc.node)] < scores[cur] + self.config.hysteresis:
+            return cur
+        return int(loc.node)
+
+    def _map_pose_from_node(self, rgb, loc, node: int) -> tuple[float, float, float] | None:
+        kf = self._best_keyframe(loc, node)
+        if kf is None:
+            return None
+        kf_pose = self._keyframe_pose(kf)
+        if self.pose_estimator is None or self.keyframe_images is None:
+            return kf_pose
+        t0 = time.perf_counter()
+        f, l, dyaw = self.pose_estimator.relative_pose(rgb, self.keyframe_images[kf])
+        self.timings["geometry"] += time.perf_counter() - t0
+        # The keyframe camera sits at (f, l) in our robot frame, turned by dyaw: invert that.
+        yaw = frames.wrap_angle(kf_pose[2] - dyaw)
+        me = (0.0, 0.0, yaw)
+        offset = frames.robot_to_world(me, np.array([f, l]))
+        return (kf_pose[0] - offset[0], kf_pose[1] - offset[1], yaw)
+
+    def _best_keyframe(self, loc, node: int) -> int | None:
+        idx = np.flatnonzero(self.graph.keyframe_node == node)
+        if idx.size == 0:
+            return None
+        sims = self.graph.keyframes[idx] @ self._last_cls
+        return int(idx[int(np.argmax(sims))])
+
+    def _keyframe_pose(self, kf: int) -> tuple[float, float, float]:
+        g = self.graph
+        pos = g.keyframe_positions[kf]
+        yaw = frames.yaw_from_quaternion(g.keyframe_rotations[kf])
+        return (float(pos[0]), float(pos[2]), yaw)
+
+    def _accept_pose(self, estimate, odom, score: float) -> None:
+        """Updates the map pose of the odometry origin; a far jump needs a second agreeing estimate."""
+        s = self.state
+        candidate = frames.compose(estimate, frames.relative(odom, (0.0, 0.0, 0.0)))
+        if s.map_from_odom is not None:
+            here = frames.compose(s.map_from_odom, odom)
+            if math.dist(here[:2], estimate[:2]) > self.config.max_pose_jump:
+                prev = self._pending_jump
+                self._pending_jump = estimate
+                if prev is None or math.dist(prev[:2], estimate[:2]) > self.config.max_pose_jump:
+                    return
+            elif score < self.config.confidence_threshold:
+                return  # a weak match never moves a consistent estimate
+        self._pending_jump = None
+        s.map_from_odom = candidate
+
+    def _replan(self) -> None:
+        s = self.state
+        t0 = time.perf_counter()
+        try:
+            path = self.graph.plan(s.current_node, s.goal_node)
+        except NoPathError:
+            # Every route is blocked: forget the blocks (obstacles may have been passed) and try once more.
+            for a, b in s.blocked:
+                self.graph.unblock_edge(a, b)
+            s.blocked.clear()
+            try:
+                path = self.graph.plan(s.current_node, s.goal_node)
+            except NoPathError:
+                path = [s.current_node, s.goal_node]
+        self.timings["planning"] += time.perf_counter() - t0
+        s.replans += 1
+        s.path = list(path[1:]) if len(path) > 1 else []
+        s.mode = "point-goal" if len(s.path) > self.config.image_goal_hops else "image-goal"
+        self._progress_ref = None
+
+    def _describe(self, rgb: np.ndarray, instance_ids):
+        """CLS embedding and object rows of one image (the retrieval query)."""
+        t0 = time.perf_counter()
+        enc = self.encoder.encode(rgb[None])
+        cls = np.asarray(enc.cls[0], dtype=np.float32)
+        objects = None
+        mode = RETRIEVAL_MODE.get(self.config.variant, "hybrid")
+        if mode != "keyframe" and self.segmenter is not None and self.object_embedder is not None:
+            instances = self.segmenter.segment(rgb, instance_ids)
+            cats, embs = self.object_embedder.embed(rgb, instances, encoded=enc)
+            if len(cats):
+                objects = (cats, embs)
+        self.timings["encoder"] += time.perf_counter() - t0
+        self._last_cls = cls
+        return cls, objects
+
+    def _localize(self, cls, objects):
+        t0 = time.perf_counter()
+        loc = self.graph.localize(cls, objects=objects, mode=RETRIEVAL_MODE.get(self.config.variant, "hybrid"))
+        self.timings["retrieval"] += time.perf_counter() - t0
+        return loc
+
+    # ----------------------------------------------------------------------------------------- local scale
+    def _advance_along_path(self) -> None:
+        s = self.state
+        while s.path and s.map_pose is not None:
+            target = self.graph.positions[s.path[0]]
+            dist = math.dist(s.map_pose[:2], (float(target[0]), float(target[2])))
+            if dist > self.config.arrive_radius:
+                self._check_progress(dist)
+                break
+            s.current_node = s.path.pop(0)
+            self._progress_ref = None
+        if len(s.path) <= self.config.image_goal_hops:
+            s.mode = "image-goal"
+
+    def _check_progress(self, dist: float) -> None:
+        """Blocks the edge toward the next node when the agent stops getting closer to it."""
+        s = self.state
+        nxt = s.path[0]
+        if self._progress_ref is None or self._progress_ref[0] != nxt or dist < self._progress_ref[1] - 0.25:
+            self._progress_ref = (nxt, dist, self._steps)
+            return
+        if self._steps - self._progress_ref[2] < self.config.stall_steps:
+            return
+        if s.current_node is not None and s.current_node != nxt:
+            self.graph.block_edge(s.current_node, nxt)
+            s.blocked.append((s.current_node, nxt))
+        self._progress_ref = None
+        self._replan()
+
+    def _local_step(self, rgb: np.ndarray, depth) -> int:
+        from mgnav.policy import waypoints_to_action
+
+        s = self.state
+        fresh = self._waypoints is None or self._waypoints_age >= self.config.t_local
+        if not fresh:
+            self._waypoints_age += 1
+            return waypoints_to_action(self._waypoints)
+        t0 = time.perf_counter()
+        if s.mode == "point-goal" and s.path and s.map_pose is not None:
+            target = self.graph.positions[s.path[0]]
+            goal_fl = frames.world_to_robot(s.map_pose, np.array([target[0], target[2]]))
+            step = self.policy.pointgoal(rgb, depth, goal_fl.astype(np.float32))
+        else:
+            s.mode = "image-goal"
+            step = self.policy.imagegoal(rgb, depth, self._goal_rgb)
+        self.timings["policy"] += time.perf_counter() - t0
+        self._waypoints, self._waypoints_age = step.waypoints, 1
+        if s.mode == "image-goal" and step.stop:
+            return STOP
+        return waypoints_to_action(step.waypoints)
+
+
+def _check_rgb(image, name: str) -> np.ndarray:
+    arr = np.asarray(image)
+    if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
+        raise InvalidInputError(f"{name} must be a uint8 (H, W, 3) RGB image, got {arr.dtype} {arr.shape}")
+    return arr

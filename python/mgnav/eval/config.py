@@ -1,0 +1,79 @@
+"""What one evaluation run is: the task, the scenes, the variant and the graph it uses. Every field that
+changes results goes into `config.json` of the results folder, so folders of different runs never mix."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+from mgnav.agent import VARIANTS
+from mgnav.errors import ConfigError
+
+TASKS = ("imagenav", "instance-imagenav")
+BACKENDS = ("local", "ray")
+EVAL_SEED_START = 1000  # scenes 0..999 are training scenes (docs/interfaces.md)
+
+
+def parse_seeds(text: str) -> list[int]:
+    """'1000-1009' or '1000,1003,1005-1007' -> sorted unique seeds."""
+    seeds: set[int] = set()
+    try:
+        for part in str(text).split(","):
+            part = part.strip()
+            if not part:
+                continue
+            if "-" in part:
+                a, b = (int(v) for v in part.split("-", 1))
+                if b < a:
+                    raise ValueError
+                seeds.update(range(a, b + 1))
+            else:
+                seeds.add(int(part))
+    except ValueError:
+        raise ConfigError(f"scene seeds {text!r} are not like '1000-1009' or '1000,1002'") from None
+    if not seeds:
+        raise ConfigError(f"scene seeds {text!r} name no scene")
+    return sorted(seeds)
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    task: str = "instance-imagenav"
+    episodes: int = 20
+    scene_seeds: tuple[int, ...] = (1000, 1001)
+    obstacles: int = 0
+    variant: str = "full"
+    spacing: float = 1.0
+    radius: float = 0.5
+    encoder: str = "compact"
+    segmenter: str = "default"
+    policy: str = "shipped"
+    resolution: int = 128
+    max_steps: int = 500
+    seed: int = 0
+    episodes_file: str | None = None
+    extra: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.task not in TASKS:
+            raise ConfigError(f"unknown task {self.task!r}; expected one of {', '.join(TASKS)}")
+        if self.variant not in VARIANTS:
+            raise ConfigError(f"unknown variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
+        if self.episodes < 1:
+            raise ConfigError(f"--episodes must be at least 1, got {self.episodes}")
+        if self.obstacles < 0:
+            raise ConfigError(f"--obstacles must be 0 or more, got {self.obstacles}")
+        if not (0.2 <= self.spacing <= 10.0):
+            raise ConfigError(f"--spacing must be within [0.2, 10] m, got {self.spacing}")
+        if not (0.05 <= self.radius <= self.spacing * 2):
+            raise ConfigError(f"--radius must be within [0.05, 2 * spacing] m, got {self.radius}")
+        if self.episodes_file is None:
+            bad = [s for s in self.scene_seeds if s < EVAL_SEED_START]
+            if bad:
+                raise ConfigError(
+                    f"scene seeds {bad} are training scenes; evaluation scenes start at {EVAL_SEED_START}"
+                )
+
+    def to_json(self) -> dict:
+        d = asdict(self)
+        d["scene_seeds"] = list(self.scene_seeds)
+        return d

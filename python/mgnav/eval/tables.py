@@ -1,0 +1,132 @@
+"""The paper's tables as markdown, from results folders written by `mgnav eval`.
+
+A folder is identified by its `config.json`; each table picks the folders whose configuration matches its rows.
+Rows without a matching folder are shown as `-`, so a partly run study still prints honestly.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mgnav.errors import ResultsError
+from mgnav.eval.results import CONFIG, SUMMARY, summarize
+
+
+@dataclass
+class Run:
+    path: Path
+    config: dict[str, Any]
+    summary: dict[str, Any]
+
+
+def discover(roots: list[str | Path]) -> list[Run]:
+    """Every results folder under `roots` (a folder itself, or folders below it)."""
+    runs: list[Run] = []
+    for root in roots:
+        root = Path(root)
+        if not root.exists():
+            raise ResultsError(f"results folder {root} does not exist")
+        for cfg in sorted([root / CONFIG] if (root / CONFIG).exists() else root.rglob(CONFIG)):
+            try:
+                config = json.loads(cfg.read_text())
+            except json.JSONDecodeError as exc:
+                raise ResultsError(f"{cfg} is not valid JSON: {exc}") from None
+            episodes = cfg.parent / "episodes.jsonl"
+            records = [json.loads(l) for l in episodes.read_text().splitlines() if l.strip()] if episodes.exists() else []
+            summary = summarize(records) if records else {"episodes": 0}
+            runs.append(Run(cfg.parent, config, summary))
+    if not runs:
+        raise ResultsError(f"no results folder (with {CONFIG}) under {', '.join(map(str, roots))}")
+    return runs
+
+
+def _find(runs: list[Run], **want: Any) -> Run | None:
+    """The run with the most episodes among those matching `want` (floats compared with tolerance)."""
+    def matches(run: Run) -> bool:
+        for key, value in want.items():
+            have = run.config.get(key)
+            if isinstance(value, float):
+                if have is None or abs(float(have) - value) > 1e-6:
+                    return False
+            elif have != value:
+                return False
+        return True
+
+    found = [r for r in runs if matches(r)]
+    return max(found, key=lambda r: r.summary.get("episodes", 0)) if found else None
+
+
+def _cell(run: Run | None) -> str:
+    if run is None or not run.summary.get("episodes"):
+        return "- / -"
+    return f"{run.summary['sr']:.1f} / {run.summary['spl']:.1f}"
+
+
+def _n(run: Run | None) -> str:
+    return str(run.summary.get("episodes", 0)) if run else "0"
+
+
+BASE = {"obstacles": 0, "spacing": 1.0, "radius": 0.5}
+TASK_NAMES = {"instance-imagenav": "InstanceImageNav", "imagenav": "ImageNav"}
+
+
+def main_table(runs: list[Run]) -> str:
+    lines = ["| Task | Method | Memory | SR / SPL | SoftSPL | episodes |", "|---|---|---|---|---|---|"]
+    for task, name in TASK_NAMES.items():
+        for variant, label, memory in (("policy-only", "Foundation policy (ours, NavDP-style)", "--"),
+                                       ("full", "MG-Nav", "SMG (RGB)")):
+            run = _find(runs, task=task, variant=variant, **BASE)
+            soft = f"{run.summary['soft_spl']:.1f}" if run and run.summary.get("episodes") else "-"
+            lines.append(f"| {name} | {label} | {memory} | {_cell(run)} | {soft} | {_n(run)} |")
+    return "\n".join(lines)
+
+
+def ablation_table(runs: list[Run], task: str = "instance-imagenav") -> str:
+    rows = [
+        ("Component", "Foundation policy", "x", "--", "x", dict(variant="policy-only", **BASE)),
+        ("Component", "+ SMG", "v", "Global+Object", "x", dict(variant="no-adapter", **BASE)),
+        ("Component", "+ VGGT-style adapter", "v", "Global+Object", "v", dict(variant="full", **BASE)),
+        ("Retrieval", "Instance match only", "v", "Object", "v", dict(variant="object-only", **BASE)),
+        ("Retrieval", "Global match only", "v", "Global", "v", dict(variant="keyframe-only", **BASE)),
+        ("Retrieval", "Global + instance", "v", "Global+Object", "v", dict(variant="full", **BASE)),
+        ("Graph sparsity", "Graph 1", "v", "Global+Object", "v", dict(variant="full", obstacles=0, spacing=2.0, radius=1.0)),
+        ("Graph sparsity", "Graph 2", "v", "Global+Object", "v", dict(variant="full", obstacles=0, spacing=1.5, radius=0.8)),
+        ("Graph sparsity", "Graph 3", "v", "Global+Object", "v", dict(variant="full", **BASE)),
+    ]
+    lines = [
+        f"| Ablation ({TASK_NAMES[task]}) | Variant | Graph | Retrieval | Adapter | d (m) | r (m) | SR / SPL | episodes |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for group, label, graph, retrieval, adapter, want in rows:
+        run = _find(runs, task=task, **want)
+        d = "--" if graph == "x" else f"{want['spacing']:.1f}"
+        r = "--" if graph == "x" else f"{want['radius']:.1f}"
+        mark = {"v": "yes", "x": "no"}
+        lines.append(
+            f"| {group} | {label} | {mark[graph]} | {retrieval} | {mark[adapter]} | {d} | {r} | {_cell(run)} | {_n(run)} |"
+        )
+    return "\n".join(lines)
+
+
+def obstacles_table(runs: list[Run], task: str = "instance-imagenav") -> str:
+    cells = []
+    for k in (0, 5, 10):
+        run = _find(runs, task=task, variant="full", obstacles=k, spacing=1.0, radius=0.5)
+        cells.append((_cell(run), _n(run)))
+    head = "| Obstacles | 0 SR / SPL | 5 SR / SPL | 10 SR / SPL |"
+    return "\n".join([head, "|---|---|---|---|", "| MG-Nav | " + " | ".join(c for c, _ in cells) + " |",
+                      "| episodes | " + " | ".join(n for _, n in cells) + " |"])
+
+
+TABLES = {"main": main_table, "ablation": ablation_table, "obstacles": obstacles_table}
+
+
+def render(runs: list[Run], which: list[str] | None = None) -> str:
+    parts = []
+    titles = {"main": "Main results", "ablation": "Ablations", "obstacles": "Dynamic obstacles"}
+    for name in which or list(TABLES):
+        parts.append(f"### {titles[name]}\n\n{TABLES[name](runs)}\n")
+    return "\n".join(parts)
