@@ -1,0 +1,58 @@
+"""`mgnav eval`: Habitat-style evaluation of the MG-Nav agent (or an ablation) on the built-in suites."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from mgnav.agent import VARIANTS
+from mgnav.eval.config import BACKENDS, TASKS
+
+HELP = "evaluate MG-Nav (SR, SPL, SoftSPL) on built-in ImageNav / InstanceImageNav episodes, resumably"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--task", choices=TASKS, default="instance-imagenav")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes in all, spread over the scenes")
+    parser.add_argument("--scene-seeds", default="1000-1004", help="evaluation scene seeds, e.g. 1000-1009")
+    parser.add_argument("--episodes-file", help="a Habitat-layout episode JSON file instead of generated ones")
+    parser.add_argument("--obstacles", type=int, default=0, help="random obstacles inserted after the tour")
+    parser.add_argument("--variant", choices=VARIANTS, default="full")
+    parser.add_argument("--spacing", type=float, default=1.0, help="SMG node spacing d (m)")
+    parser.add_argument("--radius", type=float, default=0.5, help="SMG region radius r (m)")
+    parser.add_argument("--encoder", default="compact", help="encoder spec (see mgnav.perception.load_encoder)")
+    parser.add_argument("--policy", default="shipped", help="'shipped' or a policy checkpoint path")
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--backend", choices=BACKENDS, default="local")
+    parser.add_argument("--ray-address", help="HOST:PORT of a Ray cluster (default: a local Ray)")
+    parser.add_argument("--out", required=True, help="results folder; a rerun into it resumes")
+    parser.add_argument("--cache", help="cache of tours, embeddings and graphs (default ~/.cache/mgnav)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of episode sampling and obstacles")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def run(args: argparse.Namespace) -> int:
+    from mgnav.errors import ConfigError
+    from mgnav.eval.config import EvalConfig, parse_seeds
+    from mgnav.eval.runner import evaluate
+
+    if args.workers < 1:
+        raise ConfigError(f"--workers must be at least 1, got {args.workers}")
+    config = EvalConfig(
+        task=args.task,
+        episodes=args.episodes,
+        scene_seeds=tuple(parse_seeds(args.scene_seeds)),
+        obstacles=args.obstacles,
+        variant=args.variant,
+        spacing=args.spacing,
+        radius=args.radius,
+        encoder=args.encoder,
+        policy=args.policy,
+        seed=args.seed,
+        episodes_file=args.episodes_file,
+    )
+    summary = evaluate(config, args.out, workers=args.workers, backend=args.backend,
+                       ray_address=args.ray_address, cache=args.cache, progress=not args.no_progress)
+    shown = {k: summary[k] for k in ("episodes", "sr", "spl", "soft_spl", "distance_to_goal") if k in summary}
+    print(json.dumps(shown))
+    return 0
