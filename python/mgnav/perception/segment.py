@@ -1,0 +1,123 @@
+"""The segmenter contract and the ground-truth segmenter with a realism profile.
+
+`segment(rgb, instance_ids=None) -> list[Instance(mask bool (H, W), category int, score float)]`. The
+ground-truth segmenter reads the simulator's instance buffer and degrades it the way a real open-vocabulary
+segmenter errs (missed objects, wrong labels, loose masks, small objects lost), so results measured with it
+are not those of a perfect oracle. Learned segmenters ignore `instance_ids`.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import asdict, dataclass
+from typing import Protocol, runtime_checkable
+
+import cv2
+import numpy as np
+
+from mgnav.errors import ConfigError, InvalidInputError
+from mgnav.perception.images import as_image
+
+
+@dataclass(frozen=True)
+class Instance:
+    mask: np.ndarray  # bool (H, W)
+    category: int  # index into mgnav.sim.CATEGORIES
+    score: float  # detector confidence in [0, 1]
+
+
+@runtime_checkable
+class Segmenter(Protocol):
+    name: str
+
+    def segment(self, rgb: np.ndarray, instance_ids: np.ndarray | None = None) -> list[Instance]: ...
+
+
+@dataclass(frozen=True)
+class RealismProfile:
+    """How the ground truth is degraded. The default is meant to resemble Grounded-SAM on indoor scenes at
+    128 px: about one object in seven missed, one in twenty mislabelled, masks a pixel short at the border,
+    objects under 24 px dropped. `RealismProfile.perfect()` is the oracle, for ablations only."""
+
+    miss_rate: float = 0.15
+    confusion_rate: float = 0.05
+    erode_px: int = 1
+    min_area_px: int = 24
+    score_floor: float = 0.3  # scores are drawn in [score_floor, 1]; confused labels score lower
+
+    def __post_init__(self) -> None:
+        for field in ("miss_rate", "confusion_rate", "score_floor"):
+            v = getattr(self, field)
+            if not 0.0 <= v <= 1.0:
+                raise ConfigError(f"RealismProfile.{field}={v} must lie in [0, 1]")
+        if self.erode_px < 0 or self.min_area_px < 0:
+            raise ConfigError(f"RealismProfile: erode_px={self.erode_px}, min_area_px={self.min_area_px} must be >= 0")
+
+    @classmethod
+    def perfect(cls) -> RealismProfile:
+        return cls(miss_rate=0.0, confusion_rate=0.0, erode_px=0, min_area_px=1, score_floor=1.0)
+
+    def key(self) -> str:
+        return "gt-" + "-".join(f"{k}{v}" for k, v in asdict(self).items())
+
+
+class GroundTruthSegmenter:
+    """Instances from the simulator's instance buffer, degraded by `profile`.
+
+    `categories[i]` is the category id of instance id `i` (-1 for structure such as walls and floor, which is
+    never reported). The degradation is a deterministic function of (`seed`, the frame's instance buffer), so
+    re-running a tour gives the same detections whatever the order frames are processed in.
+    """
+
+    def __init__(
+        self,
+        categories: np.ndarray,
+        profile: RealismProfile = RealismProfile(),
+        seed: int = 0,
+        num_categories: int | None = None,
+    ) -> None:
+        cats = np.asarray(categories)
+        if cats.ndim != 1 or not np.issubdtype(cats.dtype, np.integer):
+            raise InvalidInputError(f"categories: expected a 1-D integer array (instance id -> category), got {cats.dtype} {cats.shape}")
+        self.categories = cats.astype(np.int64)
+        self.num_categories = int(num_categories if num_categories is not None else max(int(cats.max(initial=-1)) + 1, 1))
+        self.profile = profile
+        self.seed = int(seed)
+        self.name = f"{profile.key()}-s{self.seed}"
+
+    def segment(self, rgb: np.ndarray, instance_ids: np.ndarray | None = None) -> list[Instance]:
+        rgb = as_image(rgb)
+        if instance_ids is None:
+            raise InvalidInputError("instance_ids: the ground-truth segmenter needs the simulator's instance buffer")
+        ids = np.asarray(instance_ids)
+        if ids.ndim == 3 and ids.shape[-1] == 1:
+            ids = ids[..., 0]
+        if ids.shape != rgb.shape[:2] or not np.issubdtype(ids.dtype, np.integer):
+            raise InvalidInputError(
+                f"instance_ids: expected an integer array of shape {rgb.shape[:2]} (the image's), got {ids.dtype} {ids.shape}"
+            )
+        if ids.size and int(ids.max()) >= len(self.categories):
+            raise InvalidInputError(f"instance_ids: id {int(ids.max())} has no category (table has {len(self.categories)})")
+        p = self.profile
+        rng = np.random.default_rng([self.seed, zlib.crc32(np.ascontiguousarray(ids, dtype=np.int32).tobytes())])
+        kernel = np.ones((3, 3), np.uint8)
+        out: list[Instance] = []
+        for inst in np.unique(ids[ids >= 0]):
+            category = int(self.categories[inst])
+            # Draw every random number for every instance, so one decision never shifts another's.
+            miss, confuse, new_cat, score = rng.random(), rng.random(), rng.integers(self.num_categories), rng.random()
+            if category < 0 or miss < p.miss_rate:
+                continue
+            mask = ids == inst
+            if p.erode_px:
+                mask = cv2.erode(mask.view(np.uint8), kernel, iterations=p.erode_px).astype(bool)
+            if int(mask.sum()) < max(p.min_area_px, 1):
+                continue
+            confused = confuse < p.confusion_rate and self.num_categories > 1
+            if confused:
+                category = int(new_cat if new_cat != category else (category + 1) % self.num_categories)
+            # Mislabels score in the lower half of [score_floor, 1], true labels in the upper half.
+            mid = (1.0 + p.score_floor) / 2
+            low, high = (p.score_floor, mid) if confused else (mid, 1.0)
+            out.append(Instance(mask=mask, category=category, score=float(low + score * (high - low))))
+        return out
