@@ -89,29 +89,26 @@ class MGNavAgent:
 
     def __init__(
         self,
-        graph,
+        memory,
         encoder,
         policy,
         segmenter=None,
         object_embedder=None,
         pose_estimator: PoseEstimator | None = None,
-        keyframe_images: np.ndarray | None = None,
         config: AgentConfig | None = None,
     ) -> None:
-        self.graph = graph
+        """`memory` is a `mgnav.memory.SceneMemory` (graph + keyframe poses and images); None only for the
+        policy-only variant."""
+        self.config = config or AgentConfig()
+        if self.config.variant != "policy-only" and memory is None:
+            raise ConfigError(f"variant {self.config.variant!r} needs a scene memory; only 'policy-only' runs without")
+        self.memory = memory
+        self.graph = memory.graph if memory is not None else None
         self.encoder = encoder
         self.policy = policy
         self.segmenter = segmenter
         self.object_embedder = object_embedder
         self.pose_estimator = pose_estimator
-        self.keyframe_images = keyframe_images
-        self.config = config or AgentConfig()
-        if keyframe_images is not None and graph is not None and len(keyframe_images) != len(graph.keyframes):
-            raise InvalidInputError(
-                f"keyframe_images has {len(keyframe_images)} images but the graph has {len(graph.keyframes)} keyframes"
-            )
-        if self.config.variant != "policy-only" and graph is None:
-            raise ConfigError(f"variant {self.config.variant!r} needs a graph; only 'policy-only' runs without one")
         self.timings: dict[str, float] = defaultdict(float)
         self._goal_rgb: np.ndarray | None = None
         self.state = AgentState()
@@ -127,7 +124,7 @@ class MGNavAgent:
         self.state = AgentState()
         self._steps = 0
         self._since_global = 0
-        self._progress_ref: tuple[int, float] | None = None
+        self._progress_ref: tuple[int, float, int] | None = None  # (next node, best distance, at step)
         self._pending_jump: tuple[float, float, float] | None = None
         self._waypoints: np.ndarray | None = None
         self._waypoints_age = 0
@@ -197,10 +194,10 @@ class MGNavAgent:
         if kf is None:
             return None
         kf_pose = self._keyframe_pose(kf)
-        if self.pose_estimator is None or self.keyframe_images is None:
+        if self.pose_estimator is None:
             return kf_pose
         t0 = time.perf_counter()
-        f, l, dyaw = self.pose_estimator.relative_pose(rgb, self.keyframe_images[kf])
+        f, l, dyaw = self.pose_estimator.relative_pose(rgb, self.memory.keyframe_images[kf])
         self.timings["geometry"] += time.perf_counter() - t0
         # The keyframe camera sits at (f, l) in our robot frame, turned by dyaw: invert that.
         yaw = frames.wrap_angle(kf_pose[2] - dyaw)
@@ -216,10 +213,8 @@ class MGNavAgent:
         return int(idx[int(np.argmax(sims))])
 
     def _keyframe_pose(self, kf: int) -> tuple[float, float, float]:
-        g = self.graph
-        pos = g.keyframe_positions[kf]
-        yaw = frames.yaw_from_quaternion(g.keyframe_rotations[kf])
-        return (float(pos[0]), float(pos[2]), yaw)
+        x, z, yaw = (float(v) for v in self.memory.keyframe_poses[kf])
+        return (x, z, yaw)
 
     def _accept_pose(self, estimate, odom, score: float) -> None:
         """Updates the map pose of the odometry origin; a far jump needs a second agreeing estimate."""
@@ -266,7 +261,7 @@ class MGNavAgent:
         mode = RETRIEVAL_MODE.get(self.config.variant, "hybrid")
         if mode != "keyframe" and self.segmenter is not None and self.object_embedder is not None:
             instances = self.segmenter.segment(rgb, instance_ids)
-            cats, embs = self.object_embedder.embed(rgb, instances, encoded=enc)
+            cats, embs = self.object_embedder.embed(rgb, instances, patches=enc.patches[0])
             if len(cats):
                 objects = (cats, embs)
         self.timings["encoder"] += time.perf_counter() - t0

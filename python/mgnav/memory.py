@@ -1,0 +1,77 @@
+"""A scene's memory: the Sparse Spatial Memory Graph plus what the agent needs of its keyframes at run time
+(their tour poses and images, for metric re-localization and for pictures). Built from a tour (or a folder of
+posed images) with an encoder and a segmenter; saved as `graph.smg` + `keyframes.npz` in one folder."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mgnav import frames
+from mgnav.errors import GraphFileError
+from mgnav.io_utils import atomic_write
+from mgnav.smg import ObjectRows, SmgConfig, SparseMemoryGraph
+
+GRAPH_FILE = "graph.smg"
+KEYFRAMES_FILE = "keyframes.npz"
+
+
+@dataclass
+class SceneMemory:
+    graph: SparseMemoryGraph
+    keyframe_poses: np.ndarray  # (K, 3) map-frame planar poses (x, z, yaw) of the keyframe cameras
+    keyframe_images: np.ndarray  # (K, H, W, 3) uint8
+
+    def save(self, folder: str | os.PathLike) -> Path:
+        folder = Path(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        self.graph.save(folder / GRAPH_FILE)
+        atomic_write(folder / KEYFRAMES_FILE,
+                     lambda p: np.savez(open(p, "wb"), poses=self.keyframe_poses, images=self.keyframe_images))
+        return folder
+
+    @classmethod
+    def load(cls, folder: str | os.PathLike) -> SceneMemory:
+        folder = Path(folder)
+        graph = SparseMemoryGraph.load(folder / GRAPH_FILE)
+        try:
+            with np.load(folder / KEYFRAMES_FILE) as data:
+                poses, images = data["poses"], data["images"]
+        except (OSError, KeyError, ValueError) as exc:
+            raise GraphFileError(f"{folder / KEYFRAMES_FILE} is missing or unreadable: {exc}") from None
+        if len(poses) != len(graph.keyframes) or len(images) != len(graph.keyframes):
+            raise GraphFileError(
+                f"{folder}: {len(poses)} keyframe poses / {len(images)} images for {len(graph.keyframes)} keyframes"
+            )
+        return cls(graph, poses, images)
+
+
+def build_memory(
+    tour,
+    encoder,
+    segmenter=None,
+    config: SmgConfig | None = None,
+    cache_dir: str | os.PathLike | None = None,
+    metadata: dict[str, Any] | None = None,
+    progress: bool = False,
+) -> SceneMemory:
+    """Tour (anything with `positions`, `rotations`, `len`, `rgb(i)`, optionally `instance(i)`) -> memory."""
+    from mgnav.perception import embed_tour
+
+    emb = embed_tour(tour, encoder, segmenter, cache_dir=cache_dir, progress=progress)
+    objects = None
+    if len(emb.object_frame):
+        objects = ObjectRows(emb.object_frame, emb.object_category, emb.object_embedding)
+    meta = {"encoder": encoder.name, "segmenter": getattr(segmenter, "name", "none"), **(metadata or {})}
+    graph = SparseMemoryGraph.build(tour.positions, tour.rotations, emb.cls, objects=objects, config=config,
+                                    metadata=meta)
+    kf = np.asarray(graph.keyframe_frame, dtype=np.int64)
+    positions, rotations = np.asarray(tour.positions), np.asarray(tour.rotations)
+    poses = np.array([[positions[i, 0], positions[i, 2], frames.yaw_from_quaternion(rotations[i])] for i in kf],
+                     dtype=np.float32).reshape(-1, 3)
+    images = np.stack([np.asarray(tour.rgb(int(i))) for i in kf]) if len(kf) else np.zeros((0, 1, 1, 3), np.uint8)
+    return SceneMemory(graph, poses, images)
