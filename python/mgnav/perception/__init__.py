@@ -11,6 +11,7 @@ from mgnav.perception.encoder import Encoded, Encoder, TorchEncoder, l2_normalis
 from mgnav.perception.hf_dinov2 import HfDinov2Encoder
 from mgnav.perception.objects import ObjectEmbedder
 from mgnav.perception.registry import ENCODER_SPECS, load_encoder
+from mgnav.perception.tour_cache import TourEmbeddings, embed_tour, tour_content_hash
 from mgnav.perception.segment import GroundTruthSegmenter, Instance, RealismProfile, Segmenter
 from mgnav.perception.vit import COMPACT_SPEC, DINOV2_SPECS, VitEncoder, VitSpec, build_vit
 
@@ -30,9 +31,11 @@ __all__ = [
     "RealismProfile",
     "Segmenter",
     "TorchEncoder",
+    "TourEmbeddings",
     "VitEncoder",
     "VitSpec",
     "build_vit",
+    "embed_tour",
     "l2_normalise",
     "load_compact",
     "load_encoder",
@@ -43,4 +46,5 @@ __all__ = [
     "read_vit",
     "save_vit",
     "timm_to_official",
+    "tour_content_hash",
 ]

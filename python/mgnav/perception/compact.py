@@ -13,7 +13,7 @@ from safetensors import safe_open
 from safetensors.torch import save_file
 
 from mgnav.errors import CheckpointError
-from mgnav.perception._atomic import write_atomic
+from mgnav.io_utils import atomic_write
 from mgnav.perception.vit import COMPACT_SPEC, VitEncoder, VitSpec, build_vit
 
 SHIPPED_WEIGHTS = Path(__file__).resolve().parent.parent / "assets" / "encoder" / "compact.safetensors"
@@ -23,7 +23,7 @@ def save_vit(model: torch.nn.Module, spec: VitSpec, path: str | os.PathLike, met
     """Write the model's weights as fp16 safetensors, with `spec` and `metadata` (strings) in the header."""
     tensors = {k: v.detach().to("cpu", torch.float16).contiguous() for k, v in model.state_dict().items()}
     meta = {"mgnav_spec": json.dumps(spec.to_dict()), **{k: str(v) for k, v in (metadata or {}).items()}}
-    return write_atomic(path, lambda tmp: save_file(tensors, tmp, metadata=meta))
+    return atomic_write(path, lambda tmp: save_file(tensors, str(tmp), metadata=meta))
 
 
 def read_vit(path: str | os.PathLike) -> tuple[torch.nn.Module, VitSpec, dict]:
