@@ -75,16 +75,17 @@ def robot_to_local_xyz(waypoints_fl: np.ndarray) -> np.ndarray:
 
 
 def check_trajectories_numpy(points: np.ndarray, trajs: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """Reference of `mgnav._core.check_trajectories_points`: horizontal clearance of each trajectory's waypoints
-    to the points (min over waypoints, minus radius) and the first waypoint closer than `radius` (-1: none)."""
+    """Reference of `mgnav._core.check_trajectories_points` for points already filtered by height: planar
+    clearance of each trajectory (min over waypoints of distance minus radius, floored at 0) and the index of the
+    first waypoint whose cylinder holds a point (-1: none)."""
     k, wn, _ = trajs.shape
     if len(points) == 0:
         return np.full(k, np.inf, dtype=np.float32), np.full(k, -1, dtype=np.int64)
     diff = trajs[:, :, None, [0, 2]] - points[None, None, :, [0, 2]]
-    dist = np.sqrt((diff**2).sum(-1)).min(axis=2)  # (K, W)
-    hits = dist < radius
+    gap = np.sqrt((diff**2).sum(-1)).min(axis=2) - radius  # (K, W)
+    hits = gap <= 0.0
     first = np.where(hits.any(axis=1), hits.argmax(axis=1), -1)
-    return (dist.min(axis=1) - radius).astype(np.float32), first.astype(np.int64)
+    return np.maximum(gap, 0.0).min(axis=1).astype(np.float32), first.astype(np.int64)
 
 
 def check_trajectories(points: np.ndarray, trajs: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:

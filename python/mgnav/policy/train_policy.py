@@ -1,0 +1,312 @@
+"""`mgnav train policy`: expert data on training scenes, then the diffusion policy, critic and stop head.
+
+Both stages resume: data shards that exist are kept, and the training state (weights, optimiser, step, RNG) is
+checkpointed atomically every `--save-every` steps under `--work`; re-running the same command continues. The
+shipped weights are written (fp16 safetensors) at the end or on `--export-only`.
+
+One network covers the adapter ablation: on image-goal samples the geometry tokens are dropped with probability
+`--adapter-dropout` (replaced by the adapter's learned 'absent' tokens), so `load_policy(adapter=False)` runs
+the same weights without geometry, as it was trained to.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from mgnav.errors import ConfigError
+from mgnav.io_utils import atomic_write, atomic_write_json
+from mgnav.policy.navdp import NavDPNetwork, PolicyConfig
+from mgnav.policy.navpolicy import DEFAULT_CHECKPOINT, save_checkpoint
+from mgnav.policy.policy_data import IMAGE, POINT, ExpertDataConfig, generate_scene_samples, load_shards, shard_path, write_shard
+
+HELP = "generate expert data on training scenes and train the local diffusion policy (resumable)"
+
+
+@dataclass
+class TrainConfig:
+    steps: int = 6000
+    batch: int = 48
+    lr: float = 5e-4
+    weight_decay: float = 1e-4
+    adapter_dropout: float = 0.5
+    nogoal_fraction: float = 0.1  # point-goal samples trained as 'no goal' (NavDP's exploration mode)
+    noise_weight: float = 0.8
+    critic_weight: float = 0.2
+    stop_weight: float = 0.5
+    seed: int = 0
+    save_every: int = 250
+    minutes: float = 0.0  # wall budget for the training stage; 0 = no limit
+
+
+def parse_range(text: str) -> range:
+    try:
+        a, _, b = text.partition("-")
+        lo, hi = int(a), int(b or a)
+    except ValueError:
+        raise ConfigError(f"scene range must look like A-B (e.g. 0-199), got {text!r}") from None
+    if not 0 <= lo <= hi <= 999:
+        raise ConfigError(f"training scenes are seeds 0-999 (evaluation scenes start at 1000), got {text!r}")
+    return range(lo, hi + 1)
+
+
+# --- data -------------------------------------------------------------------------------------------------------
+
+
+def generate_data(folder: Path, seeds: range, config: ExpertDataConfig, make_world: Any = None) -> None:
+    from tqdm import tqdm
+
+    todo = [s for s in seeds if not shard_path(folder, s).is_file()]
+    if not todo:
+        return
+    if make_world is None:
+        from mgnav.policy.sim_expert import SimExpertWorld
+
+        make_world = SimExpertWorld.from_seed
+    for seed in tqdm(todo, desc="expert data (scenes)", unit="scene"):
+        world = make_world(seed)
+        try:
+            data = generate_scene_samples(world, seed, config)
+        finally:
+            close = getattr(world, "close", None)
+            if close is not None:
+                close()
+        write_shard(shard_path(folder, seed), data, config)
+
+
+class Batches:
+    """Random minibatches from the in-memory dataset, as torch tensors."""
+
+    def __init__(self, data: dict[str, np.ndarray], rng: np.random.Generator) -> None:
+        self.data = data
+        self.n = len(data["mode"])
+        self.rng = rng
+
+    def sample(self, batch: int) -> dict[str, torch.Tensor]:
+        idx = self.rng.integers(0, self.n, batch)
+        d = self.data
+        return {
+            "rgb": torch.from_numpy(d["rgb"][idx]).permute(0, 3, 1, 2).float() / 255.0,
+            "depth": torch.from_numpy(d["depth"][idx].astype(np.float32))[:, None],
+            "goal_rgb": torch.from_numpy(d["goal_rgb"][idx]).permute(0, 3, 1, 2).float() / 255.0,
+            "mode": torch.from_numpy(d["mode"][idx].astype(np.int64)),
+            "goal_fl": torch.from_numpy(d["goal_fl"][idx]),
+            "expert": torch.from_numpy(d["expert"][idx]),
+            "candidates": torch.from_numpy(d["candidates"][idx]),
+            "labels": torch.from_numpy(d["labels"][idx]),
+            "stop": torch.from_numpy(d["stop"][idx].astype(np.float32)),
+        }
+
+
+def displacements(traj: torch.Tensor, step_scale: float) -> torch.Tensor:
+    """(..., W, 2) robot-frame waypoints -> per-step displacements in units of `step_scale`."""
+    prev = torch.cat([torch.zeros_like(traj[..., :1, :]), traj[..., :-1, :]], dim=-2)
+    return (traj - prev) / step_scale
+
+
+# --- training ---------------------------------------------------------------------------------------------------
+
+
+def losses(
+    net: NavDPNetwork,
+    batch: dict[str, torch.Tensor],
+    geometry: Any,
+    train: TrainConfig,
+    gen: torch.Generator,
+    sampler: Any,
+) -> dict[str, torch.Tensor]:
+    c = net.config
+    b = batch["rgb"].shape[0]
+    enc = net.rgbd_encoder
+    rgb_tokens = enc.rgb_tokens(batch["rgb"])
+    if c.memory_size > 1:  # training frames have no history: older slots hold the blank-frame tokens, as at reset
+        blank = enc.rgb_tokens(torch.zeros_like(batch["rgb"][:1])).expand(b, -1, -1)
+        queue = torch.stack([blank] * (c.memory_size - 1) + [rgb_tokens], dim=1)
+    else:
+        queue = rgb_tokens[:, None]
+    memory = net.memory_tokens(queue, batch["depth"])
+    is_image = batch["mode"] == IMAGE
+    point_tok = net.point_goal_token(batch["goal_fl"])
+    image_tok = net.image_goal_token(batch["goal_rgb"], batch["rgb"])
+    nogoal = (~is_image) & (torch.rand(b, generator=gen) < train.nogoal_fraction)
+    goal_tok = torch.where(is_image[:, None], image_tok, point_tok)
+    goal_tok = torch.where(nogoal[:, None], net.no_goal_token(b), goal_tok)
+    geo, present = None, None
+    if net.adapter is not None and geometry is not None and bool(is_image.any()):
+        with torch.no_grad():
+            geo = geometry.pooled_tokens(batch["rgb"], batch["goal_rgb"]).float()
+        present = is_image & (torch.rand(b, generator=gen) >= train.adapter_dropout)
+    cond = net.condition(memory, goal_tok, geo, present)
+
+    x0 = displacements(batch["expert"], c.step_scale)
+    if c.waypoint_dim > 2:
+        x0 = F.pad(x0, (0, c.waypoint_dim - 2))
+    t = torch.randint(0, sampler.steps, (b,), generator=gen)
+    noise = torch.randn(x0.shape, generator=gen)
+    eps = net.predict_noise(sampler.add_noise(x0, noise, t), t, cond)
+    loss_noise = F.mse_loss(eps, noise)
+
+    cands = batch["candidates"]
+    m = cands.shape[1]
+    cx = displacements(cands, c.step_scale).flatten(0, 1)
+    if c.waypoint_dim > 2:
+        cx = F.pad(cx, (0, c.waypoint_dim - 2))
+    critic = net.predict_critic(cx, cond.repeat_interleave(m, dim=0))
+    loss_critic = F.mse_loss(critic, batch["labels"].flatten())
+
+    out = {"noise": loss_noise, "critic": loss_critic}
+    if net.stop is not None and bool(is_image.any()):
+        logits = net.predict_stop(cond)[is_image]
+        out["stop"] = F.binary_cross_entropy_with_logits(logits, batch["stop"][is_image])
+        with torch.no_grad():
+            out["stop_acc"] = ((logits > 0).float() == batch["stop"][is_image]).float().mean()
+    else:
+        out["stop"] = torch.zeros(())
+    out["total"] = train.noise_weight * loss_noise + train.critic_weight * loss_critic + train.stop_weight * out["stop"]
+    return out
+
+
+def _save_state(path: Path, net: NavDPNetwork, opt: torch.optim.Optimizer, step: int, rng: np.random.Generator,
+                gen: torch.Generator, log: list[dict[str, float]], wall: float) -> None:
+    state = {
+        "model": net.state_dict(), "optim": opt.state_dict(), "step": step, "np_rng": rng.bit_generator.state,
+        "torch_gen": gen.get_state(), "log": log, "wall_s": wall, "config": net.config.to_dict(),
+    }
+    atomic_write(path, lambda p: torch.save(state, p))
+
+
+def train(
+    data: dict[str, np.ndarray],
+    policy_config: PolicyConfig,
+    train_config: TrainConfig,
+    work: Path,
+    geometry: Any = None,
+    progress: bool = True,
+) -> tuple[NavDPNetwork, dict[str, Any]]:
+    from tqdm import tqdm
+
+    from mgnav.policy.diffusion import DiffusionSampler
+
+    torch.manual_seed(train_config.seed)
+    net = NavDPNetwork(policy_config)
+    opt = torch.optim.AdamW(net.parameters(), lr=train_config.lr, weight_decay=train_config.weight_decay)
+    rng = np.random.default_rng(train_config.seed)
+    gen = torch.Generator().manual_seed(train_config.seed)
+    step, log, wall_before = 0, [], 0.0
+    state_path = work / "train_state.pt"
+    if state_path.is_file():
+        state = torch.load(state_path, map_location="cpu", weights_only=False)
+        if state["config"] != policy_config.to_dict():
+            raise ConfigError(f"{state_path} belongs to another policy configuration; use another --work folder")
+        net.load_state_dict(state["model"])
+        opt.load_state_dict(state["optim"])
+        step, log, wall_before = state["step"], state["log"], state["wall_s"]
+        rng.bit_generator.state = state["np_rng"]
+        gen.set_state(state["torch_gen"])
+    sampler = DiffusionSampler(policy_config.diffusion_steps)
+    batches = Batches(data, rng)
+    t0 = time.perf_counter()
+    net.train()
+    bar = tqdm(total=train_config.steps, initial=step, desc="policy training", unit="step", disable=not progress)
+    window: dict[str, float] = {}
+    window_n = 0
+    while step < train_config.steps:
+        lr = train_config.lr * 0.5 * (1 + math.cos(math.pi * step / train_config.steps))
+        for g in opt.param_groups:
+            g["lr"] = lr
+        out = losses(net, batches.sample(train_config.batch), geometry, train_config, gen, sampler)
+        opt.zero_grad(set_to_none=True)
+        out["total"].backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
+        opt.step()
+        step += 1
+        for k, v in out.items():
+            window[k] = window.get(k, 0.0) + float(v.detach())
+        window_n += 1
+        bar.update(1)
+        if step % 10 == 0:
+            bar.set_postfix({k: f"{v / window_n:.3f}" for k, v in window.items() if k != "total"})
+        elapsed = wall_before + time.perf_counter() - t0
+        out_of_time = train_config.minutes > 0 and elapsed > train_config.minutes * 60
+        if step % train_config.save_every == 0 or step == train_config.steps or out_of_time:
+            # Logged losses are means over the steps since the previous save.
+            log.append({"step": step, "wall_s": round(elapsed, 1), **{k: round(v / window_n, 4) for k, v in window.items()}})
+            window, window_n = {}, 0
+            _save_state(state_path, net, opt, step, rng, gen, log, elapsed)
+        if out_of_time:
+            break
+    bar.close()
+    net.eval()
+    summary = {"steps": step, "wall_s": round(wall_before + time.perf_counter() - t0, 1), "log": log,
+               "samples": int(batches.n), "train": asdict(train_config)}
+    return net, summary
+
+
+# --- command ----------------------------------------------------------------------------------------------------
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scenes", default="0-159", help="training scene seeds A-B (within 0-999)")
+    parser.add_argument("--samples-per-scene", type=int, default=96)
+    parser.add_argument("--data", type=Path, default=Path("runs/policy_data"), help="expert-data shard folder")
+    parser.add_argument("--work", type=Path, default=Path("runs/policy_train"), help="resumable training state")
+    parser.add_argument("--out", type=Path, default=DEFAULT_CHECKPOINT, help="shipped fp16 safetensors")
+    parser.add_argument("--steps", type=int, default=TrainConfig.steps)
+    parser.add_argument("--batch", type=int, default=TrainConfig.batch)
+    parser.add_argument("--lr", type=float, default=TrainConfig.lr)
+    parser.add_argument("--adapter-dropout", type=float, default=TrainConfig.adapter_dropout)
+    parser.add_argument("--no-adapter", action="store_true", help="train a network without the geometry adapter")
+    parser.add_argument("--geometry", default=None, help="geometry checkpoint (default: the shipped one)")
+    parser.add_argument("--minutes", type=float, default=0.0, help="wall budget of the training stage (0: none)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--data-only", action="store_true", help="only generate the expert data")
+
+
+def run(args: argparse.Namespace) -> int:
+    seeds = parse_range(args.scenes)
+    policy_config = PolicyConfig(adapter=not args.no_adapter)
+    data_config = ExpertDataConfig(
+        horizon=policy_config.horizon, step_m=policy_config.step_scale, image_size=policy_config.image_size,
+        samples_per_scene=args.samples_per_scene,
+    )
+    t0 = time.perf_counter()
+    generate_data(args.data, seeds, data_config)
+    data_wall = time.perf_counter() - t0
+    if args.data_only:
+        return 0
+    torch.set_num_threads(max(1, torch.get_num_threads()))
+    data = load_shards(args.data, seeds, data_config)
+    geometry = None
+    if policy_config.adapter:
+        from mgnav.policy.geometry import load_geometry
+
+        geometry = load_geometry(args.geometry).eval()
+        tokens = geometry.pooled_tokens(torch.zeros(1, 3, geometry.config.image_size, geometry.config.image_size),
+                                        torch.zeros(1, 3, geometry.config.image_size, geometry.config.image_size))
+        if tuple(tokens.shape[1:]) != (policy_config.geometry_tokens, policy_config.geometry_dim):
+            raise ConfigError(f"geometry pooled tokens {tuple(tokens.shape[1:])} do not fit the adapter "
+                              f"({policy_config.geometry_tokens}, {policy_config.geometry_dim})")
+        if geometry.config.image_size != policy_config.image_size:
+            raise ConfigError(f"geometry image_size {geometry.config.image_size} != policy image_size "
+                              f"{policy_config.image_size}: the cached data is stored at the policy's size")
+    train_config = TrainConfig(steps=args.steps, batch=args.batch, lr=args.lr, adapter_dropout=args.adapter_dropout,
+                               seed=args.seed, minutes=args.minutes)
+    args.work.mkdir(parents=True, exist_ok=True)
+    net, summary = train(data, policy_config, train_config, args.work, geometry)
+    summary.update({"scenes": args.scenes, "samples_per_scene": args.samples_per_scene,
+                    "data_wall_s": round(data_wall, 1), "image_goal_samples": int((data["mode"] == IMAGE).sum()),
+                    "point_goal_samples": int((data["mode"] == POINT).sum()),
+                    "stop_positives": int(data["stop"].sum())})
+    save_checkpoint(net, args.out, extra={"train": {k: v for k, v in summary.items() if k != "log"}})
+    atomic_write_json(args.out.with_suffix(".json"), summary)
+    print(f"policy: {summary['steps']} steps in {summary['wall_s']} s on {summary['samples']} samples -> {args.out}")
+    return 0
