@@ -1,5 +1,344 @@
-use pyo3::prelude::*;
+//! `mgnav._core.SmgGraph`: the graph, its retrieval and its planner behind one Python object. Thin: arrays come
+//! in as C-contiguous float32 / uint32 (`mgnav.smg` converts and checks shapes), every check of values happens in
+//! `smg_core`, and heavy calls release the GIL.
 
-pub fn register(_m: &Bound<'_, PyModule>) -> PyResult<()> {
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use numpy::ndarray::{Array1, Array2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use smg_core::build::{build_graph, BuildConfig, ObjectRows, Tour};
+use smg_core::graph::SmgGraph;
+use smg_core::plan::Planner;
+use smg_core::retrieval::{localize_batch, Candidate, Mode, Query, Retriever};
+use smg_core::io;
+
+use crate::errors::{invalid, ToPyResult};
+
+/// Graphs with more nodes than this plan with the GIL released (below it, releasing costs more than it saves).
+const DETACH_PLAN_NODES: usize = 10_000;
+
+fn slice<'a, T: numpy::Element, D: numpy::ndarray::Dimension>(
+    a: &'a numpy::PyReadonlyArray<'_, T, D>,
+    what: &str,
+) -> PyResult<&'a [T]> {
+    a.as_slice().map_err(|_| invalid(format!("{what} must be a C-contiguous array")))
+}
+
+fn width(a: &PyReadonlyArray2<'_, f32>) -> usize {
+    a.shape()[1]
+}
+
+fn array2<T: numpy::Element>(py: Python<'_>, rows: usize, cols: usize, v: Vec<T>) -> PyResult<Bound<'_, PyArray2<T>>> {
+    let a = Array2::from_shape_vec((rows, cols), v).map_err(|e| invalid(format!("internal shape error: {e}")))?;
+    Ok(a.into_pyarray(py))
+}
+
+fn ids<I: IntoIterator<Item = u32>>(py: Python<'_>, v: I) -> Bound<'_, PyArray1<i64>> {
+    Array1::from_iter(v.into_iter().map(i64::from)).into_pyarray(py)
+}
+
+/// The four parallel score columns of a candidate list.
+type Columns = (Vec<i64>, Vec<f32>, Vec<f32>, Vec<f32>);
+
+fn columns(c: &[Candidate]) -> Columns {
+    (
+        c.iter().map(|c| c.node as i64).collect(),
+        c.iter().map(|c| c.keyframe).collect(),
+        c.iter().map(|c| c.object).collect(),
+        c.iter().map(|c| c.score).collect(),
+    )
+}
+
+#[pyclass(name = "SmgGraph", module = "mgnav._core")]
+pub struct PyGraph {
+    graph: SmgGraph,
+    retriever: Retriever,
+    planner: Planner,
+    candidates: Vec<Candidate>,
+}
+
+impl PyGraph {
+    fn wrap(graph: SmgGraph) -> Self {
+        Self { graph, retriever: Retriever::new(), planner: Planner::new(), candidates: Vec::new() }
+    }
+
+    fn top_k(&self, top_k: Option<usize>) -> usize {
+        top_k.unwrap_or(self.graph.config().top_k)
+    }
+}
+
+#[pymethods]
+impl PyGraph {
+    /// Builds a graph from a tour. Arrays: positions (T,3) f32, rotations (T,4) f32, embeddings (T,C) f32,
+    /// and optionally object rows frame (M,) u32, category (M,) u32, embedding (M,C) f32.
+    #[staticmethod]
+    #[pyo3(signature = (positions, rotations, embeddings, object_frame, object_category, object_embedding,
+                        spacing, radius, keyframes, keyframe_pool, object_tau, top_k, metadata))]
+    #[allow(clippy::too_many_arguments)]
+    fn build(
+        py: Python<'_>,
+        positions: PyReadonlyArray2<'_, f32>,
+        rotations: PyReadonlyArray2<'_, f32>,
+        embeddings: PyReadonlyArray2<'_, f32>,
+        object_frame: Option<PyReadonlyArray1<'_, u32>>,
+        object_category: Option<PyReadonlyArray1<'_, u32>>,
+        object_embedding: Option<PyReadonlyArray2<'_, f32>>,
+        spacing: f32,
+        radius: f32,
+        keyframes: usize,
+        keyframe_pool: usize,
+        object_tau: f32,
+        top_k: usize,
+        metadata: BTreeMap<String, String>,
+    ) -> PyResult<Self> {
+        let config = BuildConfig { spacing, radius, keyframes, keyframe_pool, object_tau, top_k };
+        let tour = Tour {
+            positions: slice(&positions, "positions")?,
+            rotations: slice(&rotations, "rotations")?,
+            embeddings: slice(&embeddings, "embeddings")?,
+            dim: width(&embeddings),
+        };
+        let objects = match (&object_frame, &object_category, &object_embedding) {
+            (Some(f), Some(c), Some(e)) => Some(ObjectRows {
+                frame: slice(f, "object frame")?,
+                category: slice(c, "object category")?,
+                embedding: slice(e, "object embedding")?,
+            }),
+            (None, None, None) => None,
+            _ => return Err(invalid("object rows need all of frame, category and embedding, or none")),
+        };
+        let graph = py.detach(|| build_graph(tour, objects, config, metadata)).py()?;
+        Ok(Self::wrap(graph))
+    }
+
+    /// Scores one query; returns (nodes, keyframe scores, object scores, final scores), best first.
+    #[pyo3(signature = (embedding, object_category=None, object_embedding=None, mode="hybrid", top_k=None))]
+    fn localize<'py>(
+        &mut self,
+        py: Python<'py>,
+        embedding: PyReadonlyArray1<'_, f32>,
+        object_category: Option<PyReadonlyArray1<'_, u32>>,
+        object_embedding: Option<PyReadonlyArray2<'_, f32>>,
+        mode: &str,
+        top_k: Option<usize>,
+    ) -> PyResult<Bound<'py, pyo3::types::PyTuple>> {
+        let mode: Mode = mode.parse().py()?;
+        let categories: &[u32] = match &object_category {
+            Some(c) => slice(c, "object categories")?,
+            None => &[],
+        };
+        let objects: &[f32] = match &object_embedding {
+            Some(e) => slice(e, "object embeddings")?,
+            None => &[],
+        };
+        let query = Query { embedding: slice(&embedding, "embedding")?, object_categories: categories, object_embeddings: objects };
+        let k = self.top_k(top_k);
+        self.retriever.localize_into(&self.graph, &query, mode, k, &mut self.candidates).py()?;
+        let (n, kf, ob, sc) = columns(&self.candidates);
+        (n.into_pyarray(py), kf.into_pyarray(py), ob.into_pyarray(py), sc.into_pyarray(py)).into_pyobject(py)
+    }
+
+    /// Scores B queries at once. `object_count[b]` object rows of query b follow those of query b - 1 in
+    /// `object_category` / `object_embedding`. Returns four (B, k) arrays like `localize`.
+    #[pyo3(signature = (embeddings, object_count=None, object_category=None, object_embedding=None, mode="hybrid", top_k=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn localize_batch<'py>(
+        &self,
+        py: Python<'py>,
+        embeddings: PyReadonlyArray2<'_, f32>,
+        object_count: Option<PyReadonlyArray1<'_, u32>>,
+        object_category: Option<PyReadonlyArray1<'_, u32>>,
+        object_embedding: Option<PyReadonlyArray2<'_, f32>>,
+        mode: &str,
+        top_k: Option<usize>,
+    ) -> PyResult<Bound<'py, pyo3::types::PyTuple>> {
+        let mode: Mode = mode.parse().py()?;
+        let (b, c) = (embeddings.shape()[0], embeddings.shape()[1]);
+        let emb = slice(&embeddings, "embeddings")?;
+        let counts: Vec<usize> = match &object_count {
+            Some(n) => slice(n, "object counts")?.iter().map(|&x| x as usize).collect(),
+            None => vec![0; b],
+        };
+        let categories: &[u32] = match &object_category {
+            Some(x) => slice(x, "object categories")?,
+            None => &[],
+        };
+        let objects: &[f32] = match &object_embedding {
+            Some(x) => slice(x, "object embeddings")?,
+            None => &[],
+        };
+        if counts.len() != b || counts.iter().sum::<usize>() != categories.len() || objects.len() != categories.len() * c {
+            return Err(invalid(format!(
+                "object rows do not add up: {} counts for {b} queries summing to {}, {} categories, {} embedding values \
+                 (expected one count per query, one category per row, {c} values per row)",
+                counts.len(),
+                counts.iter().sum::<usize>(),
+                categories.len(),
+                objects.len()
+            )));
+        }
+        let mut queries = Vec::with_capacity(b);
+        let mut start = 0usize;
+        for (i, &count) in counts.iter().enumerate() {
+            queries.push(Query {
+                embedding: &emb[i * c..(i + 1) * c],
+                object_categories: &categories[start..start + count],
+                object_embeddings: &objects[start * c..(start + count) * c],
+            });
+            start += count;
+        }
+        let k = self.top_k(top_k).min(self.graph.num_nodes());
+        let graph = &self.graph;
+        let results = py.detach(|| localize_batch(graph, &queries, mode, k)).py()?;
+        let mut all: Columns = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for r in &results {
+            let (n, kf, ob, sc) = columns(r);
+            all.0.extend(n);
+            all.1.extend(kf);
+            all.2.extend(ob);
+            all.3.extend(sc);
+        }
+        (array2(py, b, k, all.0)?, array2(py, b, k, all.1)?, array2(py, b, k, all.2)?, array2(py, b, k, all.3)?)
+            .into_pyobject(py)
+    }
+
+    /// A* node path from `start` to `goal`, both included.
+    fn plan(&mut self, py: Python<'_>, start: usize, goal: usize) -> PyResult<Vec<usize>> {
+        let (graph, planner) = (&self.graph, &mut self.planner);
+        if graph.num_nodes() > DETACH_PLAN_NODES {
+            py.detach(|| planner.astar(graph, start, goal)).py()
+        } else {
+            planner.astar(graph, start, goal).py()
+        }
+    }
+
+    /// Dijkstra node path (the reference A* is tested against).
+    fn dijkstra(&mut self, py: Python<'_>, start: usize, goal: usize) -> PyResult<Vec<usize>> {
+        let (graph, planner) = (&self.graph, &mut self.planner);
+        py.detach(|| planner.dijkstra(graph, start, goal)).py()
+    }
+
+    fn path_length(&self, path: Vec<usize>) -> PyResult<f64> {
+        self.graph.path_length(&path).py()
+    }
+
+    fn block_edge(&mut self, a: usize, b: usize) -> PyResult<()> {
+        self.graph.set_blocked(a, b, true).py()
+    }
+
+    fn unblock_edge(&mut self, a: usize, b: usize) -> PyResult<()> {
+        self.graph.set_blocked(a, b, false).py()
+    }
+
+    fn blocked_edges(&self) -> Vec<(u32, u32)> {
+        self.graph.blocked_edges().into_iter().map(|[a, b]| (a, b)).collect()
+    }
+
+    fn nearest_node(&self, x: f32, y: f32, z: f32) -> PyResult<usize> {
+        self.graph.nearest_node([x, y, z]).py()
+    }
+
+    fn neighbors(&self, node: usize) -> PyResult<Vec<usize>> {
+        self.graph.neighbors(node).py()
+    }
+
+    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+        let graph = &self.graph;
+        py.detach(|| io::save(graph, &path)).py()
+    }
+
+    #[staticmethod]
+    fn load(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        let graph = py.detach(|| io::load(&path)).py()?;
+        Ok(Self::wrap(graph))
+    }
+
+    #[getter]
+    fn num_nodes(&self) -> usize {
+        self.graph.num_nodes()
+    }
+    #[getter]
+    fn num_edges(&self) -> usize {
+        self.graph.num_edges()
+    }
+    #[getter]
+    fn dim(&self) -> usize {
+        self.graph.dim()
+    }
+    #[getter]
+    fn bytes_per_node(&self) -> f64 {
+        self.graph.bytes_per_node()
+    }
+    #[getter]
+    fn metadata(&self) -> BTreeMap<String, String> {
+        self.graph.metadata().clone()
+    }
+    #[getter]
+    fn config<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let c = self.graph.config();
+        let d = PyDict::new(py);
+        d.set_item("spacing", c.spacing)?;
+        d.set_item("radius", c.radius)?;
+        d.set_item("keyframes", c.keyframes)?;
+        d.set_item("keyframe_pool", c.keyframe_pool)?;
+        d.set_item("object_tau", c.object_tau)?;
+        d.set_item("top_k", c.top_k)?;
+        Ok(d)
+    }
+    #[getter]
+    fn positions<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        array2(py, self.graph.num_nodes(), 3, self.graph.arrays().positions.clone())
+    }
+    #[getter]
+    fn edges<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<i64>>> {
+        let e = &self.graph.arrays().edges;
+        array2(py, e.len(), 2, e.iter().flatten().map(|&v| v as i64).collect())
+    }
+    #[getter]
+    fn edge_lengths<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        self.graph.arrays().edge_lengths.clone().into_pyarray(py)
+    }
+    #[getter]
+    fn keyframes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let a = self.graph.arrays();
+        array2(py, a.keyframe_node.len(), a.dim, a.keyframes.clone())
+    }
+    #[getter]
+    fn keyframe_node<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        ids(py, self.graph.arrays().keyframe_node.iter().copied())
+    }
+    #[getter]
+    fn keyframe_frame<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        ids(py, self.graph.arrays().keyframe_frame.iter().copied())
+    }
+    #[getter]
+    fn objects<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let a = self.graph.arrays();
+        array2(py, a.object_node.len(), a.dim, a.objects.clone())
+    }
+    #[getter]
+    fn object_node<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        ids(py, self.graph.arrays().object_node.iter().copied())
+    }
+    #[getter]
+    fn object_category<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<i64>> {
+        ids(py, self.graph.arrays().object_category.iter().copied())
+    }
+}
+
+/// Format facts Python needs (to tell a foreign safetensors file from a graph file in messages).
+fn format_info(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("GRAPH_FORMAT_NAME", io::FORMAT_NAME)?;
+    m.add("GRAPH_FORMAT_VERSION", io::FORMAT_VERSION)?;
+    m.add("QUATERNION_TOLERANCE", smg_core::build::QUATERNION_TOLERANCE)?;
     Ok(())
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyGraph>()?;
+    format_info(m)
 }
