@@ -68,9 +68,10 @@ DINOV2_SPECS: dict[str, VitSpec] = {
     "vitl14": VitSpec(embed_dim=1024, depth=24, num_heads=16),
 }
 
-# The compact default: 8 x 8 patches of 14 px at 112 px, 6 blocks of width 192 (about 2.7 M parameters).
+# The compact default: 8 x 8 patches of 14 px at 112 px, 4 blocks of width 192 (about 1.9 M parameters), sized
+# so that it trains in half an hour on two shared CPU cores and encodes well over 100 images/s there.
 # Layer scale starts at 0.1, not DINOv2's 1e-5, because it is trained from scratch in minutes, not distilled.
-COMPACT_SPEC = VitSpec(embed_dim=192, depth=6, num_heads=3, patch_size=14, image_size=112, layer_scale_init=0.1)
+COMPACT_SPEC = VitSpec(embed_dim=192, depth=4, num_heads=3, patch_size=14, image_size=112, layer_scale_init=0.1)
 
 
 def build_vit(spec: VitSpec) -> VisionTransformer:
