@@ -1,0 +1,350 @@
+"""`mgnav train geometry`: pre-train the compact geometry model on simulator view pairs.
+
+Pairs of overlapping views from training scenes (seeds 0-999) teach the aggregator the relative camera pose
+of the goal view in the observation's robot frame and coarse depth of both views. Pairs are cached in shards,
+training checkpoints are written atomically every `--checkpoint-every` steps, and a re-run into the same
+`--out` resumes. The final evaluation is on pairs from evaluation scenes (seeds >= 1000) against the trivial
+baseline that predicts the training mean.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import shutil
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from mgnav.errors import CheckpointError, ConfigError
+from mgnav.io_utils import atomic_write, atomic_write_json, atomic_write_text
+from mgnav.policy.geometry import GeometryConfig, GeometryModel
+from mgnav.policy.geometry_data import PairConfig, PairShards, parse_seeds, swap_pose, world_source
+from mgnav.policy.vggt_loading import SHIPPED_DIR, save_geometry
+
+HELP = "pre-train the compact VGGT-style geometry model on simulator view pairs (pose + depth)"
+TRAIN_SEEDS_MAX = 999  # docs/interfaces.md: training scenes 0..999, evaluation scenes from 1000
+
+
+@dataclass(frozen=True)
+class TrainSettings:
+    steps: int = 3000
+    batch_size: int = 32
+    lr: float = 5e-4
+    weight_decay: float = 0.05
+    warmup: int = 100
+    depth_weight: float = 0.5
+    yaw_weight: float = 1.0
+    seed: int = 0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    d = TrainSettings()
+    parser.add_argument("--out", default="runs/geometry", help="run folder: pair shards, checkpoint, metrics, model")
+    parser.add_argument("--train-seeds", default="0-299", help="training scene seeds, within 0-999 (default 0-299)")
+    parser.add_argument("--eval-seeds", default="1000-1039", help="held-out evaluation scene seeds, >= 1000")
+    parser.add_argument("--pairs-per-scene", type=int, default=24)
+    parser.add_argument("--steps", type=int, default=d.steps)
+    parser.add_argument("--batch-size", type=int, default=d.batch_size)
+    parser.add_argument("--lr", type=float, default=d.lr)
+    parser.add_argument("--seed", type=int, default=d.seed)
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (1 is fastest on a shared box)")
+    parser.add_argument("--checkpoint-every", type=int, default=200)
+    parser.add_argument("--restart", action="store_true", help="ignore an existing checkpoint in --out")
+    parser.add_argument("--ship", action="store_true", help=f"also write the model and CARD.md into {SHIPPED_DIR}")
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Batches
+
+
+def _images(rgb: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(rgb).permute(0, 3, 1, 2).float().div_(255.0)
+
+
+def _batch(data: dict[str, np.ndarray], index: np.ndarray, rng: np.random.Generator | None) -> dict[str, torch.Tensor]:
+    """Tensors of pairs `index`; with `rng`, augmented by swapping the two views (inverse pose) and by a
+    horizontal mirror of both (left and dyaw change sign), each with probability 1/2."""
+    obs, goal = data["obs_rgb"][index], data["goal_rgb"][index]
+    d_obs, d_goal = data["obs_depth"][index].astype(np.float32), data["goal_depth"][index].astype(np.float32)
+    pose = data["pose"][index].copy()
+    if rng is not None:
+        swap = rng.random(len(index)) < 0.5
+        obs, goal = np.where(swap[:, None, None, None], goal, obs), np.where(swap[:, None, None, None], obs, goal)
+        d_obs, d_goal = np.where(swap[:, None, None], d_goal, d_obs), np.where(swap[:, None, None], d_obs, d_goal)
+        pose[swap] = swap_pose(pose[swap])
+        flip = rng.random(len(index)) < 0.5
+        obs[flip], goal[flip] = obs[flip][:, :, ::-1], goal[flip][:, :, ::-1]
+        d_obs[flip], d_goal[flip] = d_obs[flip][:, :, ::-1], d_goal[flip][:, :, ::-1]
+        pose[flip, 1] *= -1.0
+        pose[flip, 2] *= -1.0
+    depth = np.stack((d_obs, d_goal), axis=1)
+    return {
+        "obs": _images(np.ascontiguousarray(obs)),
+        "goal": _images(np.ascontiguousarray(goal)),
+        "depth": torch.from_numpy(np.ascontiguousarray(depth)),
+        "pose": torch.from_numpy(pose),
+    }
+
+
+def _loss(model: GeometryModel, batch: dict[str, torch.Tensor], s: TrainSettings) -> tuple[torch.Tensor, dict[str, float]]:
+    out = model(batch["obs"], batch["goal"])
+    target = batch["pose"]
+    position = F.smooth_l1_loss(out.pose[:, :2], target[:, :2], beta=0.1)
+    yaw = F.mse_loss(out.pose[:, 2:], target[:, 2:])
+    log_target = batch["depth"].clamp(min=model.config.min_depth, max=model.config.max_depth).log()
+    if log_target.shape[-2:] != out.log_depth.shape[-2:]:
+        log_target = F.interpolate(log_target, size=out.log_depth.shape[-2:], mode="area")
+    depth = F.l1_loss(out.log_depth, log_target)
+    total = position + s.yaw_weight * yaw + s.depth_weight * depth
+    parts = {"loss": total, "position": position, "yaw": yaw, "depth": depth}
+    return total, {k: float(v.detach()) for k, v in parts.items()}
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Evaluation against the mean predictor
+
+
+def _angle(sin: np.ndarray, cos: np.ndarray) -> np.ndarray:
+    return np.arctan2(sin, cos)
+
+
+def pose_errors(pred: np.ndarray, target: np.ndarray) -> dict[str, float]:
+    """Mean / median errors of (forward, left, sin, cos) predictions: metres and degrees."""
+    pos = np.hypot(pred[:, 0] - target[:, 0], pred[:, 1] - target[:, 1])
+    dyaw = _angle(pred[:, 2], pred[:, 3]) - _angle(target[:, 2], target[:, 3])
+    yaw = np.degrees(np.abs((dyaw + np.pi) % (2 * np.pi) - np.pi))
+    return {
+        "forward_mae_m": float(np.abs(pred[:, 0] - target[:, 0]).mean()),
+        "left_mae_m": float(np.abs(pred[:, 1] - target[:, 1]).mean()),
+        "position_mean_m": float(pos.mean()),
+        "position_median_m": float(np.median(pos)),
+        "yaw_mean_deg": float(yaw.mean()),
+        "yaw_median_deg": float(np.median(yaw)),
+    }
+
+
+def depth_abs_rel(pred: np.ndarray, target: np.ndarray, min_depth: float) -> float:
+    t = np.maximum(target, min_depth)
+    return float((np.abs(pred - t) / t).mean())
+
+
+@torch.no_grad()
+def evaluate(model: GeometryModel, data: dict[str, np.ndarray], train: dict[str, np.ndarray], batch_size: int = 64) -> dict[str, dict[str, float]]:
+    model.eval()
+    poses, depths = [], []
+    for start in range(0, len(data["pose"]), batch_size):
+        b = _batch(data, np.arange(start, min(start + batch_size, len(data["pose"]))), rng=None)
+        poses.append(model.predict_relative_pose(b["obs"], b["goal"]).numpy())
+        depths.append(model.predict_depth(b["obs"], b["goal"]).numpy())
+    pred_pose, pred_depth = np.concatenate(poses), np.concatenate(depths)
+    target_pose = data["pose"].astype(np.float64)
+    target_depth = np.stack((data["obs_depth"], data["goal_depth"]), axis=1).astype(np.float32)
+    if target_depth.shape[-2:] != pred_depth.shape[-2:]:
+        target_depth = F.interpolate(torch.from_numpy(target_depth), size=pred_depth.shape[-2:], mode="area").numpy()
+    # The trivial baseline: the training mean pose (mean heading from the mean sin / cos) and the
+    # training mean depth at every pixel.
+    mean = train["pose"].astype(np.float64).mean(axis=0)
+    norm = math.hypot(mean[2], mean[3]) or 1.0
+    mean_pose = np.array([mean[0], mean[1], mean[2] / norm, mean[3] / norm])
+    mean_depth = np.concatenate((train["obs_depth"], train["goal_depth"])).astype(np.float32).mean(axis=0)
+    mean_depth = F.interpolate(torch.from_numpy(mean_depth)[None, None], size=pred_depth.shape[-2:], mode="area").numpy()[0, 0]
+    md = model.config.min_depth
+    model.train()
+    return {
+        "model": {**pose_errors(pred_pose, target_pose), "depth_abs_rel": depth_abs_rel(pred_depth, target_depth, md)},
+        "mean_baseline": {
+            **pose_errors(np.broadcast_to(mean_pose, target_pose.shape), target_pose),
+            "depth_abs_rel": depth_abs_rel(np.broadcast_to(mean_depth, target_depth.shape), target_depth, md),
+        },
+    }
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Checkpoints
+
+
+def _lr_at(step: int, s: TrainSettings) -> float:
+    if step < s.warmup:
+        return s.lr * (step + 1) / s.warmup
+    t = (step - s.warmup) / max(1, s.steps - s.warmup)
+    return s.lr * (0.1 + 0.9 * 0.5 * (1.0 + math.cos(math.pi * min(1.0, t))))
+
+
+def _save_checkpoint(path: Path, model: GeometryModel, opt: torch.optim.Optimizer, step: int, elapsed: float, signature: dict, rng: np.random.Generator) -> None:
+    state = {
+        "model": model.state_dict(),
+        "optimizer": opt.state_dict(),
+        "step": step,
+        "elapsed_s": elapsed,
+        "signature": signature,
+        "numpy_rng": rng.bit_generator.state,
+        "torch_rng": torch.get_rng_state(),
+    }
+    atomic_write(path, lambda p: torch.save(state, p))
+
+
+def _load_checkpoint(path: Path, signature: dict) -> dict:
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # a foreign or damaged file
+        raise CheckpointError(f"cannot read training checkpoint {str(path)!r}: {exc}; use --restart") from exc
+    if state.get("signature") != signature:
+        raise CheckpointError(
+            f"training checkpoint {str(path)!r} belongs to another run ({state.get('signature')}); "
+            f"this run is {signature}; use another --out or --restart"
+        )
+    return state
+
+
+# ----------------------------------------------------------------------------------------------------------
+# The command
+
+
+def _check_seeds(train: list[int], held_out: list[int]) -> None:
+    if not train or max(train) > TRAIN_SEEDS_MAX:
+        raise ConfigError(f"--train-seeds must lie within 0-{TRAIN_SEEDS_MAX} (training scenes); got up to {max(train, default=None)}")
+    if not held_out or min(held_out) <= TRAIN_SEEDS_MAX:
+        raise ConfigError(f"--eval-seeds must be >= {TRAIN_SEEDS_MAX + 1} (evaluation scenes); got from {min(held_out, default=None)}")
+
+
+def run(args: argparse.Namespace) -> int:
+    started = time.perf_counter()
+    torch.set_num_threads(max(1, args.threads))
+    train_seeds, eval_seeds = parse_seeds(args.train_seeds), parse_seeds(args.eval_seeds)
+    _check_seeds(train_seeds, eval_seeds)
+    if args.steps < 1 or args.batch_size < 1:
+        raise ConfigError(f"--steps ({args.steps}) and --batch-size ({args.batch_size}) must be positive")
+    settings = TrainSettings(steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
+    config = GeometryConfig()
+    pair_cfg = PairConfig(image_size=config.image_size, depth_size=config.grid * config.depth_upsample, pairs_per_scene=args.pairs_per_scene)
+    out = Path(args.out)
+
+    shards = PairShards(out / "pairs", pair_cfg)
+    make = lambda seed: world_source(seed, config.image_size)  # noqa: E731
+    train = shards.ensure(train_seeds, make, desc="train pairs")
+    held_out = shards.ensure(eval_seeds, make, desc="eval pairs")
+    print(f"pairs: {len(train['pose'])} training ({len(train_seeds)} scenes), {len(held_out['pose'])} held-out ({len(eval_seeds)} scenes)")
+
+    signature = {
+        "config": config.to_dict(),
+        "pairs": asdict(pair_cfg),
+        "settings": asdict(settings),
+        "train_seeds": args.train_seeds,
+    }
+    torch.manual_seed(settings.seed)
+    model = GeometryModel(config)
+    model.source = "mgnav train geometry"
+    opt = torch.optim.AdamW(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
+    rng = np.random.default_rng(settings.seed)
+    step, elapsed_before = 0, 0.0
+    ckpt_path = out / "checkpoint.pt"
+    if ckpt_path.is_file() and not args.restart:
+        state = _load_checkpoint(ckpt_path, signature)
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        step, elapsed_before = int(state["step"]), float(state["elapsed_s"])
+        rng.bit_generator.state = state["numpy_rng"]
+        torch.set_rng_state(state["torch_rng"])
+        print(f"resuming from step {step}")
+
+    def elapsed() -> float:
+        return elapsed_before + time.perf_counter() - started
+
+    n = len(train["pose"])
+    log_path = out / "log.jsonl"
+    model.train()
+    with tqdm(total=settings.steps, initial=step, desc="train geometry", unit="step") as bar:
+        while step < settings.steps:
+            for group in opt.param_groups:
+                group["lr"] = _lr_at(step, settings)
+            batch = _batch(train, rng.integers(0, n, settings.batch_size), rng)
+            loss, parts = _loss(model, batch, settings)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+            opt.step()
+            step += 1
+            bar.update(1)
+            bar.set_postfix({k: f"{v:.3f}" for k, v in parts.items()})
+            if step % args.checkpoint_every == 0 or step == settings.steps:
+                _save_checkpoint(ckpt_path, model, opt, step, elapsed(), signature, rng)
+                with open(log_path, "a") as fh:
+                    fh.write(json.dumps({"step": step, "elapsed_s": round(elapsed(), 1), **parts}) + "\n")
+
+    metrics = evaluate(model, held_out, train)
+    train_s = elapsed()
+    report = {
+        "steps": settings.steps,
+        "wall_s_total": round(train_s, 1),
+        "train_pairs": int(n),
+        "eval_pairs": int(len(held_out["pose"])),
+        "train_seeds": args.train_seeds,
+        "eval_seeds": args.eval_seeds,
+        "settings": asdict(settings),
+        **metrics,
+    }
+    atomic_write_json(out / "metrics.json", report)
+    save_geometry(model, out / "model", half=True, extra={"steps": str(settings.steps)})
+    _print_metrics(metrics)
+    if args.ship:
+        SHIPPED_DIR.mkdir(parents=True, exist_ok=True)
+        for name in ("model.safetensors", "config.json"):
+            atomic_write(SHIPPED_DIR / name, lambda p, name=name: shutil.copyfile(out / "model" / name, p))
+        atomic_write_text(SHIPPED_DIR / "CARD.md", _card(args, report, config))
+        print(f"shipped to {SHIPPED_DIR}")
+    return 0
+
+
+def _print_metrics(metrics: dict[str, dict[str, float]]) -> None:
+    keys = list(metrics["model"])
+    print(f"{'held-out pairs':<20} {'model':>10} {'mean baseline':>14}")
+    for k in keys:
+        print(f"{k:<20} {metrics['model'][k]:>10.3f} {metrics['mean_baseline'][k]:>14.3f}")
+
+
+def _card(args: argparse.Namespace, report: dict, config: GeometryConfig) -> str:
+    m, b = report["model"], report["mean_baseline"]
+    rows = "\n".join(f"| {k} | {m[k]:.3f} | {b[k]:.3f} |" for k in m)
+    size_kb = (SHIPPED_DIR / "model.safetensors").stat().st_size / 1024 if (SHIPPED_DIR / "model.safetensors").exists() else 0
+    command = (
+        f"nice -n 10 mgnav train geometry --out {args.out} --train-seeds {args.train_seeds} --eval-seeds {args.eval_seeds} "
+        f"--pairs-per-scene {args.pairs_per_scene} --steps {args.steps} --batch-size {args.batch_size} --lr {args.lr} "
+        f"--seed {args.seed} --threads {args.threads} --ship"
+    )
+    return f"""# Compact geometry model (VGGT-style aggregator + pose / depth heads)
+
+Trained by this project on its own simulator; no pretrained weights were used.
+
+- Command: `{command}`
+- Seed: {args.seed}; {report['steps']} steps of batch {args.batch_size}; wall time {report['wall_s_total'] / 60:.1f} min
+  (pair generation + training + evaluation, {platform.machine()} CPU, {args.threads} threads, shared box).
+- Data: {report['train_pairs']} view pairs from training scenes {report['train_seeds']}; evaluation on
+  {report['eval_pairs']} pairs from held-out evaluation scenes {report['eval_seeds']}. A pair is two
+  navigable camera poses 0.2-2.5 m apart whose views overlap (>= 20 % of the first view's surface points are
+  visible in the second); rendered at 128 px, area-resized to {config.image_size} px.
+- Architecture: {config.depth} frame + {config.depth} global alternating-attention blocks, dim {config.embed_dim},
+  {config.num_heads} heads, patch {config.patch_size} (conv), camera token + {config.num_register_tokens} register
+  tokens, 2-D RoPE, QK-norm (facebookresearch/vggt aggregator layout); feature width {config.feature_dim}.
+- File: `model.safetensors` (fp16, {size_kb:.0f} KB) + `config.json`; load with
+  `mgnav.policy.geometry.load_geometry()`.
+
+## Held-out pose and depth error (lower is better)
+
+The baseline predicts the training mean pose (mean heading from the mean sin / cos) and the training mean
+depth at every pixel.
+
+| metric | model | mean baseline |
+|---|---|---|
+{rows}
+"""
+
+
+__all__ = ["HELP", "add_arguments", "run", "evaluate", "pose_errors", "TrainSettings"]
