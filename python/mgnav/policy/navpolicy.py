@@ -126,6 +126,7 @@ class NavPolicy:
         selection: SelectionConfig = SelectionConfig(),
         device: str = "cpu",
         check_collisions: bool = True,
+        batch_samples: bool = True,
     ) -> None:
         if samples < 1:
             raise InvalidInputError(f"samples must be >= 1, got {samples}")
@@ -141,6 +142,7 @@ class NavPolicy:
         self.selection = selection
         self.device = torch.device(device)
         self.check_collisions = check_collisions
+        self.batch_samples = batch_samples
         self.sampler = DiffusionSampler(self.config.diffusion_steps)
         self._queue: torch.Tensor | None = None
         self._generator = torch.Generator(device=self.device)
@@ -218,14 +220,20 @@ class NavPolicy:
 
     def _act(self, cond: torch.Tensor, depth: np.ndarray, goal: np.ndarray | None, stop_prob: float | None) -> PolicyStep:
         k, c = self.samples, self.config
-        cond_k = cond.expand(k, -1, -1)
-        x0 = self.sampler.sample(
-            lambda x, t: self.network.predict_noise(x, t, cond_k),
-            (k, c.horizon, c.waypoint_dim),
-            generator=self._generator,
-            device=self.device,
-        )
-        critic = self.network.predict_critic(x0, cond_k).cpu().numpy()
+        groups = [k] if self.batch_samples else [1] * k  # unbatched: the benchmark's baseline
+        x0_parts, critic_parts = [], []
+        for n in groups:
+            cond_n = cond.expand(n, -1, -1)
+            x0 = self.sampler.sample(
+                lambda x, t: self.network.predict_noise(x, t, cond_n),
+                (n, c.horizon, c.waypoint_dim),
+                generator=self._generator,
+                device=self.device,
+            )
+            x0_parts.append(x0)
+            critic_parts.append(self.network.predict_critic(x0, cond_n))
+        x0 = torch.cat(x0_parts)
+        critic = torch.cat(critic_parts).cpu().numpy()
         samples = (torch.cumsum(x0 * c.step_scale, dim=1)[..., :2]).cpu().numpy().astype(np.float32)
         points = depth_to_points(depth) if self.check_collisions else None
         best, scores, colliding = select_sample(samples, critic, points, goal, self.selection)
