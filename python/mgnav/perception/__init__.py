@@ -10,6 +10,7 @@ from mgnav.perception.dinov2_checkpoint import load_official, official_to_timm, 
 from mgnav.perception.encoder import Encoded, Encoder, TorchEncoder, l2_normalise
 from mgnav.perception.hf_dinov2 import HfDinov2Encoder
 from mgnav.perception.objects import ObjectEmbedder
+from mgnav.perception.open_vocab import OpenVocabSegmenter
 from mgnav.perception.registry import ENCODER_SPECS, load_encoder
 from mgnav.perception.tour_cache import TourEmbeddings, embed_tour, tour_content_hash
 from mgnav.perception.segment import GroundTruthSegmenter, Instance, RealismProfile, Segmenter
@@ -28,6 +29,7 @@ __all__ = [
     "HfDinov2Encoder",
     "Instance",
     "ObjectEmbedder",
+    "OpenVocabSegmenter",
     "RealismProfile",
     "Segmenter",
     "TorchEncoder",
