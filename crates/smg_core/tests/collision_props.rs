@@ -1,0 +1,136 @@
+//! Property tests of the collision queries and grid geodesics.
+
+use proptest::prelude::*;
+use smg_core::collision::{Agent, CollisionWorld, Point3, Vector3};
+use smg_core::grid::NavGrid;
+
+const AGENT: Agent = Agent { radius: 0.18, height: 0.88 };
+
+/// Up to 8 boxes `[cx, cy, cz, hx, hy, hz, yaw]` in a 6 m square room, some low enough to pass over.
+fn boxes() -> impl Strategy<Value = Vec<[f32; 7]>> {
+    prop::collection::vec(
+        (-3.0f32..3.0, 0.0f32..1.2, -3.0f32..3.0, 0.05f32..0.8, 0.05f32..0.8, 0.05f32..0.8, -3.2f32..3.2)
+            .prop_map(|(x, y, z, hx, hy, hz, yaw)| [x, y, z, hx, hy, hz, yaw]),
+        1..8,
+    )
+}
+
+fn world(rows: &[[f32; 7]]) -> CollisionWorld {
+    let mut w = CollisionWorld::new();
+    w.add_boxes(rows).unwrap();
+    w
+}
+
+fn planar_motion() -> impl Strategy<Value = Vector3<f32>> {
+    (0.0f32..std::f32::consts::TAU, 0.05f32..3.0).prop_map(|(a, len)| Vector3::new(a.cos() * len, 0.0, a.sin() * len))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 200, ..ProptestConfig::default() })]
+
+    #[test]
+    fn move_agent_never_ends_inside(rows in boxes(), x in -3.0f32..3.0, z in -3.0f32..3.0,
+                                    motions in prop::collection::vec(planar_motion(), 1..6)) {
+        let w = world(&rows);
+        let mut pos = Point3::new(x, 0.0, z);
+        prop_assume!(!w.agent_collides(&AGENT, &pos));
+        for m in motions {
+            let (end, _) = w.move_agent(&AGENT, &pos, &m);
+            prop_assert!(!w.agent_collides(&AGENT, &end), "ended inside at {end:?} moving {m:?} from {pos:?}");
+            // Sliding never takes the agent further than the motion asked for.
+            prop_assert!((end - pos).norm() <= m.norm() + 1e-4);
+            pos = end;
+        }
+    }
+
+    #[test]
+    fn cast_toi_agrees_with_overlap_tests(rows in boxes(), x in -3.0f32..3.0, z in -3.0f32..3.0, m in planar_motion()) {
+        let w = world(&rows);
+        let start = Point3::new(x, 0.0, z);
+        prop_assume!(!w.agent_collides(&AGENT, &start));
+        let eps = 2e-3 / m.norm();
+        match w.cast_agent(&AGENT, &start, &m) {
+            None => {
+                for k in 0..=20 {
+                    let p = start + m * (k as f32 / 20.0);
+                    prop_assert!(!w.agent_collides(&AGENT, &p), "free cast but overlap at {k}/20");
+                }
+            }
+            Some(hit) => {
+                prop_assert!((0.0..=1.0).contains(&hit.toi));
+                if hit.toi > eps {
+                    prop_assert!(!w.agent_collides(&AGENT, &(start + m * (hit.toi - eps))), "overlap before toi");
+                }
+                prop_assert!(w.agent_clearance(&AGENT, &(start + m * hit.toi)) < 2e-3, "no contact at toi");
+                // Unless the contact is grazing, the agent is inside just after it.
+                let head_on = hit.normal.dot(&m.normalize()) < -0.2;
+                if head_on && hit.toi + eps <= 1.0 {
+                    prop_assert!(w.agent_collides(&AGENT, &(start + m * (hit.toi + eps))), "no overlap after toi");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn ray_distance_matches_the_analytic_box(c in prop::array::uniform3(-2.0f32..2.0), h in prop::array::uniform3(0.1f32..1.0),
+                                             yaw in -3.2f32..3.2, o in prop::array::uniform3(-6.0f32..6.0),
+                                             d in prop::array::uniform3(-1.0f32..1.0)) {
+        let dir = Vector3::from(d);
+        prop_assume!(dir.norm() > 0.1);
+        let dir = dir.normalize();
+        let mut w = CollisionWorld::new();
+        w.add_box(c, h, yaw).unwrap();
+        // Slab test in the box frame: rotate by -yaw about y.
+        let (s, co) = yaw.sin_cos();
+        let local = |v: Vector3<f32>| Vector3::new(co * v.x - s * v.z, v.y, s * v.x + co * v.z);
+        let lo = local(Point3::from(o) - Point3::from(c));
+        let ld = local(dir);
+        let (mut t0, mut t1) = (0.0f32, 100.0f32);
+        for k in 0..3 {
+            if ld[k].abs() < 1e-9 {
+                if lo[k].abs() > h[k] { t0 = f32::INFINITY; }
+                continue;
+            }
+            let (a, b) = ((-h[k] - lo[k]) / ld[k], (h[k] - lo[k]) / ld[k]);
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
+        }
+        let analytic = (t0 <= t1).then_some(t0);
+        let got = w.raycast(&Point3::from(o), &dir, 100.0).map(|(_, t)| t);
+        match (analytic, got) {
+            (Some(a), Some(g)) => prop_assert!((a - g).abs() < 1e-3 * (1.0 + a), "{a} vs {g}"),
+            (None, None) => {}
+            // Rays that only graze an edge may go either way.
+            (a, g) => prop_assert!(a.or(g).is_some() && (t1 - t0).abs() < 1e-3, "{a:?} vs {g:?}"),
+        }
+    }
+
+    #[test]
+    fn distance_field_is_never_below_euclidean(seed_cells in prop::collection::vec(any::<bool>(), 400),
+                                               gx in 0.0f32..2.0, gz in 0.0f32..2.0) {
+        // A 20 x 20 grid with ~1/4 of the cells blocked.
+        let occupied: Vec<bool> = seed_cells.chunks(2).flat_map(|p| [p[0] && p[1], false]).collect();
+        let grid = NavGrid::new(20, 20, occupied, [0.0, 0.0], 0.1).unwrap();
+        let field = grid.distance_field(&[[gx, gz]]).unwrap();
+        for (c, &d) in field.iter().enumerate() {
+            let [x, z] = grid.to_world((c / 20) as i64, (c % 20) as i64);
+            let euclid = (x - gx).hypot(z - gz);
+            prop_assert!(d >= euclid - 1e-5, "cell {c}: {d} < {euclid}");
+        }
+    }
+}
+
+#[test]
+fn open_ground_geodesic_overshoots_euclidean_by_under_three_percent() {
+    let grid = NavGrid::new(200, 200, vec![false; 40_000], [0.0, 0.0], 0.05).unwrap();
+    let field = grid.distance_field(&[[5.025, 5.025]]).unwrap();
+    let mut worst = 0.0f32;
+    for (c, &d) in field.iter().enumerate() {
+        let [x, z] = grid.to_world((c / 200) as i64, (c % 200) as i64);
+        let e = (x - 5.025).hypot(z - 5.025);
+        if e > 1.0 {
+            worst = worst.max(d / e - 1.0);
+        }
+    }
+    assert!(worst < 0.03, "worst relative overshoot {worst}");
+}
