@@ -24,6 +24,7 @@ import numpy as np
 
 from mgnav import frames
 from mgnav.errors import ConfigError, InvalidInputError, NoPathError
+from mgnav.smg import DualFrequencyScheduler
 
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
 
@@ -45,7 +46,7 @@ class AgentConfig:
     t_global: int = 10  # T_g: local steps between global re-localizations
     t_local: int = 1  # T_l: steps between policy calls (the chosen trajectory is reused in between)
     confidence_threshold: float = 0.35  # retrieval score below which the loop re-localizes early
-    hysteresis: float = 0.03  # score margin a new node needs to replace the current one
+    hysteresis: float = 0.03  # score margin a new node needs to replace the current one (no flicker)
     goal_min_score: float = 0.2  # below this the goal is not placed on the graph (policy-only fallback)
     arrive_radius: float = 0.45  # metres to a node centre that count as arrival
     stall_steps: int = 24  # steps without 0.25 m of progress toward the next node => edge blocked
@@ -55,9 +56,8 @@ class AgentConfig:
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ConfigError(f"unknown variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
-        for name in ("t_global", "t_local", "stall_steps"):
-            if int(getattr(self, name)) < 1:
-                raise ConfigError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
+        if int(self.stall_steps) < 1:
+            raise ConfigError(f"stall_steps must be a positive integer, got {self.stall_steps!r}")
 
 
 @dataclass
@@ -109,6 +109,8 @@ class MGNavAgent:
         self.segmenter = segmenter
         self.object_embedder = object_embedder
         self.pose_estimator = pose_estimator
+        c = self.config
+        self.scheduler = DualFrequencyScheduler(c.t_global, c.t_local, c.confidence_threshold, c.hysteresis)
         self.timings: dict[str, float] = defaultdict(float)
         self._goal_rgb: np.ndarray | None = None
         self.state = AgentState()
@@ -123,11 +125,10 @@ class MGNavAgent:
         self.timings = defaultdict(float)
         self.state = AgentState()
         self._steps = 0
-        self._since_global = 0
+        self.scheduler.reset()
         self._progress_ref: tuple[int, float, int] | None = None  # (next node, best distance, at step)
         self._pending_jump: tuple[float, float, float] | None = None
         self._waypoints: np.ndarray | None = None
-        self._waypoints_age = 0
         self.policy.reset()
         if start_pose is not None:
             self.state.map_from_odom = tuple(float(v) for v in start_pose)
@@ -147,31 +148,27 @@ class MGNavAgent:
         rgb = _check_rgb(observation["rgb"], "observation['rgb']")
         odom = odometry_pose(observation)
         self._steps += 1
-        self._since_global += 1
-        if self.config.variant != "policy-only" and self._global_due():
-            self._global_update(rgb, observation.get("instance"), odom)
+        local_due = True
+        if self.config.variant != "policy-only":
+            if self.scheduler.tick():
+                self._global_update(rgb, observation.get("instance"), odom)
+            local_due = self.scheduler.local_due
         if self.state.map_from_odom is not None:
             self.state.map_pose = frames.compose(self.state.map_from_odom, odom)
             self.state.trajectory.append(self.state.map_pose[:2])
         if self.state.mode == "point-goal":
             self._advance_along_path()
-        return self._local_step(rgb, observation["depth"])
+        return self._local_step(rgb, observation["depth"], local_due)
 
     # ----------------------------------------------------------------------------------------- global scale
-    def _global_due(self) -> bool:
-        s = self.state
-        if s.map_from_odom is None or s.current_node is None:
-            return True
-        return self._since_global >= self.config.t_global
-
     def _global_update(self, rgb: np.ndarray, instance_ids, odom) -> None:
-        self._since_global = 0
         cls, objects = self._describe(rgb, instance_ids)
         loc = self._localize(cls, objects)
         s = self.state
         s.relocalizations += 1
-        node = self._with_hysteresis(loc)
-        estimate = self._map_pose_from_node(rgb, loc, node)
+        node = self.scheduler.select_localization(loc)
+        self.scheduler.report_confidence(float(loc.score))
+        estimate = self._map_pose_from_node(rgb, node)
         if estimate is not None:
             self._accept_pose(estimate, odom, loc.score)
         changed = node != s.current_node
@@ -179,18 +176,8 @@ class MGNavAgent:
         if s.goal_node is not None and (changed or not s.path):
             self._replan()
 
-    def _with_hysteresis(self, loc) -> int:
-        """Keeps the current node unless another candidate beats it by `hysteresis` (no flicker at rest)."""
-        cur = self.state.current_node
-        if cur is None:
-            return int(loc.node)
-        scores = dict(zip((int(c) for c in loc.candidates), (float(v) for v in loc.candidate_scores)))
-        if cur in scores and scores[int(loc.node)] < scores[cur] + self.config.hysteresis:
-            return cur
-        return int(loc.node)
-
-    def _map_pose_from_node(self, rgb, loc, node: int) -> tuple[float, float, float] | None:
-        kf = self._best_keyframe(loc, node)
+    def _map_pose_from_node(self, rgb, node: int) -> tuple[float, float, float] | None:
+        kf = self._best_keyframe(node)
         if kf is None:
             return None
         kf_pose = self._keyframe_pose(kf)
@@ -205,7 +192,7 @@ class MGNavAgent:
         offset = frames.robot_to_world(me, np.array([f, l]))
         return (kf_pose[0] - offset[0], kf_pose[1] - offset[1], yaw)
 
-    def _best_keyframe(self, loc, node: int) -> int | None:
+    def _best_keyframe(self, node: int) -> int | None:
         idx = np.flatnonzero(self.graph.keyframe_node == node)
         if idx.size == 0:
             return None
@@ -300,17 +287,16 @@ class MGNavAgent:
         if s.current_node is not None and s.current_node != nxt:
             self.graph.block_edge(s.current_node, nxt)
             s.blocked.append((s.current_node, nxt))
+            self.scheduler.report_blocked()  # re-localize before trusting the new plan
         self._progress_ref = None
         self._replan()
 
-    def _local_step(self, rgb: np.ndarray, depth) -> int:
+    def _local_step(self, rgb: np.ndarray, depth, local_due: bool) -> int:
         from mgnav.policy import waypoints_to_action
 
         s = self.state
-        fresh = self._waypoints is None or self._waypoints_age >= self.config.t_local
-        if not fresh:
-            self._waypoints_age += 1
-            return waypoints_to_action(self._waypoints)
+        if not local_due and self._waypoints is not None:
+            return waypoints_to_action(self._waypoints)  # between policy calls, keep tracking the last plan
         t0 = time.perf_counter()
         if s.mode == "point-goal" and s.path and s.map_pose is not None:
             target = self.graph.positions[s.path[0]]
@@ -320,7 +306,7 @@ class MGNavAgent:
             s.mode = "image-goal"
             step = self.policy.imagegoal(rgb, depth, self._goal_rgb)
         self.timings["policy"] += time.perf_counter() - t0
-        self._waypoints, self._waypoints_age = step.waypoints, 1
+        self._waypoints = step.waypoints
         if s.mode == "image-goal" and step.stop:
             return STOP
         return waypoints_to_action(step.waypoints)

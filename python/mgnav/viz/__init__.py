@@ -1,0 +1,1 @@
+"""Pictures of what the agent knows and did: top-down maps with the SMG, paths and trajectories; videos."""
