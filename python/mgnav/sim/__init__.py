@@ -1,0 +1,51 @@
+"""The built-in simulator: procedural apartments, a pybullet + Rust world, sensors, tours, episodes, metrics and
+a gymnasium environment. Conventions (frames, actions, shapes) are those of docs/interfaces.md."""
+
+from __future__ import annotations
+
+from mgnav.sim.categories import CATEGORIES, ROOM_TYPES, category_id, category_name
+from mgnav.sim.generate import SceneConfig, generate_scene
+from mgnav.sim.render import CameraConfig, yaw_quaternion
+from mgnav.sim.scene import SCENE_VERSION, Door, Material, Part, Room, Scene, SceneObject
+from mgnav.sim.world import (
+    ACTIONS,
+    MOVE_FORWARD,
+    STOP,
+    TURN_LEFT,
+    TURN_RIGHT,
+    AgentConfig,
+    AgentState,
+    GridConfig,
+    World,
+    wrap_angle,
+    yaw_from_quaternion,
+)
+
+__all__ = [
+    "ACTIONS",
+    "CATEGORIES",
+    "MOVE_FORWARD",
+    "ROOM_TYPES",
+    "SCENE_VERSION",
+    "STOP",
+    "TURN_LEFT",
+    "TURN_RIGHT",
+    "AgentConfig",
+    "AgentState",
+    "CameraConfig",
+    "Door",
+    "GridConfig",
+    "Material",
+    "Part",
+    "Room",
+    "Scene",
+    "SceneConfig",
+    "SceneObject",
+    "World",
+    "category_id",
+    "category_name",
+    "generate_scene",
+    "wrap_angle",
+    "yaw_from_quaternion",
+    "yaw_quaternion",
+]
