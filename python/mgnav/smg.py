@@ -195,6 +195,51 @@ class SparseMemoryGraph:
                                     int(c.keyframes), int(c.keyframe_pool), float(c.object_tau), int(c.top_k), meta)
         return cls(core)
 
+    @classmethod
+    def from_arrays(
+        cls,
+        positions: np.ndarray,
+        keyframes: np.ndarray,
+        keyframe_node: np.ndarray,
+        keyframe_frame: np.ndarray | None = None,
+        objects: np.ndarray | None = None,
+        object_node: np.ndarray | None = None,
+        object_category: np.ndarray | None = None,
+        edges: np.ndarray | None = None,
+        edge_lengths: np.ndarray | None = None,
+        config: SmgConfig | None = None,
+        metadata: Mapping[str, Any] | None = None,
+    ) -> SparseMemoryGraph:
+        """A graph from nodes made elsewhere: positions (N, 3); keyframes (K, C) grouped by node with
+        keyframe_node (K,) (and keyframe_frame, default -> row index); optional objects (M, C) with object_node and
+        object_category (M,); edges (E, 2) with edge_lengths (E,) (default: the centres' distances; a length may
+        not be shorter than that, A* relies on it). Embeddings are L2-normalised here."""
+        config = config or SmgConfig()
+        pos = _floats(positions, "positions", (None, 3))
+        kf = _floats(keyframes, "keyframes", (None, None))
+        kf_node = _ids(keyframe_node, "keyframe_node", len(kf))
+        kf_frame = _ids(np.arange(len(kf)) if keyframe_frame is None else keyframe_frame, "keyframe_frame", len(kf))
+        dim = kf.shape[1]
+        obj = _floats(np.zeros((0, dim)) if objects is None else objects, "objects", (None, dim))
+        obj_node = _ids(np.zeros(0, np.int64) if object_node is None else object_node, "object_node", len(obj))
+        obj_cat = _ids(np.zeros(0, np.int64) if object_category is None else object_category, "object_category",
+                       len(obj))
+        pairs = np.asarray(np.zeros((0, 2), np.int64) if edges is None else edges)
+        if pairs.ndim != 2 or pairs.shape[1] != 2:
+            raise InvalidInputError(f"edges must have shape (E, 2), got {pairs.shape}")
+        e = _ids(pairs.reshape(-1), "edges").reshape(-1, 2)
+        if edge_lengths is None:
+            if len(e) and e.max() >= len(pos):
+                raise InvalidInputError(f"edges name node {e.max()}, but there are {len(pos)} nodes")
+            edge_lengths = np.linalg.norm(pos[e[:, 0]] - pos[e[:, 1]], axis=1)
+        lengths = _floats(edge_lengths, "edge_lengths", (len(e),))
+        meta = {str(k): str(v) for k, v in (metadata or {}).items()}
+        c = config
+        core = _core.SmgGraph.from_arrays(pos, kf, kf_node, kf_frame, obj, obj_node, obj_cat, e, lengths,
+                                          float(c.spacing), float(c.radius), int(c.keyframes), int(c.keyframe_pool),
+                                          float(c.object_tau), int(c.top_k), meta)
+        return cls(core)
+
     def save(self, path: str | os.PathLike) -> None:
         """Writes the graph file atomically (safetensors arrays + JSON header with a sha256 checksum)."""
         self._core.save(os.fspath(path))
@@ -362,6 +407,12 @@ class SparseMemoryGraph:
                 f"keyframes={len(self.keyframe_node)}, objects={len(self.object_node)})")
 
 
+def farthest_point_sampling(positions: np.ndarray, spacing: float) -> np.ndarray:
+    """Frame indices chosen by farthest-point sampling from frame 0 until every position is within `spacing`."""
+    pos = _floats(positions, "positions", (None, 3))
+    return np.asarray(_core.farthest_point_sampling(pos, float(spacing)), dtype=np.int64)
+
+
 # ------------------------------------------------------------------------------------------------- the scheduler
 
 
@@ -445,4 +496,5 @@ __all__ = [
     "SchedulerConfig",
     "SmgConfig",
     "SparseMemoryGraph",
+    "farthest_point_sampling",
 ]

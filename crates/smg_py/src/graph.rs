@@ -11,7 +11,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use smg_core::build::{build_graph, BuildConfig, ObjectRows, Tour};
-use smg_core::graph::SmgGraph;
+use smg_core::graph::{GraphArrays, SmgGraph};
 use smg_core::plan::Planner;
 use smg_core::retrieval::{localize_batch, Candidate, Mode, Query, Retriever};
 use smg_core::io;
@@ -113,6 +113,58 @@ impl PyGraph {
         };
         let graph = py.detach(|| build_graph(tour, objects, config, metadata)).py()?;
         Ok(Self::wrap(graph))
+    }
+
+    /// Makes a graph from its arrays (nodes made elsewhere): positions (N,3), keyframes (K,C) grouped by node with
+    /// keyframe_node / keyframe_frame (K,), objects (M,C) with object_node / object_category (M,), edges (E,2)
+    /// and edge_lengths (E,). Embeddings are normalised here.
+    #[staticmethod]
+    #[pyo3(signature = (positions, keyframes, keyframe_node, keyframe_frame, objects, object_node, object_category,
+                        edges, edge_lengths, spacing, radius, keyframes_per_node, keyframe_pool, object_tau, top_k,
+                        metadata))]
+    #[allow(clippy::too_many_arguments)]
+    fn from_arrays(
+        py: Python<'_>,
+        positions: PyReadonlyArray2<'_, f32>,
+        keyframes: PyReadonlyArray2<'_, f32>,
+        keyframe_node: PyReadonlyArray1<'_, u32>,
+        keyframe_frame: PyReadonlyArray1<'_, u32>,
+        objects: PyReadonlyArray2<'_, f32>,
+        object_node: PyReadonlyArray1<'_, u32>,
+        object_category: PyReadonlyArray1<'_, u32>,
+        edges: PyReadonlyArray2<'_, u32>,
+        edge_lengths: PyReadonlyArray1<'_, f32>,
+        spacing: f32,
+        radius: f32,
+        keyframes_per_node: usize,
+        keyframe_pool: usize,
+        object_tau: f32,
+        top_k: usize,
+        metadata: BTreeMap<String, String>,
+    ) -> PyResult<Self> {
+        let config = BuildConfig { spacing, radius, keyframes: keyframes_per_node, keyframe_pool, object_tau, top_k };
+        let edge_pairs: Vec<[u32; 2]> = slice(&edges, "edges")?.chunks_exact(2).map(|e| [e[0], e[1]]).collect();
+        let arrays = GraphArrays {
+            dim: width(&keyframes),
+            positions: slice(&positions, "positions")?.to_vec(),
+            keyframes: slice(&keyframes, "keyframes")?.to_vec(),
+            keyframe_node: slice(&keyframe_node, "keyframe_node")?.to_vec(),
+            keyframe_frame: slice(&keyframe_frame, "keyframe_frame")?.to_vec(),
+            objects: slice(&objects, "objects")?.to_vec(),
+            object_node: slice(&object_node, "object_node")?.to_vec(),
+            object_category: slice(&object_category, "object_category")?.to_vec(),
+            edge_blocked: vec![false; edge_pairs.len()],
+            edges: edge_pairs,
+            edge_lengths: slice(&edge_lengths, "edge_lengths")?.to_vec(),
+        };
+        let graph = py.detach(|| SmgGraph::from_arrays(arrays, config, metadata)).py()?;
+        Ok(Self::wrap(graph))
+    }
+
+    /// Sum of the keyframe buffer: reads the same bytes a retrieval reads (the benchmark's bandwidth reference).
+    fn keyframe_sum(&self, py: Python<'_>) -> f32 {
+        let keyframes = &self.graph.arrays().keyframes;
+        py.detach(|| smg_core::retrieval::sum(keyframes))
     }
 
     /// Scores one query; returns (nodes, keyframe scores, object scores, final scores), best first.
@@ -338,7 +390,18 @@ fn format_info(m: &Bound<'_, PyModule>) -> PyResult<()> {
     Ok(())
 }
 
+/// Farthest-point sampling of positions (T,3) at `spacing`, seeded with frame 0; the chosen frame indices.
+#[pyfunction]
+fn farthest_point_sampling(py: Python<'_>, positions: PyReadonlyArray2<'_, f32>, spacing: f32) -> PyResult<Vec<usize>> {
+    let p = slice(&positions, "positions")?;
+    if let Some(bad) = p.iter().find(|v| !v.is_finite()) {
+        return Err(invalid(format!("positions must be finite, got {bad}")));
+    }
+    py.detach(|| smg_core::build::farthest_point_sampling(p, spacing)).py()
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyGraph>()?;
+    m.add_function(wrap_pyfunction!(farthest_point_sampling, m)?)?;
     format_info(m)
 }
