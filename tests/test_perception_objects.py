@@ -154,3 +154,18 @@ def test_tour_embeddings_are_cached_per_encoder_and_segmenter(tmp_path):
     no_objects = embed_tour(tour, enc, None)
     assert len(no_objects.object_frame) == 0 and no_objects.object_embedding.shape == (0, enc.dim)
     assert len(list(tmp_path.glob("tour-*.npz"))) == 2 and not list(tmp_path.glob(".*tmp"))
+
+
+def test_make_segmenter_specs():
+    from mgnav.perception import make_segmenter
+
+    assert make_segmenter("none") is None
+    gt = make_segmenter("gt", categories=CATEGORIES)
+    perfect = make_segmenter("gt-perfect", categories=CATEGORIES)
+    assert gt.profile == RealismProfile() and perfect.profile == RealismProfile.perfect() and gt.name != perfect.name
+    with pytest.raises(ConfigError, match="instance -> category"):
+        make_segmenter("gt")
+    with pytest.raises(ConfigError, match="owlv2:FOLDER,sam:FOLDER"):
+        make_segmenter("owlv2:/somewhere")
+    with pytest.raises(ConfigError, match="expected one of"):
+        make_segmenter("grounded-sam")

@@ -11,7 +11,7 @@ from mgnav.perception.encoder import Encoded, Encoder, TorchEncoder, l2_normalis
 from mgnav.perception.hf_dinov2 import HfDinov2Encoder
 from mgnav.perception.objects import ObjectEmbedder
 from mgnav.perception.open_vocab import OpenVocabSegmenter
-from mgnav.perception.registry import ENCODER_SPECS, load_encoder
+from mgnav.perception.registry import ENCODER_SPECS, SEGMENTER_SPECS, load_encoder, make_segmenter
 from mgnav.perception.tour_cache import TourEmbeddings, embed_tour, tour_content_hash
 from mgnav.perception.segment import GroundTruthSegmenter, Instance, RealismProfile, Segmenter
 from mgnav.perception.vit import COMPACT_SPEC, DINOV2_SPECS, VitEncoder, VitSpec, build_vit
@@ -20,6 +20,7 @@ __all__ = [
     "COMPACT_SPEC",
     "DINOV2_SPECS",
     "ENCODER_SPECS",
+    "SEGMENTER_SPECS",
     "SHIPPED_WEIGHTS",
     "ClassicalConfig",
     "ClassicalEncoder",
@@ -42,6 +43,7 @@ __all__ = [
     "load_compact",
     "load_encoder",
     "load_official",
+    "make_segmenter",
     "official_to_timm",
     "random_compact",
     "read_state_dict",

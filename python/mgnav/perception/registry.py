@@ -85,3 +85,38 @@ def _resized(enc: VitEncoder, image_size: int, kw: dict) -> VitEncoder:
     )
     model.load_state_dict(sd)
     return VitEncoder(model, spec, name=f"{enc.name}@{image_size}", **kw)
+
+
+SEGMENTER_SPECS = ("none", "gt", "gt-perfect", "owlv2:FOLDER,sam:FOLDER")
+
+
+def make_segmenter(spec: str, categories=None, *, seed: int = 0, device: str | torch.device | None = None):
+    """The segmenter named by `spec`:
+
+        none                       no segmenter (keyframe-only graphs)
+        gt                         the world's instance buffer, degraded by the default RealismProfile
+        gt-perfect                 the instance buffer as is (an oracle, for ablations)
+        owlv2:FOLDER,sam:FOLDER    OWLv2 boxes + SAM masks from local Hugging Face folders
+
+    `categories` (instance id -> category id) is needed by the ground-truth kinds."""
+    import numpy as np
+
+    from mgnav.perception.segment import GroundTruthSegmenter, RealismProfile
+
+    if spec == "none":
+        return None
+    if spec in ("gt", "gt-perfect"):
+        if categories is None:
+            raise ConfigError(f"segmenter {spec!r} needs the instance -> category table of the world")
+        from mgnav.sim.categories import CATEGORIES
+
+        profile = RealismProfile() if spec == "gt" else RealismProfile.perfect()
+        return GroundTruthSegmenter(np.asarray(categories, np.int64), profile, seed=seed, num_categories=len(CATEGORIES))
+    if spec.startswith("owlv2:"):
+        parts = dict(p.split(":", 1) for p in spec.split(",") if ":" in p)
+        if "owlv2" not in parts or "sam" not in parts:
+            raise ConfigError(f"segmenter {spec!r}: expected owlv2:FOLDER,sam:FOLDER")
+        from mgnav.perception.open_vocab import OpenVocabSegmenter
+
+        return OpenVocabSegmenter(parts["owlv2"], parts["sam"], device=device)
+    raise ConfigError(f"segmenter {spec!r}: expected one of {', '.join(SEGMENTER_SPECS)}")
