@@ -7,6 +7,23 @@ from mgnav.sim.categories import CATEGORIES, ROOM_TYPES, category_id, category_n
 from mgnav.sim.generate import SceneConfig, generate_scene
 from mgnav.sim.render import CameraConfig, yaw_quaternion
 from mgnav.sim.scene import SCENE_VERSION, Door, Material, Part, Room, Scene, SceneObject
+from mgnav.sim.env import NavEnv, register_envs
+from mgnav.sim.episodes import (
+    DIFFICULTY_BINS,
+    TASKS,
+    Episode,
+    EpisodeConfig,
+    Goal,
+    ImageGoal,
+    ViewPoint,
+    generate_episodes,
+    load_episodes,
+    render_goal,
+    save_episodes,
+)
+from mgnav.sim.metrics import MAX_STEPS, SUCCESS_DISTANCE, EpisodeTracker, soft_spl, spl, success
+from mgnav.sim.sensors import OdometryNoise, PoseSensors
+from mgnav.sim.tour import Tour, TourConfig, plan_tour, record_tour
 from mgnav.sim.world import (
     ACTIONS,
     MOVE_FORWARD,
@@ -21,7 +38,34 @@ from mgnav.sim.world import (
     yaw_from_quaternion,
 )
 
+register_envs()
+
 __all__ = [
+    "DIFFICULTY_BINS",
+    "MAX_STEPS",
+    "SUCCESS_DISTANCE",
+    "TASKS",
+    "Episode",
+    "EpisodeConfig",
+    "EpisodeTracker",
+    "Goal",
+    "ImageGoal",
+    "NavEnv",
+    "OdometryNoise",
+    "PoseSensors",
+    "Tour",
+    "TourConfig",
+    "ViewPoint",
+    "generate_episodes",
+    "load_episodes",
+    "plan_tour",
+    "record_tour",
+    "register_envs",
+    "render_goal",
+    "save_episodes",
+    "soft_spl",
+    "spl",
+    "success",
     "ACTIONS",
     "CATEGORIES",
     "MOVE_FORWARD",

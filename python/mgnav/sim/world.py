@@ -134,11 +134,16 @@ class World:
         self.grid_config = grid or GridConfig()
         self.instance_categories = np.asarray(scene.object_categories(), dtype=np.int32)
         self.collision = CollisionWorld()
-        boxes, cyls = parts_to_rows(scene.walls + [p for o in scene.objects for p in o.parts])
-        if len(boxes):
-            self.collision.add_boxes(boxes)
-        if len(cyls):
-            self.collision.add_cylinders(cyls)
+        # collision id -> object id (-1 for walls), so ray hits can be attributed to instances
+        self._owner: dict[int, int] = {}
+        owned = [(p, -1) for p in scene.walls] + [(p, o.id) for o in scene.objects for p in o.parts]
+        for shape in ("box", "cylinder"):
+            group = [(p, owner) for p, owner in owned if p.shape == shape]
+            if not group:
+                continue
+            boxes, cyls = parts_to_rows(p for p, _ in group)
+            ids = self.collision.add_boxes(boxes) if shape == "box" else self.collision.add_cylinders(cyls)
+            self._owner.update({int(i): owner for i, (_, owner) in zip(ids, group)})
         self.grid = self._build_grid()
         self.navigable = self._main_component(self.grid)
         self._nav_cells = np.argwhere(self.navigable)
@@ -295,6 +300,15 @@ class World:
         """Floor waypoints (P, 3) from a to b; NoPathError when b cannot be reached."""
         path = np.asarray(self.grid.shortest_path(self._snap(self._xz(a)[0]), self._snap(self._xz(b)[0])), dtype=np.float64)
         return np.stack([path[:, 0], np.zeros(len(path)), path[:, 1]], 1)
+
+    def visible_object(self, eye: np.ndarray, obj_id: int, targets: np.ndarray) -> np.ndarray:
+        """For each target point (N, 3), whether the ray from `eye` to it first hits object `obj_id`."""
+        targets = np.asarray(targets, dtype=np.float64).reshape(-1, 3)
+        dirs = targets - np.asarray(eye, dtype=np.float64).reshape(1, 3)
+        origins = np.repeat(np.asarray(eye, dtype=np.float64).reshape(1, 3), len(targets), 0)
+        dist = np.linalg.norm(dirs, axis=1)
+        _, ids = self.collision.raycast(origins, dirs / np.maximum(dist[:, None], 1e-9), float(dist.max()) + 0.5)
+        return np.array([self._owner.get(int(i), -2) == obj_id for i in ids])
 
     # ---- dynamic obstacles (paper 4.4) ----------------------------------------------------------------------
 
