@@ -1,0 +1,50 @@
+"""`mgnav episodes`: generate an ImageNav or InstanceImageNav episode set on a range of scenes."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections import Counter
+from pathlib import Path
+
+HELP = "generate ImageNav / InstanceImageNav episodes (Habitat JSON layout) on a range of scene seeds"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--task", required=True, help="imagenav or instance-imagenav")
+    parser.add_argument("--scene-seeds", required=True, help="e.g. 1000-1009 (evaluation) or 0-99 (training)")
+    parser.add_argument("--episodes", type=int, required=True, help="total number of episodes, spread over the scenes")
+    parser.add_argument("--out", type=Path, required=True, help="episode file (.json or .json.gz)")
+    parser.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    parser.add_argument("--resolution", type=int, default=128, help="goal image side in pixels")
+    parser.add_argument("--hfov", type=float, default=90.0, help="goal camera horizontal field of view")
+
+
+def run(args: argparse.Namespace) -> int:
+    from mgnav.errors import ConfigError
+    from mgnav.sim.episodes import check_task, generate_episodes, save_episodes
+    from mgnav.sim.generate import generate_scene
+    from mgnav.sim.seeds import parse_seeds, split_of
+    from mgnav.sim.world import World
+
+    task = check_task(args.task)
+    seeds = parse_seeds(args.scene_seeds)
+    if args.episodes < 1:
+        raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
+    splits = {split_of(s) for s in seeds}
+    if len(splits) > 1:
+        raise ConfigError(f"scene seeds {args.scene_seeds} mix training (0-999) and evaluation (1000+) scenes")
+    per_scene = math.ceil(args.episodes / len(seeds))
+    episodes = []
+    for seed in seeds:
+        with World(generate_scene(seed), resolution=args.resolution, hfov=args.hfov) as world:
+            episodes += generate_episodes(task, [world], per_scene, seed=args.seed, progress=len(seeds) == 1)
+        print(f"scene {seed}: {len(episodes)} episodes so far", flush=True)
+    episodes = episodes[: args.episodes]
+    for i, ep in enumerate(episodes):
+        ep.episode_id = str(i)
+    save_episodes(args.out, episodes)
+    bins = Counter(e.difficulty for e in episodes)
+    print(f"{len(episodes)} {task} episodes on {len(seeds)} {splits.pop()} scenes "
+          f"({', '.join(f'{k} {v}' for k, v in sorted(bins.items()))}) -> {args.out}")
+    return 0
