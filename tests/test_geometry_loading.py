@@ -121,3 +121,26 @@ def test_mgnav_checkpoint_round_trip(tmp_path, half):
         assert torch.equal(a, b)
     with pytest.raises(CheckpointError, match="requested"):
         load_geometry(folder, config=cfg.replace(depth=3))
+
+
+def test_dinov2_patch_embedding_matches_timm():
+    """The DINOv2 backbone inside the official layout computes what timm's DINOv2-with-registers computes.
+    timm folds the class token's position into the token itself (no_embed_class)."""
+    timm = pytest.importorskip("timm")
+    ours = GeometryModel(TINY_OFFICIAL).aggregator.patch_embed.eval()
+    with torch.no_grad():
+        for p in ours.parameters():
+            p.add_(0.2 * torch.randn_like(p))
+    reference = timm.create_model(
+        "vit_small_patch14_reg4_dinov2", pretrained=False, img_size=28, embed_dim=32, depth=2, num_heads=2
+    ).eval()
+    state = {k: v for k, v in ours.state_dict().items() if k.startswith(("blocks.", "norm.", "patch_embed."))}
+    state["cls_token"] = ours.cls_token + ours.pos_embed[:, :1]
+    state["reg_token"] = ours.register_tokens
+    state["pos_embed"] = ours.pos_embed[:, 1:]
+    reference.load_state_dict(state)
+    images = torch.rand(2, 3, 28, 28)
+    with torch.no_grad():
+        expected = reference.forward_features(images)[:, reference.num_prefix_tokens :]
+        got = ours(images)
+    assert torch.allclose(got, expected, atol=1e-5)

@@ -138,3 +138,20 @@ def test_prepare_images_resizes_uint8():
         prepare_images(rgb.astype(np.float32), 32)
     with pytest.raises(InvalidInputError, match="shape"):
         prepare_images(rgb[..., :2], 32)
+
+
+def test_rotary_embedding_depends_only_on_relative_position():
+    from mgnav.policy.geometry import RotaryEmbedding2D
+
+    rope = RotaryEmbedding2D(100.0)
+    q, k = torch.randn(1, 2, 1, 16), torch.randn(1, 2, 1, 16)
+
+    def score(pq: tuple[int, int], pk: tuple[int, int]) -> torch.Tensor:
+        rq = rope(q, torch.tensor([[pq]]))
+        rk = rope(k, torch.tensor([[pk]]))
+        return (rq * rk).sum(-1)
+
+    assert torch.allclose(score((1, 2), (3, 5)), score((4, 6), (6, 9)), atol=1e-5)
+    assert not torch.allclose(score((1, 2), (3, 5)), score((1, 2), (5, 3)), atol=1e-3)
+    rotated = rope(q, torch.tensor([[[7, 3]]]))
+    assert torch.allclose(rotated.norm(dim=-1), q.norm(dim=-1), atol=1e-5)
