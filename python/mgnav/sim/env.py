@@ -31,6 +31,7 @@ from mgnav.sim.sensors import OdometryNoise, PoseSensors
 from mgnav.sim.world import STOP, AgentState, World
 
 INSTANCE_HIGH = 2**31 - 1
+GPS_RANGE = 100.0  # metres; generated apartments are far smaller, so gps never leaves the box
 
 
 class NavEnv(gym.Env):
@@ -67,7 +68,7 @@ class NavEnv(gym.Env):
                 "rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
                 "depth": spaces.Box(0.0, self._max_depth, (h, w, 1), np.float32),
                 self.goal_key: spaces.Box(0, 255, (h, w, 3), np.uint8),
-                "gps": spaces.Box(-np.inf, np.inf, (2,), np.float32),
+                "gps": spaces.Box(-GPS_RANGE, GPS_RANGE, (2,), np.float32),
                 "compass": spaces.Box(-np.pi, np.pi, (1,), np.float32),
                 "instance": spaces.Box(-1, INSTANCE_HIGH, (h, w), np.int32),
                 "goal_instance": spaces.Box(-1, INSTANCE_HIGH, (h, w), np.int32),
@@ -147,7 +148,8 @@ class NavEnv(gym.Env):
     def _observe(self) -> dict[str, np.ndarray]:
         assert self.world is not None and self.state is not None
         view = self.world.observe(self.state)
-        obs = {"rgb": view["rgb"], "depth": view["depth"], "instance": view["instance"], **self._goal, **self.sensors.read(self.state)}
+        goal = {k: v.copy() for k, v in self._goal.items()}  # callers keep observations: never hand out shared arrays
+        obs = {"rgb": view["rgb"], "depth": view["depth"], "instance": view["instance"], **goal, **self.sensors.read(self.state)}
         self._obs = obs
         return obs
 
