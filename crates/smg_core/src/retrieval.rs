@@ -308,84 +308,114 @@ fn rank(
     }
 }
 
-/// Dot product of two equal-length rows: the one kernel every score uses (so batch and single agree bit for
-/// bit). Dispatches at run time to an AVX2 + FMA build of the same code where the CPU has it.
+/// Dot product of two equal-length rows: the one kernel every score uses, so batch and single queries agree bit
+/// for bit. Dispatches at run time to an AVX2 + FMA kernel where the CPU has it (every x86-64 CPU since 2013).
 #[inline]
 pub fn dot(a: &[f32], b: &[f32]) -> f32 {
+    debug_assert_eq!(a.len(), b.len());
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU supports the features the function is compiled for (checked just above).
-            return unsafe { dot_avx2(a, b) };
+            // SAFETY: the CPU supports the features the kernel is compiled for (checked just above).
+            return unsafe { x86::dot(a, b) };
         }
     }
-    dot_portable(a, b)
+    portable::dot(a, b)
 }
 
-/// Sum of a buffer with the same kernel structure as [`dot`]: the memory-bandwidth reference that the
-/// benchmarks compare a retrieval over the same bytes with.
+/// Sum of a buffer, structured like [`dot`]: the memory-bandwidth reference the benchmarks compare a retrieval
+/// over the same bytes with.
 pub fn sum(a: &[f32]) -> f32 {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { sum_avx2(a) };
+            return unsafe { x86::sum(a) };
         }
     }
-    sum_portable(a)
+    portable::sum(a)
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn sum_avx2(a: &[f32]) -> f32 {
-    sum_portable(a)
+mod x86 {
+    use std::arch::x86_64::*;
+
+    /// Four independent 8-wide accumulators hide the FMA latency.
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn dot(a: &[f32], b: &[f32]) -> f32 {
+        let n = a.len().min(b.len());
+        let (pa, pb) = (a.as_ptr(), b.as_ptr());
+        let mut acc = [_mm256_setzero_ps(); 4];
+        let mut i = 0;
+        while i + 32 <= n {
+            for (k, slot) in acc.iter_mut().enumerate() {
+                let x = _mm256_loadu_ps(pa.add(i + 8 * k));
+                let y = _mm256_loadu_ps(pb.add(i + 8 * k));
+                *slot = _mm256_fmadd_ps(x, y, *slot);
+            }
+            i += 32;
+        }
+        while i + 8 <= n {
+            acc[0] = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(pb.add(i)), acc[0]);
+            i += 8;
+        }
+        let mut tail = 0.0f32;
+        while i < n {
+            tail += *pa.add(i) * *pb.add(i);
+            i += 1;
+        }
+        horizontal(_mm256_add_ps(_mm256_add_ps(acc[0], acc[1]), _mm256_add_ps(acc[2], acc[3]))) + tail
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn sum(a: &[f32]) -> f32 {
+        let p = a.as_ptr();
+        let mut acc = [_mm256_setzero_ps(); 4];
+        let mut i = 0;
+        while i + 32 <= a.len() {
+            for (k, slot) in acc.iter_mut().enumerate() {
+                *slot = _mm256_add_ps(*slot, _mm256_loadu_ps(p.add(i + 8 * k)));
+            }
+            i += 32;
+        }
+        let tail: f32 = a[i..].iter().sum();
+        horizontal(_mm256_add_ps(_mm256_add_ps(acc[0], acc[1]), _mm256_add_ps(acc[2], acc[3]))) + tail
+    }
+
+    #[target_feature(enable = "avx2")]
+    unsafe fn horizontal(v: __m256) -> f32 {
+        let lanes: [f32; 8] = std::mem::transmute(v);
+        ((lanes[0] + lanes[4]) + (lanes[1] + lanes[5])) + ((lanes[2] + lanes[6]) + (lanes[3] + lanes[7]))
+    }
 }
 
-#[inline(always)]
-fn sum_portable(a: &[f32]) -> f32 {
-    const LANES: usize = 32;
-    let mut acc = [0.0f32; LANES];
-    let chunks = a.chunks_exact(LANES);
-    let tail: f32 = chunks.remainder().iter().sum();
-    for x in chunks {
-        for i in 0..LANES {
-            acc[i] += x[i];
-        }
-    }
-    acc.iter().sum::<f32>() + tail
-}
+/// The fallback kernels: fixed-size partial sums the compiler vectorises for the baseline target.
+mod portable {
+    const LANES: usize = 16;
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn dot_avx2(a: &[f32], b: &[f32]) -> f32 {
-    dot_portable(a, b)
-}
+    pub fn dot(a: &[f32], b: &[f32]) -> f32 {
+        let mut acc = [0.0f32; LANES];
+        let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+        let tail: f32 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
+        for (x, y) in ca.zip(cb) {
+            for i in 0..LANES {
+                acc[i] += x[i] * y[i];
+            }
+        }
+        acc.iter().sum::<f32>() + tail
+    }
 
-/// 32 independent partial sums keep several SIMD registers busy; the compiler vectorises the fixed-size body.
-#[inline(always)]
-fn dot_portable(a: &[f32], b: &[f32]) -> f32 {
-    const LANES: usize = 32;
-    let mut acc = [0.0f32; LANES];
-    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for i in 0..LANES {
-            acc[i] = x[i].mul_add(y[i], acc[i]);
+    pub fn sum(a: &[f32]) -> f32 {
+        let mut acc = [0.0f32; LANES];
+        let chunks = a.chunks_exact(LANES);
+        let tail: f32 = chunks.remainder().iter().sum();
+        for x in chunks {
+            for i in 0..LANES {
+                acc[i] += x[i];
+            }
         }
+        acc.iter().sum::<f32>() + tail
     }
-    let mut tail = 0.0f32;
-    for (x, y) in ra.iter().zip(rb) {
-        tail = x.mul_add(*y, tail);
-    }
-    // Pairwise reduction in a fixed order.
-    let mut width = LANES / 2;
-    while width > 0 {
-        for i in 0..width {
-            acc[i] += acc[i + width];
-        }
-        width /= 2;
-    }
-    acc[0] + tail
 }
 
 #[cfg(test)]
@@ -455,10 +485,15 @@ mod tests {
     }
 
     #[test]
-    fn dot_matches_naive() {
-        let a: Vec<f32> = (0..389).map(|i| (i as f32 * 0.37).sin()).collect();
-        let b: Vec<f32> = (0..389).map(|i| (i as f32 * 0.11).cos()).collect();
-        let naive: f64 = a.iter().zip(&b).map(|(x, y)| *x as f64 * *y as f64).sum();
-        assert!((dot(&a, &b) as f64 - naive).abs() < 1e-4);
+    fn kernels_match_naive() {
+        for n in [0usize, 1, 7, 8, 31, 32, 33, 389] {
+            let a: Vec<f32> = (0..n).map(|i| (i as f32 * 0.37).sin()).collect();
+            let b: Vec<f32> = (0..n).map(|i| (i as f32 * 0.11).cos()).collect();
+            let naive: f64 = a.iter().zip(&b).map(|(x, y)| *x as f64 * *y as f64).sum();
+            assert!((dot(&a, &b) as f64 - naive).abs() < 1e-4, "dot, n = {n}");
+            assert!((portable::dot(&a, &b) as f64 - naive).abs() < 1e-4, "portable dot, n = {n}");
+            let total: f64 = a.iter().map(|x| *x as f64).sum();
+            assert!((sum(&a) as f64 - total).abs() < 1e-4 && (portable::sum(&a) as f64 - total).abs() < 1e-4);
+        }
     }
 }

@@ -170,7 +170,7 @@ def retrieval_rows(rng: np.random.Generator, quick: bool) -> list[Row]:
     gb = random_graph(big, rng, objects_per_node=4)
     single = best_of(lambda: gb.localize(q, objects=(cats, objs)), repeat=5)
     rows.append(Row("hybrid retrieval", f"{big} nodes x {KEYFRAMES} kf x {DIM}-d ({gb.keyframes.nbytes / 1e6:.0f} MB)",
-                    single, "read keyframe bytes once (sum)", best_of(gb.keyframe_sum, repeat=5), "within 2x",
+                    single, "read keyframe bytes once (sum)", best_of(gb._core.keyframe_sum, repeat=5), "within 2x",
                     "ratio = reference / ours"))
     batch_q = rng.standard_normal((64, DIM)).astype(np.float32)
     batch_o = [(cats, objs)] * 64
