@@ -56,6 +56,8 @@ def test_a_different_run_in_the_same_folder_is_refused(tmp_path):
     with pytest.raises(CheckpointError, match="another run"):
         _run(tmp_path, "--lr", "1e-3")
     _run(tmp_path, "--lr", "1e-3", "--restart")
+    steps = [json.loads(line)["step"] for line in (tmp_path / "log.jsonl").read_text().splitlines()]
+    assert steps == [2, 4]  # the log describes the restarted run only
 
 
 def test_training_and_evaluation_seeds_never_mix(tmp_path):

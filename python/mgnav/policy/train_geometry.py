@@ -204,6 +204,15 @@ def _load_checkpoint(path: Path, signature: dict) -> dict:
     return state
 
 
+def _trim_log(path: Path, step: int) -> None:
+    """Keeps the log lines of steps up to `step` (all of them gone on a fresh start), so the log of a resumed
+    or restarted run describes that run only."""
+    if not path.is_file():
+        return
+    kept = [line for line in path.read_text().splitlines() if line.strip() and json.loads(line)["step"] <= step]
+    atomic_write_text(path, "".join(line + "\n" for line in kept))
+
+
 # ----------------------------------------------------------------------------------------------------------
 # The command
 
@@ -260,6 +269,7 @@ def run(args: argparse.Namespace) -> int:
 
     n = len(train["pose"])
     log_path = out / "log.jsonl"
+    _trim_log(log_path, step)
     model.train()
     with tqdm(total=settings.steps, initial=step, desc="train geometry", unit="step") as bar:
         while step < settings.steps:
