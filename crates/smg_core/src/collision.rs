@@ -532,13 +532,21 @@ impl FloorHash {
     const POINTS_PER_CELL: f32 = 2.0;
     const MAX_SIDE: usize = 512;
 
-    fn new(points: impl Iterator<Item = [f32; 3]> + Clone) -> Self {
-        let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+    /// Buckets the points whose height lies in `y_lo ..= y_hi`. Random clouds make the height test an
+    /// unpredictable branch, so the filter is branch-free and runs once; later passes see only kept points.
+    fn new(points: &[[f32; 3]], y_lo: f32, y_hi: f32) -> Self {
+        let mut kept = vec![[0.0f32; 3]; points.len()];
         let mut n = 0usize;
-        for p in points.clone() {
+        let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+        for p in points {
+            kept[n] = *p;
+            let keep = p[1] >= y_lo && p[1] <= y_hi;
+            n += keep as usize;
+        }
+        kept.truncate(n);
+        for p in &kept {
             lo = [lo[0].min(p[0]), lo[1].min(p[2])];
             hi = [hi[0].max(p[0]), hi[1].max(p[2])];
-            n += 1;
         }
         if n == 0 {
             return Self { xz: vec![], y: vec![], start: vec![0, 0], origin: [0.0; 2], cell: 1.0, cols: 1, rows: 1 };
@@ -548,22 +556,26 @@ impl FloorHash {
         cell = cell.max(extent[0].max(extent[1]) / Self::MAX_SIDE as f32);
         let cols = ((extent[0] / cell) as usize + 1).min(Self::MAX_SIDE + 1);
         let rows = ((extent[1] / cell) as usize + 1).min(Self::MAX_SIDE + 1);
-        let key = |p: &[f32; 3]| {
-            let j = (((p[0] - lo[0]) / cell) as usize).min(cols - 1);
-            let i = (((p[2] - lo[1]) / cell) as usize).min(rows - 1);
-            i * cols + j
-        };
+        let inv = 1.0 / cell;
+        let keys: Vec<u32> = kept
+            .iter()
+            .map(|p| {
+                let j = (((p[0] - lo[0]) * inv) as usize).min(cols - 1);
+                let i = (((p[2] - lo[1]) * inv) as usize).min(rows - 1);
+                (i * cols + j) as u32
+            })
+            .collect();
         let mut start = vec![0u32; rows * cols + 1];
-        for p in points.clone() {
-            start[key(&p) + 1] += 1;
+        for &k in &keys {
+            start[k as usize + 1] += 1;
         }
         for c in 0..rows * cols {
             start[c + 1] += start[c];
         }
         let mut fill = start.clone();
         let (mut xz, mut y) = (vec![[0.0f32; 2]; n], vec![0.0f32; n]);
-        for p in points {
-            let slot = &mut fill[key(&p)];
+        for (p, &k) in kept.iter().zip(&keys) {
+            let slot = &mut fill[k as usize];
             xz[*slot as usize] = [p[0], p[2]];
             y[*slot as usize] = p[1];
             *slot += 1;
@@ -635,7 +647,7 @@ pub fn check_trajectories_points(
     // Only points some waypoint could touch go into the hash.
     let (wy_lo, wy_hi) = waypoints.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), p| (a.min(p[1]), b.max(p[1])));
     let (y_lo, y_hi) = (wy_lo + body.floor_clearance, wy_hi + body.height);
-    let hash = FloorHash::new(points.iter().copied().filter(|p| p[1] >= y_lo && p[1] <= y_hi));
+    let hash = FloorHash::new(points, y_lo, y_hi);
     let mut check = TrajectoryCheck { clearance: vec![f32::INFINITY; k], first_hit: vec![-1; k] };
     for (t, traj) in waypoints.chunks(w.max(1)).enumerate().take(k) {
         for (i, p) in traj.iter().enumerate() {

@@ -49,10 +49,19 @@ pub struct NavGrid {
     origin: [f32; 2],
     resolution: f32,
     occupied: Vec<bool>,
+    /// Per cell, bit `m` set when move `MOVES[m]` is allowed from it: computed once, so the Dijkstra inner loop
+    /// does no bounds or corner checks.
+    moves: Vec<u16>,
 }
 
-/// Heap entry ordered by distance: the bits of a non-negative `f64` sort like the number.
-type Entry = Reverse<(u64, u32)>;
+/// Heap entry: the bits of a non-negative `f32` distance (they sort like the number) above the cell index, in
+/// one word. The key is only the priority; the exact distance lives in an `f64` array, and a cell improved after
+/// it was expanded is simply pushed and expanded again, so key rounding never costs correctness.
+type Entry = Reverse<u64>;
+
+fn entry(d: f64, c: usize) -> Entry {
+    Reverse(((d as f32).to_bits() as u64) << 32 | c as u64)
+}
 
 impl NavGrid {
     /// `occupied` is row-major `rows x cols`; `origin` is the world `(x, z)` of the grid's corner at cell (0, 0).
@@ -72,7 +81,37 @@ impl NavGrid {
         if !(resolution.is_finite() && resolution > 0.0) {
             return Err(invalid!("grid resolution must be a finite number > 0, got {resolution}"));
         }
-        Ok(Self { rows, cols, origin, resolution, occupied })
+        let moves = Self::allowed_moves(rows, cols, &occupied);
+        Ok(Self { rows, cols, origin, resolution, occupied, moves })
+    }
+
+    /// The move bits of every cell. Each cell's 5 x 5 neighbourhood (the longest move's reach) is packed into a
+    /// 25-bit word; a move is allowed when the word holds all the cells the move needs, one mask test each.
+    fn allowed_moves(rows: usize, cols: usize, occupied: &[bool]) -> Vec<u16> {
+        let bit = |di: i32, dj: i32| 1u32 << ((di + 2) * 5 + dj + 2);
+        let needs: [u32; 16] = MOVES.map(|((di, dj), via)| via.iter().fold(bit(0, 0) | bit(di, dj), |m, &(vi, vj)| m | bit(vi, vj)));
+        // Padded by two blocked cells on each side so the neighbourhood needs no bounds checks.
+        let pc = cols + 4;
+        let mut free = vec![false; (rows + 4) * pc];
+        for i in 0..rows {
+            for j in 0..cols {
+                free[(i + 2) * pc + j + 2] = !occupied[i * cols + j];
+            }
+        }
+        let mut moves = vec![0u16; rows * cols];
+        for i in 0..rows {
+            for j in 0..cols {
+                let mut word = 0u32;
+                for di in 0..5 {
+                    let row = &free[(i + di) * pc + j..(i + di) * pc + j + 5];
+                    for (dj, &f) in row.iter().enumerate() {
+                        word |= (f as u32) << (di * 5 + dj);
+                    }
+                }
+                moves[i * cols + j] = needs.iter().enumerate().fold(0u16, |acc, (m, &need)| acc | (((word & need) == need) as u16) << m);
+            }
+        }
+        moves
     }
 
     pub fn rows(&self) -> usize {
@@ -203,40 +242,39 @@ impl NavGrid {
     fn dijkstra(&self, seeds: &[(usize, f64)], parents: Option<&mut [u32]>, mut stop: impl FnMut(usize, f64) -> bool) -> Vec<f64> {
         let n = self.rows * self.cols;
         let mut dist = vec![f64::INFINITY; n];
-        let mut done = vec![false; n];
         let mut parents = parents;
         let mut heap: BinaryHeap<Entry> = BinaryHeap::with_capacity(1024);
         for &(c, d) in seeds {
             if d < dist[c] {
                 dist[c] = d;
-                heap.push(Reverse((d.to_bits(), c as u32)));
+                heap.push(entry(d, c));
             }
         }
-        let step: Vec<f64> = MOVES.iter().map(|((di, dj), _)| self.resolution as f64 * ((di * di + dj * dj) as f64).sqrt()).collect();
-        while let Some(Reverse((bits, c))) = heap.pop() {
-            let c = c as usize;
-            if done[c] {
+        let cols = self.cols as isize;
+        let delta: [isize; 16] = MOVES.map(|((di, dj), _)| di as isize * cols + dj as isize);
+        let step: [f64; 16] = MOVES.map(|((di, dj), _)| self.resolution as f64 * ((di * di + dj * dj) as f64).sqrt());
+        while let Some(Reverse(key)) = heap.pop() {
+            let c = (key & 0xffff_ffff) as usize;
+            let d = dist[c];
+            // A stale entry: the cell was reached by a shorter route since it was pushed.
+            if (d as f32).to_bits() < (key >> 32) as u32 {
                 continue;
             }
-            done[c] = true;
-            let d = f64::from_bits(bits);
             if stop(c, d) {
                 break;
             }
-            let (i, j) = ((c / self.cols) as i64, (c % self.cols) as i64);
-            for (m, ((di, dj), via)) in MOVES.iter().enumerate() {
-                let (ni, nj) = (i + *di as i64, j + *dj as i64);
-                if !self.free(ni, nj) || !via.iter().all(|(vi, vj)| self.free(i + *vi as i64, j + *vj as i64)) {
-                    continue;
-                }
-                let nc = ni as usize * self.cols + nj as usize;
+            let mut allowed = self.moves[c];
+            while allowed != 0 {
+                let m = allowed.trailing_zeros() as usize;
+                allowed &= allowed - 1;
+                let nc = (c as isize + delta[m]) as usize;
                 let nd = d + step[m];
                 if nd < dist[nc] {
                     dist[nc] = nd;
                     if let Some(p) = parents.as_deref_mut() {
                         p[nc] = c as u32;
                     }
-                    heap.push(Reverse((nd.to_bits(), nc as u32)));
+                    heap.push(entry(nd, nc));
                 }
             }
         }
@@ -256,18 +294,18 @@ impl NavGrid {
         let seeds = self.seeds(goals)?;
         let entries = self.attach(start);
         let mut best = (f64::INFINITY, None);
-        let mut joined = 0;
+        let mut joined = vec![false; entries.len()];
         self.dijkstra(&seeds, parents, |c, d| {
             if d >= best.0 {
                 return true;
             }
-            if let Some(&(_, extra)) = entries.iter().find(|(e, _)| *e == c) {
-                joined += 1;
-                if d + extra < best.0 {
-                    best = (d + extra, Some(c));
+            if let Some(k) = entries.iter().position(|(e, _)| *e == c) {
+                joined[k] = true;
+                if d + entries[k].1 < best.0 {
+                    best = (d + entries[k].1, Some(c));
                 }
             }
-            joined == entries.len()
+            joined.iter().all(|&j| j)
         });
         Ok(best)
     }
