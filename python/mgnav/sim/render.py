@@ -80,6 +80,20 @@ def _box_mesh(h: tuple[float, float, float], tile: float, hidden: tuple[str, ...
     return verts, idx, uvs, normals
 
 
+def _part_corners(part: Part) -> np.ndarray:
+    """The 8 corners (8, 3) of the part's oriented bounding box in world coordinates."""
+    hx, hy, hz = part.half_extents
+    yaw = part.yaw if part.shape == "box" else 0.0
+    c, s = math.cos(yaw), math.sin(yaw)
+    out = []
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            for sz in (-1, 1):
+                lx, ly, lz = sx * hx, sy * hy, sz * hz
+                out.append((part.center[0] + lx * c + lz * s, part.center[1] + ly, part.center[2] - lx * s + lz * c))
+    return np.asarray(out)
+
+
 class SceneRenderer:
     """Owns a pybullet DIRECT client holding the scene's bodies; renders RGB, depth and instance ids."""
 
@@ -90,6 +104,12 @@ class SceneRenderer:
         self._instance_of_body: dict[int, int] = {}
         self._lut = np.full(1, -1, dtype=np.int32)
         self._lut_dirty = False
+        # frustum culling state: bodies outside the view get alpha 0, which TinyRenderer skips entirely
+        self._rgba: dict[int, list[float]] = {}
+        self._corners: dict[int, np.ndarray] = {}
+        self._hidden: set[int] = set()
+        self._corner_cache: tuple[np.ndarray, np.ndarray] | None = None
+        self.culling = True
         self._projection = pb.computeProjectionMatrixFOV(
             fov=self.camera.vfov, aspect=self.camera.width / self.camera.height,
             nearVal=self.camera.near, farVal=self.camera.far, physicsClientId=self.client,
@@ -121,12 +141,19 @@ class SceneRenderer:
         if part.material.texture is not None:
             pb.changeVisualShape(body, -1, textureUniqueId=self._texture(part.material.texture), physicsClientId=self.client)
         self._instance_of_body[body] = instance
+        self._rgba[body] = rgba
+        self._corners[body] = _part_corners(part)
+        self._corner_cache = None
         self._lut_dirty = True
         return body
 
     def remove_body(self, body: int) -> None:
         pb.removeBody(body, physicsClientId=self.client)
         self._instance_of_body.pop(body, None)
+        self._rgba.pop(body, None)
+        self._corners.pop(body, None)
+        self._hidden.discard(body)
+        self._corner_cache = None
         self._lut_dirty = True
 
     def _rebuild_lut(self) -> None:
@@ -148,6 +175,8 @@ class SceneRenderer:
         target = (eye_t[0] + fwd[0], eye_t[1] + fwd[1], eye_t[2] + fwd[2])
         up = (math.sin(yaw) * math.sin(pitch), math.cos(pitch), math.cos(yaw) * math.sin(pitch))
         view = pb.computeViewMatrix(eye_t, target, up, physicsClientId=self.client)
+        if self.culling:
+            self._cull(np.asarray(eye_t), np.asarray(fwd), np.asarray(up))
         _, _, rgba, zbuf, seg = pb.getCameraImage(
             cam.width, cam.height, view, self._projection, renderer=pb.ER_TINY_RENDERER, shadow=0,
             lightDirection=(0.4, 1.0, 0.3), lightAmbientCoeff=0.62, lightDiffuseCoeff=0.42, lightSpecularCoeff=0.0,
@@ -162,6 +191,38 @@ class SceneRenderer:
         seg = np.asarray(seg, dtype=np.int64).reshape(cam.height, cam.width)
         instance = self._lut[np.clip(seg + 1, 0, len(self._lut) - 1)]
         return {"rgb": np.ascontiguousarray(rgba[:, :, :3]), "depth": depth[:, :, None], "instance": instance}
+
+    def _cull(self, eye: np.ndarray, fwd: np.ndarray, up: np.ndarray) -> None:
+        """Hide bodies whose box lies wholly outside one frustum plane; show the others. Conservative: a body
+        that may cover a pixel is always drawn, so images are identical with and without culling."""
+        if self._corner_cache is None:
+            ids = np.fromiter(self._corners, dtype=np.int64, count=len(self._corners))
+            corners = np.stack([self._corners[int(b)] for b in ids]) if len(ids) else np.zeros((0, 8, 3))
+            self._corner_cache = (ids, corners)
+        ids, corners = self._corner_cache
+        if not len(ids):
+            return
+        right = np.cross(fwd, up)
+        rel = corners - eye
+        z = rel @ fwd
+        x = rel @ right
+        y = rel @ up
+        tx = math.tan(math.radians(self.camera.hfov) / 2) * 1.02  # a hair wider: rounding never drops a pixel
+        ty = math.tan(math.radians(self.camera.vfov) / 2) * 1.02
+        outside = (
+            (z < self.camera.near * 0.5).all(1)
+            | (x > tx * z).all(1)
+            | (x < -tx * z).all(1)
+            | (y > ty * z).all(1)
+            | (y < -ty * z).all(1)
+        )
+        for body, out in zip(ids.tolist(), outside.tolist()):
+            if out and body not in self._hidden:
+                pb.changeVisualShape(body, -1, rgbaColor=[*self._rgba[body][:3], 0.0], physicsClientId=self.client)
+                self._hidden.add(body)
+            elif not out and body in self._hidden:
+                pb.changeVisualShape(body, -1, rgbaColor=self._rgba[body], physicsClientId=self.client)
+                self._hidden.discard(body)
 
     def close(self) -> None:
         if self.client >= 0:
