@@ -228,18 +228,20 @@ pub(crate) fn normalise_rows(rows: &mut [f32], dim: usize, what: &str) -> Result
     }
     for (i, row) in rows.chunks_exact_mut(dim).enumerate() {
         let norm = row_norm(row, what, i)?;
-        row.iter_mut().for_each(|v| *v /= norm);
+        row.iter_mut().for_each(|v| *v = (*v as f64 / norm) as f32);
     }
     Ok(())
 }
 
-/// The L2 norm of one embedding row, or an error if it holds NaN / inf or is (numerically) zero.
-pub(crate) fn row_norm(row: &[f32], what: &str, index: usize) -> Result<f32> {
+/// The L2 norm of one embedding row (in f64, so huge finite values do not overflow), or an error if it holds
+/// NaN / inf or is (numerically) zero.
+pub(crate) fn row_norm(row: &[f32], what: &str, index: usize) -> Result<f64> {
     if let Some(bad) = row.iter().find(|v| !v.is_finite()) {
         return Err(invalid!("{what} row {index} holds a non-finite value ({bad}); embeddings must be finite"));
     }
-    let norm = row.iter().map(|v| (*v as f64) * (*v as f64)).sum::<f64>().sqrt() as f32;
-    if !(norm > 1e-12) {
+    // Finite entries (checked above) give a finite norm, so a plain comparison is enough.
+    let norm = row.iter().map(|v| (*v as f64) * (*v as f64)).sum::<f64>().sqrt();
+    if norm <= 1e-12 {
         return Err(invalid!("{what} row {index} has zero norm; an embedding must be a non-zero vector"));
     }
     Ok(norm)
@@ -248,7 +250,7 @@ pub(crate) fn row_norm(row: &[f32], what: &str, index: usize) -> Result<f32> {
 fn check_unit_rows(rows: &[f32], dim: usize, what: &str) -> Result<()> {
     for (i, row) in rows.chunks_exact(dim).enumerate() {
         let norm = row_norm(row, what, i)?;
-        if (norm - 1.0).abs() > NORMALISED_TOLERANCE {
+        if (norm - 1.0).abs() > NORMALISED_TOLERANCE as f64 {
             return Err(invalid!("{what} row {i} has norm {norm}, expected a unit vector"));
         }
     }

@@ -183,11 +183,11 @@ fn prepare<'q>(
     }
     let norm = row_norm(query.embedding, "embedding", 0)?;
     unit.clear();
-    unit.extend(query.embedding.iter().map(|v| v / norm));
+    unit.extend(query.embedding.iter().map(|v| (*v as f64 / norm) as f32));
     objects.clear();
     for (i, row) in query.object_embeddings.chunks_exact(dim).enumerate() {
         let norm = row_norm(row, "object embeddings", i)?;
-        objects.extend(row.iter().map(|v| v / norm));
+        objects.extend(row.iter().map(|v| (*v as f64 / norm) as f32));
     }
     Ok(Prepared { categories: query.object_categories })
 }
@@ -448,7 +448,7 @@ mod tests {
         let g = small();
         let c = Retriever::new().localize(&g, &Query::image(&[0.6, 0.8]), Mode::Keyframe, 3).unwrap();
         assert_eq!(c[0].node, 1);
-        assert!((c[0].keyframe - (0.6 * 0.7071 + 0.8 * 0.7071)).abs() < 1e-3);
+        assert!((c[0].keyframe - 1.4 * std::f32::consts::FRAC_1_SQRT_2).abs() < 1e-3);
         assert_eq!(c.iter().map(|c| c.node).collect::<Vec<_>>(), vec![1, 0, 2]);
     }
 
