@@ -138,3 +138,37 @@ def test_scene_range_rejects_evaluation_seeds():
         parse_range("990-1004")
     with pytest.raises(ConfigError, match="A-B"):
         parse_range("x")
+
+
+class PairGeometry:
+    """Stand-in for GeometryModel.pooled_tokens: (B, 4, 8) tokens that depend on both images."""
+
+    def __init__(self) -> None:
+        self.pairs = 0
+
+    def pooled_tokens(self, obs, goal):
+        self.pairs += obs.shape[0]
+        feats = torch.cat([obs.mean((2, 3)), goal.mean((2, 3)), (obs - goal).abs().mean((2, 3))[:, :2]], 1)
+        return feats[:, None, :].expand(-1, 4, -1).contiguous()
+
+
+def test_geometry_tokens_are_cached_and_train_the_adapter(tmp_path):
+    from mgnav.policy.train_policy import attach_geometry
+
+    data = generate_scene_samples(SquareRoom(), 0, ExpertDataConfig(horizon=6, image_size=16, samples_per_scene=16, critic_candidates=3))
+    geo = PairGeometry()
+    attach_geometry(data, geo, tmp_path / "geo.npy", batch=4)
+    n_image = int((data["mode"] == IMAGE).sum())
+    assert geo.pairs == n_image and data["geometry"].shape == (16, 4, 8)
+    assert not data["geometry"][data["mode"] == POINT].any() and data["geometry"][data["mode"] == IMAGE].any()
+    again = {k: v for k, v in data.items() if k != "geometry"}
+    attach_geometry(again, geo, tmp_path / "geo.npy")
+    assert geo.pairs == n_image  # read from the cache, not recomputed
+    cfg = PolicyConfig(image_size=16, obs_size=(32, 32), token_dim=32, heads=2, depth=1, backbone_dim=16,
+                       patch_size=4, former_heads=2, former_layers=1, former_ff=32, queries_per_frame=4,
+                       horizon=6, geometry_tokens=4, geometry_dim=8)
+    net0 = NavDPNetwork(cfg)
+    before = net0.adapter.mlp[1].weight.detach().clone()
+    torch.manual_seed(0)
+    net, _ = train(data, cfg, TrainConfig(steps=3, batch=8, lr=1e-2, adapter_dropout=0.0, save_every=3), tmp_path, progress=False)
+    assert not torch.allclose(net.adapter.mlp[1].weight, before)  # gradients reached the adapter

@@ -37,15 +37,15 @@ class PolicyConfig:
     backbone: str = "conv"  # "conv" (compact default) or "vit" (timm ViT, NavDP's DINOv2 ViT-S/14 layout)
     image_size: int = 64  # side of the square the backbones see; observations are resized to it
     obs_size: tuple[int, int] = (128, 128)  # (H, W) the policy accepts from the simulator
-    token_dim: int = 128  # width of the condition and the denoiser
+    token_dim: int = 96  # width of the condition and the denoiser
     heads: int = 4
-    depth: int = 3  # denoiser TransformerDecoder layers (NavDP: temporal_depth)
+    depth: int = 2  # denoiser TransformerDecoder layers (NavDP: temporal_depth)
     backbone_dim: int = 64  # width of the backbone tokens (NavDP: 384)
     backbone_depth: int = 4  # ViT blocks (vit backbone only)
     backbone_heads: int = 4  # ViT heads (vit backbone only)
     patch_size: int = 8  # stride of the conv stem or the ViT patch size (NavDP: 14)
     former_heads: int = 4
-    former_layers: int = 2
+    former_layers: int = 1  # NavDP: 2
     former_ff: int = 256  # NavDP keeps PyTorch's default 2048
     memory_size: int = 1  # RGB frames in the memory queue (NavDP: 8)
     queries_per_frame: int = 16  # learned queries per memory frame (NavDP: 16, i.e. 128 queries for 8 frames)
@@ -59,6 +59,7 @@ class PolicyConfig:
     geometry_tokens: int = 8  # n of GeometryAggregator.pooled_tokens (B, n, D')
     geometry_dim: int = 256  # D' of GeometryAggregator.pooled_tokens (2 x the compact aggregator's 128)
     stop_head: bool = True
+    dropout: float = 0.0  # transformer dropout; NavDP keeps PyTorch's 0.1, off here: it costs a CPU step ~15%
 
     def __post_init__(self) -> None:
         if self.backbone not in ("conv", "vit"):
@@ -131,6 +132,7 @@ class PolicyConfig:
             depth_scale=1.0,
             adapter=adapter,
             stop_head=False,
+            dropout=0.1,
         )
         return replace(base, **overrides)
 
@@ -223,7 +225,7 @@ class RGBDEncoder(nn.Module):
         self.former_query = LearnedPositions(d, config.n_queries)
         self.former_pe = LearnedPositions(d, (config.memory_size + 1) * config.patches_per_image)
         layer = nn.TransformerDecoderLayer(
-            d, config.former_heads, dim_feedforward=config.former_ff, batch_first=True
+            d, config.former_heads, dim_feedforward=config.former_ff, dropout=config.dropout, batch_first=True
         )
         self.former_net = nn.TransformerDecoder(layer, config.former_layers)
         self.project_layer = nn.Linear(d, config.token_dim)
@@ -325,7 +327,8 @@ class NavDPNetwork(nn.Module):
         self.image_encoder = ImageGoalEncoder(config)
         self.nogoal_token = nn.Parameter(torch.zeros(1, d))
         layer = nn.TransformerDecoderLayer(
-            d, config.heads, dim_feedforward=4 * d, activation="gelu", batch_first=True, norm_first=True
+            d, config.heads, dim_feedforward=4 * d, dropout=config.dropout, activation="gelu", batch_first=True,
+            norm_first=True,
         )
         self.decoder = nn.TransformerDecoder(layer, config.depth)
         self.input_embed = nn.Linear(config.waypoint_dim, d)

@@ -35,7 +35,7 @@ HELP = "generate expert data on training scenes and train the local diffusion po
 @dataclass
 class TrainConfig:
     steps: int = 6000
-    batch: int = 48
+    batch: int = 32
     lr: float = 5e-4
     weight_decay: float = 1e-4
     adapter_dropout: float = 0.5
@@ -72,15 +72,20 @@ def generate_data(folder: Path, seeds: range, config: ExpertDataConfig, make_wor
         from mgnav.policy.sim_expert import SimExpertWorld
 
         make_world = SimExpertWorld.from_seed
-    for seed in tqdm(todo, desc="expert data (scenes)", unit="scene"):
-        world = make_world(seed)
-        try:
-            data = generate_scene_samples(world, seed, config)
-        finally:
-            close = getattr(world, "close", None)
-            if close is not None:
-                close()
-        write_shard(shard_path(folder, seed), data, config)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # the resizes are tiny: extra threads only spin on a shared box
+    try:
+        for seed in tqdm(todo, desc="expert data (scenes)", unit="scene"):
+            world = make_world(seed)
+            try:
+                data = generate_scene_samples(world, seed, config)
+            finally:
+                close = getattr(world, "close", None)
+                if close is not None:
+                    close()
+            write_shard(shard_path(folder, seed), data, config)
+    finally:
+        torch.set_num_threads(threads)
 
 
 class Batches:
@@ -104,7 +109,50 @@ class Batches:
             "candidates": torch.from_numpy(d["candidates"][idx]),
             "labels": torch.from_numpy(d["labels"][idx]),
             "stop": torch.from_numpy(d["stop"][idx].astype(np.float32)),
+            **({"geometry": torch.from_numpy(d["geometry"][idx].astype(np.float32))} if "geometry" in d else {}),
         }
+
+
+def file_digest(path: Path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()[:16]
+
+
+def attach_geometry(data: dict[str, np.ndarray], geometry: Any, cache: Path, batch: int = 32) -> None:
+    """Pooled geometry tokens of every image-goal sample (point-goal rows stay zero), computed once with the
+    frozen geometry model and cached (atomically) at `cache`; adds data["geometry"] (N, n, D') float16."""
+    from tqdm import tqdm
+
+    n = len(data["mode"])
+    if cache.is_file():
+        tokens = np.load(cache)
+        if len(tokens) == n:
+            data["geometry"] = tokens
+            return
+    rows = np.flatnonzero(data["mode"] == IMAGE)
+    tokens = None
+    with torch.no_grad():
+        for i in tqdm(range(0, len(rows), batch), desc="geometry tokens", unit="batch"):
+            idx = rows[i : i + batch]
+            obs = torch.from_numpy(data["rgb"][idx]).permute(0, 3, 1, 2).float() / 255.0
+            goal = torch.from_numpy(data["goal_rgb"][idx]).permute(0, 3, 1, 2).float() / 255.0
+            out = geometry.pooled_tokens(obs, goal).numpy().astype(np.float16)
+            if tokens is None:
+                tokens = np.zeros((n, *out.shape[1:]), np.float16)
+            tokens[idx] = out
+    if tokens is None:
+        return
+    def write(path: Path) -> None:
+        with open(path, "wb") as fh:
+            np.save(fh, tokens)
+
+    atomic_write(cache, write)
+    data["geometry"] = tokens
 
 
 def displacements(traj: torch.Tensor, step_scale: float) -> torch.Tensor:
@@ -119,7 +167,6 @@ def displacements(traj: torch.Tensor, step_scale: float) -> torch.Tensor:
 def losses(
     net: NavDPNetwork,
     batch: dict[str, torch.Tensor],
-    geometry: Any,
     train: TrainConfig,
     gen: torch.Generator,
     sampler: Any,
@@ -141,9 +188,8 @@ def losses(
     goal_tok = torch.where(is_image[:, None], image_tok, point_tok)
     goal_tok = torch.where(nogoal[:, None], net.no_goal_token(b), goal_tok)
     geo, present = None, None
-    if net.adapter is not None and geometry is not None and bool(is_image.any()):
-        with torch.no_grad():
-            geo = geometry.pooled_tokens(batch["rgb"], batch["goal_rgb"]).float()
+    if net.adapter is not None and "geometry" in batch and bool(is_image.any()):
+        geo = batch["geometry"]
         present = is_image & (torch.rand(b, generator=gen) >= train.adapter_dropout)
     cond = net.condition(memory, goal_tok, geo, present)
 
@@ -155,13 +201,17 @@ def losses(
     eps = net.predict_noise(sampler.add_noise(x0, noise, t), t, cond)
     loss_noise = F.mse_loss(eps, noise)
 
-    cands = batch["candidates"]
-    m = cands.shape[1]
+    # Two candidates per sample (the expert and one other, drawn at random) keep the critic's batch small.
+    pick = torch.randint(1, batch["candidates"].shape[1], (b,), generator=gen)
+    rows = torch.arange(b)
+    cands = torch.stack([batch["candidates"][:, 0], batch["candidates"][rows, pick]], dim=1)
+    labels = torch.stack([batch["labels"][:, 0], batch["labels"][rows, pick]], dim=1)
+    m = 2
     cx = displacements(cands, c.step_scale).flatten(0, 1)
     if c.waypoint_dim > 2:
         cx = F.pad(cx, (0, c.waypoint_dim - 2))
     critic = net.predict_critic(cx, cond.repeat_interleave(m, dim=0))
-    loss_critic = F.mse_loss(critic, batch["labels"].flatten())
+    loss_critic = F.mse_loss(critic, labels.flatten())
 
     out = {"noise": loss_noise, "critic": loss_critic}
     if net.stop is not None and bool(is_image.any()):
@@ -189,7 +239,6 @@ def train(
     policy_config: PolicyConfig,
     train_config: TrainConfig,
     work: Path,
-    geometry: Any = None,
     progress: bool = True,
 ) -> tuple[NavDPNetwork, dict[str, Any]]:
     from tqdm import tqdm
@@ -223,7 +272,7 @@ def train(
         lr = train_config.lr * 0.5 * (1 + math.cos(math.pi * step / train_config.steps))
         for g in opt.param_groups:
             g["lr"] = lr
-        out = losses(net, batches.sample(train_config.batch), geometry, train_config, gen, sampler)
+        out = losses(net, batches.sample(train_config.batch), train_config, gen, sampler)
         opt.zero_grad(set_to_none=True)
         out["total"].backward()
         torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
@@ -255,8 +304,8 @@ def train(
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenes", default="0-159", help="training scene seeds A-B (within 0-999)")
-    parser.add_argument("--samples-per-scene", type=int, default=96)
+    parser.add_argument("--scenes", default="0-199", help="training scene seeds A-B (within 0-999)")
+    parser.add_argument("--samples-per-scene", type=int, default=80)
     parser.add_argument("--data", type=Path, default=Path("runs/policy_data"), help="expert-data shard folder")
     parser.add_argument("--work", type=Path, default=Path("runs/policy_train"), help="resumable training state")
     parser.add_argument("--out", type=Path, default=DEFAULT_CHECKPOINT, help="shipped fp16 safetensors")
@@ -268,7 +317,36 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--geometry", default=None, help="geometry checkpoint (default: the shipped one)")
     parser.add_argument("--minutes", type=float, default=0.0, help="wall budget of the training stage (0: none)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest on a shared box)")
     parser.add_argument("--data-only", action="store_true", help="only generate the expert data")
+
+
+def _attach_geometry_or_skip(data: dict[str, np.ndarray], policy_config: PolicyConfig, args: argparse.Namespace) -> str | None:
+    """Geometry tokens from the frozen geometry model when one is available; without one the adapter trains on
+    its 'absent' tokens only, and a later run (more --steps) continues with geometry once it ships."""
+    from mgnav.errors import CheckpointError
+    from mgnav.policy.geometry import load_geometry
+    from mgnav.policy.vggt_loading import SHIPPED_DIR, WEIGHTS_NAME
+
+    try:
+        geometry = load_geometry(args.geometry).eval()
+    except CheckpointError as exc:
+        print(f"policy: no geometry model ({exc}); the adapter sees no geometry in this run")
+        return None
+    size = geometry.config.image_size
+    tokens = geometry.pooled_tokens(torch.zeros(1, 3, size, size), torch.zeros(1, 3, size, size))
+    if tuple(tokens.shape[1:]) != (policy_config.geometry_tokens, policy_config.geometry_dim):
+        raise ConfigError(f"geometry pooled tokens {tuple(tokens.shape[1:])} do not fit the adapter "
+                          f"({policy_config.geometry_tokens}, {policy_config.geometry_dim})")
+    if size != policy_config.image_size:
+        raise ConfigError(f"geometry image_size {size} != policy image_size {policy_config.image_size}: "
+                          "the expert data is stored at the policy's size")
+    weights = Path(args.geometry) if args.geometry else SHIPPED_DIR / WEIGHTS_NAME
+    if weights.is_dir():
+        weights = weights / WEIGHTS_NAME
+    digest = file_digest(weights)
+    attach_geometry(data, geometry, args.work / f"geometry_tokens_{digest}_{len(data['mode'])}.npy")
+    return f"{weights.name}:{digest}"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -283,25 +361,16 @@ def run(args: argparse.Namespace) -> int:
     data_wall = time.perf_counter() - t0
     if args.data_only:
         return 0
-    torch.set_num_threads(max(1, torch.get_num_threads()))
+    torch.set_num_threads(args.threads)
     data = load_shards(args.data, seeds, data_config)
-    geometry = None
+    args.work.mkdir(parents=True, exist_ok=True)
+    geometry_id = None
     if policy_config.adapter:
-        from mgnav.policy.geometry import load_geometry
-
-        geometry = load_geometry(args.geometry).eval()
-        tokens = geometry.pooled_tokens(torch.zeros(1, 3, geometry.config.image_size, geometry.config.image_size),
-                                        torch.zeros(1, 3, geometry.config.image_size, geometry.config.image_size))
-        if tuple(tokens.shape[1:]) != (policy_config.geometry_tokens, policy_config.geometry_dim):
-            raise ConfigError(f"geometry pooled tokens {tuple(tokens.shape[1:])} do not fit the adapter "
-                              f"({policy_config.geometry_tokens}, {policy_config.geometry_dim})")
-        if geometry.config.image_size != policy_config.image_size:
-            raise ConfigError(f"geometry image_size {geometry.config.image_size} != policy image_size "
-                              f"{policy_config.image_size}: the cached data is stored at the policy's size")
+        geometry_id = _attach_geometry_or_skip(data, policy_config, args)
     train_config = TrainConfig(steps=args.steps, batch=args.batch, lr=args.lr, adapter_dropout=args.adapter_dropout,
                                seed=args.seed, minutes=args.minutes)
-    args.work.mkdir(parents=True, exist_ok=True)
-    net, summary = train(data, policy_config, train_config, args.work, geometry)
+    net, summary = train(data, policy_config, train_config, args.work)
+    summary["geometry"] = geometry_id
     summary.update({"scenes": args.scenes, "samples_per_scene": args.samples_per_scene,
                     "data_wall_s": round(data_wall, 1), "image_goal_samples": int((data["mode"] == IMAGE).sum()),
                     "point_goal_samples": int((data["mode"] == POINT).sum()),

@@ -1,0 +1,223 @@
+"""`mgnav policy-eval`: the local policy alone on evaluation scenes (seeds >= 1000).
+
+Two tasks, each with and without the geometry adapter:
+
+* point-goal hops of 1-3 m (geodesic) from a random free pose with a random heading: success when the agent
+  comes within `--pointgoal-success` (0.3 m) of the goal within the step limit; collisions are counted per
+  episode (forward steps the collision world had to slide or stop);
+* image-goal final approach: the goal view is rendered at a goal pose, the agent starts 1-3 m (geodesic) away
+  heading along its shortest path give or take 60 degrees; success = the policy itself calls stop (its
+  goal-match head) within 1.0 m (geodesic) of the goal. No oracle distance is read by the policy.
+
+Episodes are drawn from `--seed` and the scene seed, so every variant sees the same episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mgnav.errors import ConfigError
+from mgnav.io_utils import atomic_write_json
+
+HELP = "evaluate the local policy alone: point-goal hops and image-goal final approach, with/without adapter"
+
+
+@dataclass
+class EpisodeResult:
+    task: str
+    variant: str
+    scene_seed: int
+    episode: int
+    success: bool
+    steps: int
+    collisions: int
+    final_distance: float
+    stop_called: bool
+    wall_s: float
+
+
+def parse_seeds(text: str) -> list[int]:
+    try:
+        a, _, b = text.partition("-")
+        lo, hi = int(a), int(b or a)
+    except ValueError:
+        raise ConfigError(f"--scene-seeds must look like A-B, got {text!r}") from None
+    if lo < 1000 or hi < lo:
+        raise ConfigError(f"evaluation scenes are seeds >= 1000 (0-999 train the policy), got {text!r}")
+    return list(range(lo, hi + 1))
+
+
+def _yaw_of(d: np.ndarray) -> float:
+    return math.atan2(-float(d[0]), -float(d[1]))
+
+
+def draw_episode(world, rng: np.random.Generator, lo: float, hi: float):
+    """(start (2,), start_yaw, goal (2,), path) with geodesic length in [lo, hi]."""
+    for _ in range(200):
+        start = world.random_free_point(rng)
+        goal = world.random_free_point(rng)
+        path = world.shortest_path(start, goal)
+        if path is None or len(path) < 2:
+            continue
+        length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+        if lo <= length <= hi:
+            return start, path
+    return None
+
+
+def run_pointgoal(world, policy, start, yaw, goal, max_steps: int, success_m: float):
+    from mgnav.policy.policy_data import world_to_robot_batch
+    from mgnav.policy.tracking import waypoints_to_action
+
+    x, z = float(start[0]), float(start[1])
+    collisions = 0
+    policy.reset()
+    for step in range(max_steps):
+        goal_fl = world_to_robot_batch(x, z, yaw, goal)
+        if np.linalg.norm(goal_fl) < success_m:
+            return True, step, collisions, float(np.linalg.norm(goal_fl)), False
+        rgb, depth = world.render(x, z, yaw)
+        out = policy.pointgoal(rgb, depth, goal_fl.astype(np.float32))
+        x, z, yaw, hit = world.step(x, z, yaw, waypoints_to_action(out.waypoints))
+        collisions += int(hit)
+    d = float(np.linalg.norm(world_to_robot_batch(x, z, yaw, goal)))
+    return d < success_m, max_steps, collisions, d, False
+
+
+def run_imagegoal(world, policy, start, yaw, goal, goal_rgb, max_steps: int, success_m: float):
+    from mgnav.policy.tracking import waypoints_to_action
+
+    x, z = float(start[0]), float(start[1])
+    collisions = 0
+    policy.reset()
+    for step in range(max_steps):
+        rgb, depth = world.render(x, z, yaw)
+        out = policy.imagegoal(rgb, depth, goal_rgb)
+        if out.stop:
+            d = world.geodesic(np.array([x, z]), goal)
+            return d < success_m, step, collisions, d, True
+        x, z, yaw, hit = world.step(x, z, yaw, waypoints_to_action(out.waypoints))
+        collisions += int(hit)
+    return False, max_steps, collisions, world.geodesic(np.array([x, z]), goal), False
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scene-seeds", default="1000-1004", help="evaluation scene seeds A-B (>= 1000)")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes per task and variant")
+    parser.add_argument("--tasks", default="pointgoal,imagegoal")
+    parser.add_argument("--variants", default="adapter,no-adapter")
+    parser.add_argument("--checkpoint", default=None, help="policy checkpoint (default: the shipped one)")
+    parser.add_argument("--geometry", default=None, help="geometry checkpoint (default: the shipped one)")
+    parser.add_argument("--samples", type=int, default=16, help="K trajectories per call")
+    parser.add_argument("--pointgoal-success", type=float, default=0.3)
+    parser.add_argument("--imagegoal-success", type=float, default=1.0)
+    parser.add_argument("--max-steps", type=int, default=60)
+    parser.add_argument("--stop-threshold", type=float, default=0.5)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (more only help on an idle machine)")
+    parser.add_argument("--out", type=Path, default=None, help="write episodes.jsonl and summary.json here")
+
+
+def summarize(results: list[EpisodeResult]) -> dict[str, dict[str, float]]:
+    groups: dict[str, list[EpisodeResult]] = {}
+    for r in results:
+        groups.setdefault(f"{r.task}/{r.variant}", []).append(r)
+    return {
+        key: {
+            "episodes": len(rs),
+            "success_pct": round(100.0 * np.mean([r.success for r in rs]), 1),
+            "collisions_per_episode": round(float(np.mean([r.collisions for r in rs])), 2),
+            "mean_steps": round(float(np.mean([r.steps for r in rs])), 1),
+            "stop_called_pct": round(100.0 * np.mean([r.stop_called for r in rs]), 1),
+            "mean_final_distance_m": round(float(np.mean([r.final_distance for r in rs])), 2),
+        }
+        for key, rs in groups.items()
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+    from tqdm import tqdm
+
+    from mgnav.policy.navpolicy import DEFAULT_CHECKPOINT, NavPolicy, load_network
+    from mgnav.policy.policy_data import wrap
+    from mgnav.policy.sim_expert import SimExpertWorld
+
+    torch.set_num_threads(args.threads)
+    seeds = parse_seeds(args.scene_seeds)
+    tasks = [t for t in args.tasks.split(",") if t]
+    variants = [v for v in args.variants.split(",") if v]
+    for t in tasks:
+        if t not in ("pointgoal", "imagegoal"):
+            raise ConfigError(f"unknown task {t!r}; expected pointgoal or imagegoal")
+    for v in variants:
+        if v not in ("adapter", "no-adapter"):
+            raise ConfigError(f"unknown variant {v!r}; expected adapter or no-adapter")
+    if args.episodes < 1:
+        raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
+    network = load_network(args.checkpoint or DEFAULT_CHECKPOINT)
+    geometry = None
+    if "adapter" in variants and "imagegoal" in tasks:
+        from mgnav.policy.geometry import load_geometry
+
+        geometry = load_geometry(args.geometry).eval()
+    policies = {
+        v: NavPolicy(network, geometry=geometry if v == "adapter" else None, use_adapter=v == "adapter",
+                     samples=args.samples, stop_threshold=args.stop_threshold, seed=args.seed)
+        for v in variants
+    }
+    worlds: dict[int, SimExpertWorld] = {}
+    results: list[EpisodeResult] = []
+    bar = tqdm(total=args.episodes * len(tasks) * len(variants), desc="policy-eval", unit="episode")
+    for task in tasks:
+        for i in range(args.episodes):
+            seed = seeds[i % len(seeds)]
+            world = worlds.get(seed) or worlds.setdefault(seed, SimExpertWorld.from_seed(seed))
+            rng = np.random.default_rng([args.seed, seed, i, 0 if task == "pointgoal" else 1])
+            drawn = draw_episode(world, rng, 1.0, 3.0)
+            if drawn is None:
+                raise ConfigError(f"scene {seed}: no start/goal pair 1-3 m apart")
+            start, path = drawn
+            goal = path[-1]
+            if task == "pointgoal":
+                yaw = float(rng.uniform(-math.pi, math.pi))
+            else:
+                yaw = wrap(_yaw_of(path[1] - path[0]) + math.radians(float(rng.uniform(-60, 60))))
+                goal_yaw = wrap(_yaw_of(path[-1] - path[-2]) + math.radians(float(rng.normal(0, 30))))
+                goal_rgb, _ = world.render(float(goal[0]), float(goal[1]), goal_yaw)
+            for variant, policy in policies.items():
+                t0 = time.perf_counter()
+                if task == "pointgoal":
+                    ok, steps, coll, dist, stop = run_pointgoal(world, policy, start, yaw, goal, args.max_steps,
+                                                                args.pointgoal_success)
+                else:
+                    ok, steps, coll, dist, stop = run_imagegoal(world, policy, start, yaw, goal, goal_rgb,
+                                                                args.max_steps, args.imagegoal_success)
+                results.append(EpisodeResult(task, variant, seed, i, bool(ok), steps, coll, round(dist, 3), stop,
+                                             round(time.perf_counter() - t0, 2)))
+                bar.update(1)
+    bar.close()
+    for w in worlds.values():
+        w.close()
+    summary = summarize(results)
+    print(f"| task / variant | episodes | success % | collisions/episode | mean steps | stop called % |")
+    print("|---|---|---|---|---|---|")
+    for key, s in summary.items():
+        print(f"| {key} | {s['episodes']} | {s['success_pct']} | {s['collisions_per_episode']} | {s['mean_steps']} "
+              f"| {s['stop_called_pct']} |")
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        lines = "".join(json.dumps(asdict(r)) + "\n" for r in results)
+        from mgnav.io_utils import atomic_write_text
+
+        atomic_write_text(args.out / "episodes.jsonl", lines)
+        atomic_write_json(args.out / "summary.json", {"args": {k: str(v) for k, v in vars(args).items()
+                                                                 if k not in ("func",)}, "summary": summary})
+    return 0
