@@ -54,8 +54,8 @@ def run(args: argparse.Namespace) -> int:
     import torch
 
     from mgnav.perception import GroundTruthSegmenter, RealismProfile, load_encoder
-    from mgnav.perception.sim_tours import record_tour
     from mgnav.sim import CATEGORIES, World, generate_scene
+    from mgnav.sim.tour import Tour, record_tour
     from mgnav.smg import SmgConfig
 
     if args.threads:
@@ -72,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
     per_scene = {}
     for seed in tqdm(seeds, desc="recall scenes", unit="scene"):
         with World(generate_scene(seed)) as world:
-            tour = record_tour(world)
+            tour_dir = out / "tours" / world.scene.scene_id  # recorded once, reused by later runs
+            tour = Tour.load(tour_dir) if (tour_dir / "meta.json").is_file() else record_tour(world, tour_dir, progress=False)
             segmenter = GroundTruthSegmenter(world.instance_categories, RealismProfile(), seed=args.segmenter_seed,
                                              num_categories=len(CATEGORIES))
             rng = np.random.default_rng([args.seed, seed])
