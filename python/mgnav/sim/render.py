@@ -15,6 +15,7 @@ import numpy as np
 import pybullet as pb
 
 from mgnav.errors import InvalidInputError
+from mgnav.sim.portals import PortalGraph, horizontal_half_angle
 from mgnav.sim.scene import Part, Scene
 from mgnav.sim.textures import texture_path
 
@@ -80,6 +81,15 @@ def _box_mesh(h: tuple[float, float, float], tile: float, hidden: tuple[str, ...
     return verts, idx, uvs, normals
 
 
+def _room_containing(scene: Scene, center: tuple[float, float, float]) -> int | None:
+    """The room whose wall lines strictly contain the point (walls and surfaces sit inside their room)."""
+    for room in scene.rooms:
+        x0, z0, x1, z1 = room.bounds
+        if x0 < center[0] < x1 and z0 < center[2] < z1:
+            return room.id
+    return None
+
+
 def _part_corners(part: Part) -> np.ndarray:
     """The 8 corners (8, 3) of the part's oriented bounding box in world coordinates."""
     hx, hy, hz = part.half_extents
@@ -109,16 +119,18 @@ class SceneRenderer:
         self._corners: dict[int, np.ndarray] = {}
         self._hidden: set[int] = set()
         self._corner_cache: tuple[np.ndarray, np.ndarray] | None = None
+        self._room_of_body: dict[int, int] = {}
+        self._portals = PortalGraph(scene)
         self.culling = True
         self._projection = pb.computeProjectionMatrixFOV(
             fov=self.camera.vfov, aspect=self.camera.width / self.camera.height,
             nearVal=self.camera.near, farVal=self.camera.far, physicsClientId=self.client,
         )
         for part in scene.walls + scene.surfaces:
-            self.add_part(part, instance=-1)
+            self.add_part(part, instance=-1, room=_room_containing(scene, part.center))
         for obj in scene.objects:
             for part in obj.parts:
-                self.add_part(part, instance=obj.id)
+                self.add_part(part, instance=obj.id, room=obj.room)
 
     # ---- bodies ---------------------------------------------------------------------------------------------
 
@@ -127,8 +139,9 @@ class SceneRenderer:
             self._textures[name] = pb.loadTexture(str(texture_path(name)), physicsClientId=self.client)
         return self._textures[name]
 
-    def add_part(self, part: Part, instance: int) -> int:
-        """Create a visual-only body for `part`; returns its body id. `instance` -1 marks structure."""
+    def add_part(self, part: Part, instance: int, room: int | None = None) -> int:
+        """Create a visual-only body for `part`; returns its body id. `instance` -1 marks structure; `room` (the
+        room the part stands in) lets portal culling hide it, None keeps it a candidate from everywhere."""
         rgba = [*part.material.color, 1.0]
         if part.shape == "box":
             v, i, uv, n = _box_mesh(part.half_extents, max(part.material.tile, 1e-3), part.hidden_faces)
@@ -143,6 +156,8 @@ class SceneRenderer:
         self._instance_of_body[body] = instance
         self._rgba[body] = rgba
         self._corners[body] = _part_corners(part)
+        if room is not None:
+            self._room_of_body[body] = room
         self._corner_cache = None
         self._lut_dirty = True
         return body
@@ -152,6 +167,7 @@ class SceneRenderer:
         self._instance_of_body.pop(body, None)
         self._rgba.pop(body, None)
         self._corners.pop(body, None)
+        self._room_of_body.pop(body, None)
         self._hidden.discard(body)
         self._corner_cache = None
         self._lut_dirty = True
@@ -176,7 +192,7 @@ class SceneRenderer:
         up = (math.sin(yaw) * math.sin(pitch), math.cos(pitch), math.cos(yaw) * math.sin(pitch))
         view = pb.computeViewMatrix(eye_t, target, up, physicsClientId=self.client)
         if self.culling:
-            self._cull(np.asarray(eye_t), np.asarray(fwd), np.asarray(up))
+            self._cull(np.asarray(eye_t), np.asarray(fwd), np.asarray(up), yaw, pitch)
         _, _, rgba, zbuf, seg = pb.getCameraImage(
             cam.width, cam.height, view, self._projection, renderer=pb.ER_TINY_RENDERER, shadow=0,
             lightDirection=(0.4, 1.0, 0.3), lightAmbientCoeff=0.62, lightDiffuseCoeff=0.42, lightSpecularCoeff=0.0,
@@ -192,14 +208,16 @@ class SceneRenderer:
         instance = self._lut[np.clip(seg + 1, 0, len(self._lut) - 1)]
         return {"rgb": np.ascontiguousarray(rgba[:, :, :3]), "depth": depth[:, :, None], "instance": instance}
 
-    def _cull(self, eye: np.ndarray, fwd: np.ndarray, up: np.ndarray) -> None:
-        """Hide bodies whose box lies wholly outside one frustum plane; show the others. Conservative: a body
-        that may cover a pixel is always drawn, so images are identical with and without culling."""
+    def _cull(self, eye: np.ndarray, fwd: np.ndarray, up: np.ndarray, yaw: float, pitch: float) -> None:
+        """Hide bodies in rooms no doorway lets the camera see (portals.py) or whose box lies wholly outside one
+        frustum plane; show the others. Conservative: a body that may cover a pixel is always drawn, so images
+        are identical with and without culling (tested)."""
         if self._corner_cache is None:
             ids = np.fromiter(self._corners, dtype=np.int64, count=len(self._corners))
             corners = np.stack([self._corners[int(b)] for b in ids]) if len(ids) else np.zeros((0, 8, 3))
-            self._corner_cache = (ids, corners)
-        ids, corners = self._corner_cache
+            rooms = np.array([self._room_of_body.get(int(b), -1) for b in ids], dtype=np.int64)
+            self._corner_cache = (ids, corners, rooms)
+        ids, corners, rooms = self._corner_cache
         if not len(ids):
             return
         right = np.cross(fwd, up)
@@ -216,11 +234,17 @@ class SceneRenderer:
             | (y > ty * z).all(1)
             | (y < -ty * z).all(1)
         )
-        for body, out in zip(ids.tolist(), outside.tolist()):
-            if out and body not in self._hidden:
+        half = horizontal_half_angle(self.camera.hfov, self.camera.vfov, pitch)
+        visible = None if half is None else self._portals.visible_rooms(eye[[0, 2]], yaw, half)
+        if visible is not None:
+            outside |= (rooms >= 0) & ~np.isin(rooms, np.fromiter(visible, dtype=np.int64))
+        was_hidden = np.fromiter((int(b) in self._hidden for b in ids), dtype=bool, count=len(ids)) if self._hidden else np.zeros(len(ids), bool)
+        for k in np.flatnonzero(outside != was_hidden).tolist():  # only bodies whose state changes cost a call
+            body = int(ids[k])
+            if outside[k]:
                 pb.changeVisualShape(body, -1, rgbaColor=[*self._rgba[body][:3], 0.0], physicsClientId=self.client)
                 self._hidden.add(body)
-            elif not out and body in self._hidden:
+            else:
                 pb.changeVisualShape(body, -1, rgbaColor=self._rgba[body], physicsClientId=self.client)
                 self._hidden.discard(body)
 
