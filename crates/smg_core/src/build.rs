@@ -201,6 +201,9 @@ pub fn farthest_point_sampling(positions: &[f32], spacing: f32) -> Result<Vec<us
     if !(spacing.is_finite() && spacing > 0.0) {
         return Err(invalid!("spacing must be a positive finite distance in metres, got {spacing}"));
     }
+    if positions.len() % 3 != 0 {
+        return Err(invalid!("positions must be (T, 3), got {} values", positions.len()));
+    }
     let t = positions.len() / 3;
     if t == 0 {
         return Err(invalid!("farthest-point sampling needs at least one position, got none"));
@@ -247,6 +250,7 @@ impl CentreIndex {
         Self { cell, cells, centres }
     }
 
+    /// Cell of a point; `as` saturates, so absurdly far points share an edge cell instead of overflowing.
     fn key(p: &[f32; 3], cell: f32) -> [i32; 3] {
         [(p[0] / cell).floor() as i32, (p[1] / cell).floor() as i32, (p[2] / cell).floor() as i32]
     }
@@ -258,7 +262,8 @@ impl CentreIndex {
         for dx in -1..=1 {
             for dy in -1..=1 {
                 for dz in -1..=1 {
-                    if let Some(nodes) = self.cells.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
+                    let cell = [k[0].saturating_add(dx), k[1].saturating_add(dy), k[2].saturating_add(dz)];
+                    if let Some(nodes) = self.cells.get(&cell) {
                         found.extend_from_slice(nodes);
                     }
                 }
@@ -333,6 +338,9 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
 /// pool so far. `frames` is ascending; ties keep the earlier frame.
 fn diversity_pool(frames: &[usize], centre: usize, embeddings: &[f32], dim: usize, size: usize) -> Vec<usize> {
     let row = |f: usize| &embeddings[f * dim..(f + 1) * dim];
+    if frames.is_empty() {
+        return Vec::new(); // cannot happen (a centre is in its own region); the graph check reports it if it does
+    }
     let first = if frames.contains(&centre) { centre } else { frames[0] };
     let mut pool = vec![first];
     // Highest cosine of each region frame to the pool.
@@ -366,7 +374,8 @@ pub fn rotation_angle(a: &[f32], b: &[f32]) -> f32 {
 /// chosen ones is largest.
 fn rotation_spread(pool: &[usize], rotations: &[f32], count: usize) -> Vec<usize> {
     let quat = |f: usize| &rotations[4 * f..4 * f + 4];
-    let mut chosen = vec![pool[0]];
+    let Some(&first) = pool.first() else { return Vec::new() };
+    let mut chosen = vec![first];
     let mut spread: Vec<f32> = pool.iter().map(|&f| rotation_angle(quat(f), quat(pool[0]))).collect();
     while chosen.len() < count.min(pool.len()) {
         let mut best: Option<(f32, usize)> = None;
