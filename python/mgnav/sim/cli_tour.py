@@ -17,6 +17,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hfov", type=float, default=90.0, help="horizontal field of view in degrees")
     parser.add_argument("--step", type=float, default=0.25, help="metres between frames while walking")
     parser.add_argument("--look-around", type=int, default=12, help="views per stop")
+    parser.add_argument("--picture", type=Path, default=None, help="also write a top-down map of the tour with a strip of its views")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -29,6 +30,12 @@ def run(args: argparse.Namespace) -> int:
     config = TourConfig(step=args.step, look_around=args.look_around)
     with World(scene, resolution=args.resolution, hfov=args.hfov) as world:
         tour = record_tour(world, args.out, config)
+    if args.picture is not None:
+        from mgnav.sim.cli_scene import write_png
+        from mgnav.sim.topdown import tour_picture
+
+        write_png(args.picture, tour_picture(scene, tour))
+        print(f"tour picture -> {args.picture}")
     rooms = sorted({int(r) for r in tour.rooms if r >= 0})
     print(f"{scene.scene_id}: {len(tour)} frames through {len(rooms)}/{len(scene.rooms)} rooms -> {args.out}")
     return 0

@@ -159,3 +159,20 @@ def _with_legend(img: np.ndarray, category_ids: list[int]) -> np.ndarray:
     canvas[: img.shape[0], : img.shape[1]] = img
     canvas[:, img.shape[1] :] = legend
     return canvas
+
+
+def tour_picture(scene: Scene, tour: object, views: int = 6, pixels_per_metre: float = 40.0) -> np.ndarray:
+    """The map with the tour drawn on it (stops marked), above a strip of `views` frames of the tour, one per
+    stop where possible, each labelled with its frame index."""
+    positions = np.asarray(tour.positions)  # type: ignore[attr-defined]
+    stops = np.flatnonzero(np.asarray(tour.meta.get("at_stop", []), dtype=bool))  # type: ignore[attr-defined]
+    top = topdown_map(scene, pixels_per_metre=pixels_per_metre, tour=positions, points=[(positions[stops], (250, 200, 40))] if len(stops) else [], legend=True)
+    pool = stops if len(stops) >= views else np.arange(len(positions))
+    picks = pool[np.linspace(0, len(pool) - 1, views).round().astype(int)]
+    frames = [tour.rgb(int(i)) for i in picks]  # type: ignore[attr-defined]
+    tile = top.shape[1] // views
+    strip = np.concatenate([cv2.resize(f, (tile, tile), interpolation=cv2.INTER_NEAREST) for f in frames], axis=1)
+    for k, i in enumerate(picks):
+        cv2.putText(strip, f"#{int(i)}", (k * tile + 4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
+    strip = np.pad(strip, ((0, 0), (0, top.shape[1] - strip.shape[1]), (0, 0)), constant_values=255)
+    return np.concatenate([top, strip], axis=0)
