@@ -38,6 +38,24 @@ class PoseEstimator(Protocol):
     def relative_pose(self, obs_rgb: np.ndarray, other_rgb: np.ndarray) -> tuple[float, float, float]: ...
 
 
+class GeometryPoseEstimator:
+    """`PoseEstimator` on the VGGT-style geometry model's relative-pose head."""
+
+    def __init__(self, model) -> None:
+        self.model = model
+
+    def relative_pose(self, obs_rgb: np.ndarray, other_rgb: np.ndarray) -> tuple[float, float, float]:
+        import torch
+
+        from mgnav.policy.geometry import prepare_images
+
+        size = self.model.config.image_size
+        with torch.inference_mode():
+            pose = self.model.predict_relative_pose(prepare_images(obs_rgb, size), prepare_images(other_rgb, size))
+        f, l, s, c = (float(v) for v in pose[0])
+        return (f, l, math.atan2(s, c))
+
+
 @dataclass
 class AgentConfig:
     """Knobs of the dual-scale loop. Defaults are the ones the benchmark uses."""
@@ -78,10 +96,13 @@ class AgentState:
 
 
 def odometry_pose(observation: dict[str, Any]) -> tuple[float, float, float]:
-    """Episode-start-frame planar pose (forward, left, yaw) from Habitat-style GPS and compass."""
-    from mgnav.sim.sensors import gps_compass_to_pose
-
-    return gps_compass_to_pose(np.asarray(observation["gps"]), np.asarray(observation["compass"]))
+    """Episode-start-frame planar pose (forward, left, yaw) from Habitat's GPS (forward, right) and compass
+    (radians, counter-clockwise)."""
+    gps = np.asarray(observation["gps"], dtype=np.float64).reshape(2)
+    compass = float(np.asarray(observation["compass"]).reshape(-1)[0])
+    if not (np.all(np.isfinite(gps)) and math.isfinite(compass)):
+        raise InvalidInputError(f"gps {gps.tolist()} / compass {compass} must be finite")
+    return (float(gps[0]), -float(gps[1]), compass)
 
 
 class MGNavAgent:

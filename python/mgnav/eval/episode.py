@@ -1,0 +1,186 @@
+"""One evaluation worker: prepares a scene once (tour, scene memory, episodes; all cached on disk, keyed by
+everything that changes them) and runs single episodes of the agent in the built-in world."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mgnav.eval.config import EvalConfig
+
+SEGMENTER_FOR_VARIANT = {"keyframe-only": "none"}
+
+
+def scene_id(seed: int) -> str:
+    """The simulator's id of a generated scene (`Scene.name`), known without generating it."""
+    return f"mgnav_{seed:05d}"
+
+
+def episode_id(index: int) -> str:
+    return str(index)
+
+
+def tour_dir(cache: Path, seed: int) -> Path:
+    from mgnav.sim.tour import TOUR_VERSION
+
+    return cache / "tours" / f"{scene_id(seed)}-v{TOUR_VERSION}"
+
+
+class EpisodeWorker:
+    """Holds the models once and the current scene's world and memory between episodes."""
+
+    def __init__(self, config: EvalConfig, cache: Path) -> None:
+        from mgnav.agent import AgentConfig
+        from mgnav.perception import ObjectEmbedder, load_encoder
+
+        self.config = config
+        self.cache = Path(cache)
+        self.encoder = load_encoder(config.encoder)
+        self.object_embedder = ObjectEmbedder(self.encoder)
+        self.agent_config = AgentConfig(variant=config.variant)
+        self._policy = None
+        self.pose_estimator = None
+        self._scene: dict[str, Any] | None = None
+
+    # ---- models --------------------------------------------------------------------------------------------
+    @property
+    def policy(self):
+        if self._policy is None:
+            from mgnav.policy import load_policy
+            from mgnav.agent import GeometryPoseEstimator
+            from mgnav.policy.geometry import load_geometry
+
+            adapter = self.config.variant != "no-adapter"
+            path = None if self.config.policy == "shipped" else self.config.policy
+            geometry = load_geometry()
+            self._policy = load_policy(path, adapter=adapter, geometry=geometry if adapter else None)
+            # Metric re-localization uses the geometry model in every graph variant (the ablation removes
+            # the adapter tokens from the policy only, as the paper's does).
+            self.pose_estimator = GeometryPoseEstimator(geometry)
+        return self._policy
+
+    # ---- scenes --------------------------------------------------------------------------------------------
+    def _segmenter_spec(self) -> str:
+        return SEGMENTER_FOR_VARIANT.get(self.config.variant, self.config.segmenter if self.config.segmenter != "default" else "gt")
+
+    def memory_dir(self, seed: int) -> Path:
+        c = self.config
+        key = f"{self.encoder.name}-{self._segmenter_spec()}-d{c.spacing:g}-r{c.radius:g}".replace("/", "_")
+        return self.cache / "memory" / scene_id(seed) / key
+
+    def prepare(self, seed: int) -> None:
+        """Tour, memory and episodes of scene `seed`, built once and cached (safe to call from many workers)."""
+        self._load_scene(seed)
+
+    def _load_scene(self, seed: int) -> dict[str, Any]:
+        if self._scene is not None and self._scene["seed"] == seed:
+            return self._scene
+        from mgnav.memory import SceneMemory, build_memory
+        from mgnav.perception import make_segmenter
+        from mgnav.sim import Tour, World, generate_scene, record_tour
+        from mgnav.smg import SmgConfig
+
+        if self._scene is not None:
+            self._scene["world"].close()
+        c = self.config
+        world = World(generate_scene(seed), resolution=c.resolution)
+        segmenter = make_segmenter(self._segmenter_spec(), categories=world.instance_categories, seed=seed)
+        memory = None
+        if c.variant != "policy-only":
+            mdir = self.memory_dir(seed)
+            if (mdir / "graph.smg").exists():
+                memory = SceneMemory.load(mdir)
+            else:
+                tdir = tour_dir(self.cache, seed)
+                tour = Tour.load(tdir) if (tdir / "meta.json").exists() else record_tour(world, tdir, progress=False)
+                memory = build_memory(tour, self.encoder, segmenter, SmgConfig(spacing=c.spacing, radius=c.radius),
+                                      cache_dir=self.cache / "embeddings",
+                                      metadata={"scene_id": world.scene.scene_id})
+                memory.save(mdir)
+        self._scene = {"seed": seed, "world": world, "memory": memory, "segmenter": segmenter,
+                       "episodes": self._episodes(world, seed)}
+        return self._scene
+
+    def _episodes(self, world, seed: int) -> list:
+        """The scene's episodes: generated from fixed seeds (cached as Habitat JSON), or from --episodes-file."""
+        from mgnav.sim import generate_episodes, load_episodes, save_episodes
+
+        c = self.config
+        if c.episodes_file:
+            return [e for e in load_episodes(c.episodes_file) if e.scene_id == world.scene.scene_id]
+        from mgnav.eval.runner import plan_tasks
+
+        count = sum(1 for t in plan_tasks(c) if t.scene_seed == seed)
+        path = self.cache / "episodes" / f"{c.task}-{scene_id(seed)}-seed{c.seed}-n{count}.json"
+        if path.exists():
+            return load_episodes(path)
+        episodes = generate_episodes(c.task, [world], count, seed=c.seed, progress=False)
+        save_episodes(path, episodes)
+        return episodes
+
+    # ---- one episode ---------------------------------------------------------------------------------------
+    def run(self, seed: int, index: int) -> dict[str, Any]:
+        from mgnav.agent import GeometryPoseEstimator, MGNavAgent
+        from mgnav.sim import NavEnv
+
+        scene = self._load_scene(seed)
+        episode = scene["episodes"][index]
+        c = self.config
+        env = NavEnv(task=c.task, scene_seeds=(seed,), resolution=c.resolution, max_steps=c.max_steps,
+                     obstacles=c.obstacles)
+        agent = MGNavAgent(scene["memory"], self.encoder, self.policy, segmenter=scene["segmenter"],
+                           object_embedder=self.object_embedder, pose_estimator=self.pose_estimator,
+                           config=self.agent_config)
+        goal_key = env.goal_key
+        t0 = time.perf_counter()
+        obs, info = env.reset(seed=_episode_seed(c.seed, seed, index),
+                              options={"episode": episode, "world": scene["world"]})
+        world_s = time.perf_counter() - t0
+        agent.reset(obs[goal_key], goal_instances=obs["goal_instance"])
+        positions = [env.state.position[[0, 2]].round(3).tolist()]
+        done = False
+        while not done:
+            action = agent.act(obs)
+            t1 = time.perf_counter()
+            obs, _, terminated, truncated, info = env.step(action)
+            world_s += time.perf_counter() - t1
+            positions.append(env.state.position[[0, 2]].round(3).tolist())
+            done = terminated or truncated
+        scene["world"].clear_obstacles()
+        record = {
+            "scene_id": episode.scene_id,
+            "episode_id": episode.episode_id,
+            "task": c.task,
+            "variant": c.variant,
+            "success": float(info["success"]),
+            "spl": float(info["spl"]),
+            "soft_spl": float(info["soft_spl"]),
+            "distance_to_goal": _finite(info["distance_to_goal"]),
+            "start_distance": _finite(info["start_distance"]),
+            "path_length": float(info["path_length"]),
+            "steps": int(info["steps"]),
+            "collisions": int(info["collisions"]),
+            "called_stop": bool(info["called_stop"]),
+            "goal_node": agent.state.goal_node,
+            "goal_score": round(agent.state.goal_score, 4),
+            "relocalizations": agent.state.relocalizations,
+            "replans": agent.state.replans,
+            "blocked_edges": [list(e) for e in agent.state.blocked],
+            "time_s": {**{k: round(v, 4) for k, v in agent.timings.items()}, "world": round(world_s, 4)},
+            "trajectory": positions,
+            "estimated_trajectory": [[round(float(x), 3), round(float(z), 3)] for x, z in agent.state.trajectory],
+        }
+        return record
+
+
+def _episode_seed(base: int, scene_seed: int, index: int) -> int:
+    return int(np.random.SeedSequence([base, scene_seed, index]).generate_state(1)[0])
+
+
+def _finite(v: Any) -> float | None:
+    v = float(v)
+    return v if np.isfinite(v) else None
+
