@@ -124,6 +124,11 @@ def test_checkpoint_round_trip_and_config_mismatch(tmp_path):
         load_policy(no_adapter, adapter=True)
     with pytest.raises(CheckpointError, match="no policy checkpoint"):
         load_policy(tmp_path / "missing.safetensors")
+    # An adapter trained without geometry tokens is refused unless geometry is given or the adapter is off.
+    with pytest.raises(CheckpointError, match="trained without geometry"):
+        load_policy(path, adapter=True)
+    assert load_policy(path, adapter=False).use_adapter is False
+    assert load_policy(path, adapter=True, geometry=FakeGeometry()).use_adapter is True
 
 
 def test_config_validation_names_the_value():

@@ -4,7 +4,8 @@ Two tasks, each with and without the geometry adapter:
 
 * point-goal hops of 1-3 m (geodesic) from a random free pose with a random heading: success when the agent
   comes within `--pointgoal-success` (0.3 m) of the goal within the step limit; collisions are counted per
-  episode (forward steps the collision world had to slide or stop);
+  episode (forward steps the collision world had to slide or stop). Point-goal mode feeds no geometry tokens,
+  so it runs once ("adapter-unused");
 * image-goal final approach: the goal view is rendered at a goal pose, the agent starts 1-3 m (geodesic) away
   heading along its shortest path give or take 60 degrees; success = the policy itself calls stop (its
   goal-match head) within 1.0 m (geodesic) of the goal. No oracle distance is read by the policy.
@@ -175,7 +176,8 @@ def run(args: argparse.Namespace) -> int:
     }
     worlds: dict[int, SimExpertWorld] = {}
     results: list[EpisodeResult] = []
-    bar = tqdm(total=args.episodes * len(tasks) * len(variants), desc="policy-eval", unit="episode")
+    per_episode = sum(len(variants) if t == "imagegoal" else 1 for t in tasks)
+    bar = tqdm(total=args.episodes * per_episode, desc="policy-eval", unit="episode")
     for task in tasks:
         for i in range(args.episodes):
             seed = seeds[i % len(seeds)]
@@ -192,7 +194,11 @@ def run(args: argparse.Namespace) -> int:
                 yaw = wrap(_yaw_of(path[1] - path[0]) + math.radians(float(rng.uniform(-60, 60))))
                 goal_yaw = wrap(_yaw_of(path[-1] - path[-2]) + math.radians(float(rng.normal(0, 30))))
                 goal_rgb, _ = world.render(float(goal[0]), float(goal[1]), goal_yaw)
-            for variant, policy in policies.items():
+            # Point-goal mode never feeds geometry tokens (the adapter serves visual goal matching, paper 3.4.1),
+            # so both variants would replay the same episode: run it once.
+            runs = policies.items() if task == "imagegoal" else list(policies.items())[:1]
+            for variant, policy in runs:
+                variant = variant if task == "imagegoal" else "adapter-unused"
                 t0 = time.perf_counter()
                 if task == "pointgoal":
                     ok, steps, coll, dist, stop = run_pointgoal(world, policy, start, yaw, goal, args.max_steps,

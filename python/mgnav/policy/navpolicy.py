@@ -316,5 +316,37 @@ def load_policy(
 ) -> NavPolicy:
     """The shipped policy (or `path`). `adapter=False` is the ablation: the geometry tokens are replaced by the
     learned 'absent' tokens the network was trained with (adapter dropout), and no geometry model is run."""
-    network = load_network(path or DEFAULT_CHECKPOINT)
+    path = Path(path or DEFAULT_CHECKPOINT)
+    network = load_network(path)
+    if adapter and geometry is None and network.adapter is not None:
+        geometry = _matching_geometry(path, device)
     return NavPolicy(network, geometry=geometry, use_adapter=adapter, device=device, **options)
+
+
+def trained_geometry(path: str | Path) -> str | None:
+    """'<file>:<sha256 prefix>' of the geometry model whose tokens the adapter was trained on (None: none)."""
+    _, _, metadata = read_checkpoint(path)
+    train = json.loads(metadata.get("train", "{}"))
+    return train.get("geometry")
+
+
+def _matching_geometry(path: Path, device: str) -> GeometrySource:
+    """The shipped geometry model, refused when it is not the one the adapter was trained with."""
+    from mgnav.policy.geometry import load_geometry
+    from mgnav.policy.vggt_loading import SHIPPED_DIR, WEIGHTS_NAME
+
+    recorded = trained_geometry(path)
+    if recorded is None:
+        raise CheckpointError(
+            f"{path} was trained without geometry tokens, so its adapter is untrained: load it with adapter=False"
+        )
+    from mgnav.policy.train_policy import file_digest
+
+    shipped = SHIPPED_DIR / WEIGHTS_NAME
+    digest = file_digest(shipped) if shipped.is_file() else None
+    if digest is not None and not recorded.endswith(f":{digest}"):
+        raise CheckpointError(
+            f"{path}'s adapter was trained on geometry {recorded}, but the shipped geometry is {shipped.name}:{digest}; "
+            "retrain the policy (`mgnav train policy`) or pass geometry= the model it was trained with"
+        )
+    return load_geometry(device=device).eval()

@@ -269,7 +269,12 @@ def train(
     window: dict[str, float] = {}
     window_n = 0
     while step < train_config.steps:
-        lr = train_config.lr * 0.5 * (1 + math.cos(math.pi * step / train_config.steps))
+        # Cosine decay over the run: by steps, or by the wall budget when that ends the run first.
+        elapsed = wall_before + time.perf_counter() - t0
+        progress = step / train_config.steps
+        if train_config.minutes > 0:
+            progress = max(progress, elapsed / (train_config.minutes * 60))
+        lr = train_config.lr * 0.5 * (1 + math.cos(math.pi * min(progress, 1.0)))
         for g in opt.param_groups:
             g["lr"] = lr
         out = losses(net, batches.sample(train_config.batch), train_config, gen, sampler)
