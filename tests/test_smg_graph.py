@@ -198,3 +198,37 @@ def test_bad_node_ids_are_rejected(graph):
         graph.neighbors(n + 3)
     with pytest.raises(InvalidInputError, match=r"position must have shape \(3,\)"):
         graph.nearest_node([1.0, 2.0])
+
+
+def test_from_arrays_validates_and_normalises():
+    positions = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0]], np.float64)
+    keyframes = np.array([[3.0, 0], [0, 2.0], [1, 1]])
+    g = SparseMemoryGraph.from_arrays(positions, keyframes, [0, 1, 2], edges=[[0, 1], [2, 1]])
+    np.testing.assert_allclose(np.linalg.norm(g.keyframes, axis=1), 1.0, atol=1e-6)
+    np.testing.assert_allclose(g.edge_lengths, [1.0, 1.0])
+    assert g.plan(0, 2) == [0, 1, 2]
+    with pytest.raises(InvalidInputError, match="straight-line distance"):
+        SparseMemoryGraph.from_arrays(positions, keyframes, [0, 1, 2], edges=[[0, 2]], edge_lengths=[1.0])
+    with pytest.raises(InvalidInputError, match="node 2 has no keyframe"):
+        SparseMemoryGraph.from_arrays(positions, keyframes, [0, 1, 1])
+    with pytest.raises(InvalidInputError, match="grouped by node"):
+        SparseMemoryGraph.from_arrays(positions, keyframes, [1, 0, 2])
+    with pytest.raises(InvalidInputError, match="self-loop"):
+        SparseMemoryGraph.from_arrays(positions, keyframes, [0, 1, 2], edges=[[1, 1]])
+    with pytest.raises(InvalidInputError, match="listed twice"):
+        SparseMemoryGraph.from_arrays(positions, keyframes, [0, 1, 2], edges=[[0, 1], [1, 0]])
+
+
+def test_farthest_point_sampling_covers_every_position():
+    from mgnav.smg import farthest_point_sampling
+
+    rng = np.random.default_rng(0)
+    positions = rng.uniform(-5, 5, (300, 3))
+    chosen = farthest_point_sampling(positions, 1.5)
+    assert chosen[0] == 0
+    d = np.linalg.norm(positions[:, None] - positions[chosen][None], axis=2).min(axis=1)
+    assert d.max() <= 1.5 + 1e-5
+    with pytest.raises(InvalidInputError, match="spacing"):
+        farthest_point_sampling(positions, 0.0)
+    with pytest.raises(InvalidInputError, match="NaN"):
+        farthest_point_sampling(np.full((3, 3), np.nan), 1.0)

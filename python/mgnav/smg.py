@@ -268,9 +268,7 @@ class SparseMemoryGraph:
         mode "hybrid" (paper): top_k nodes by keyframe score, then mean of keyframe and object scores (the
         keyframe score alone when the query has no objects); "keyframe": keyframe score only; "object": object
         score over all nodes, ties by keyframe score. `top_k` defaults to the config's."""
-        q = _floats(embedding, "embedding", (self.dim,)) if np.ndim(embedding) == 1 else None
-        if q is None:
-            raise InvalidInputError(f"embedding must have shape ({self.dim},), got {np.shape(embedding)}")
+        q = _floats(embedding, "embedding", (self.dim,))
         categories, emb = _query_objects(objects, self.dim)
         nodes, kf, ob, sc = self._core.localize(q, categories, emb, _mode(mode), _top_k(top_k))
         return Localization(int(nodes[0]), float(sc[0]), nodes, sc, kf, ob, mode)
