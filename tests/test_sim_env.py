@@ -71,3 +71,23 @@ def test_registered_ids_and_vector_env() -> None:
     finally:
         envs.close()
     assert "MGNav/InstanceImageNav-v0" in gym.registry
+
+
+def test_start_off_navigable_space_and_unreachable_goal(world) -> None:
+    import copy
+
+    from mgnav.errors import EpisodeError, SceneError
+
+    ep = generate_episodes("imagenav", [world], 1, progress=False)[0]
+    env = NavEnv("imagenav", scene_seeds=[SEED], resolution=32)
+    inside_wall = copy.deepcopy(ep)
+    wall = world.scene.walls[0]
+    inside_wall.start_position = [wall.center[0], 0.0, wall.center[2]]
+    with pytest.raises(SceneError, match="off the navigable space"):
+        env.reset(options={"episode": inside_wall, "world": world})
+    outside = copy.deepcopy(ep)
+    x0, z0, _, _ = world.scene.bounds
+    outside.goals[0].position = [x0 - 0.3, 0.0, z0 - 0.3]  # on the grid margin, outside the apartment
+    with pytest.raises(EpisodeError, match="cannot be reached"):
+        env.reset(options={"episode": outside, "world": world})
+    env.close()

@@ -23,6 +23,7 @@ from mgnav.sim.episodes import (
 )
 from mgnav.sim.metrics import MAX_STEPS, SUCCESS_DISTANCE, EpisodeTracker, soft_spl, spl, success
 from mgnav.sim.sensors import OdometryNoise, PoseSensors
+from mgnav.sim.topdown import MapFrame, category_color, map_frame, topdown_map, tour_picture
 from mgnav.sim.tour import Tour, TourConfig, plan_tour, record_tour
 from mgnav.sim.world import (
     ACTIONS,
@@ -56,6 +57,11 @@ __all__ = [
     "Tour",
     "TourConfig",
     "ViewPoint",
+    "MapFrame",
+    "category_color",
+    "map_frame",
+    "topdown_map",
+    "tour_picture",
     "generate_episodes",
     "load_episodes",
     "plan_tour",

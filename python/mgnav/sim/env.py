@@ -128,6 +128,9 @@ class NavEnv(gym.Env):
         if not world.is_navigable(start.position):
             raise SceneError(f"episode {episode.episode_id}: start {episode.start_position} is off the navigable space")
         goals = episode.success_points()
+        if not any(world.is_navigable(g) for g in goals):
+            # the grid would snap such a goal to the nearest free cell; an episode must not rely on that
+            raise EpisodeError(f"episode {episode.episode_id}: the goal cannot be reached (no goal point lies on the navigable space)")
         world.clear_obstacles()
         k = int(options.get("obstacles", self.obstacles))
         if k:
