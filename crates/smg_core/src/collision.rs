@@ -339,7 +339,7 @@ impl CollisionWorld {
             let Ok(Some(hit)) = query::cast_shapes(&pose, motion, &shape, &o.pose, &still, &*o.shape, options) else {
                 continue;
             };
-            if best.map_or(true, |b| hit.time_of_impact < b.toi) {
+            if best.is_none_or(|b| hit.time_of_impact < b.toi) {
                 best = Some(CastHit {
                     toi: hit.time_of_impact.clamp(0.0, 1.0),
                     normal: (o.pose * hit.normal2).into_inner(),
@@ -421,7 +421,8 @@ impl CollisionWorld {
         for (i, (o, d)) in origins.iter().zip(directions).enumerate() {
             let dir = Vector3::new(d[0], d[1], d[2]);
             let norm = dir.norm();
-            if !(norm.is_finite() && norm > 1e-12) || !o.iter().all(|x| x.is_finite()) {
+            let valid = norm.is_finite() && norm > 1e-12 && o.iter().all(|x| x.is_finite());
+            if !valid {
                 return Err(invalid!("ray {i}: origin must be finite and direction finite and non-zero, got {o:?} {d:?}"));
             }
             let hit = self.raycast(&Point3::new(o[0], o[1], o[2]), &(dir / norm), max_dist);

@@ -18,9 +18,11 @@ use std::collections::BinaryHeap;
 use crate::error::{CoreError, Result};
 use crate::invalid;
 
+type Move = ((i32, i32), &'static [(i32, i32)]);
+
 /// 16-neighbourhood: offset `(di, dj)` and the cells (relative offsets) the straight segment crosses besides its
 /// two ends, which must be free too.
-const MOVES: [((i32, i32), &[(i32, i32)]); 16] = [
+const MOVES: [Move; 16] = [
     ((0, 1), &[]),
     ((0, -1), &[]),
     ((1, 0), &[]),

@@ -1,7 +1,7 @@
 //! Property tests of the collision queries and grid geodesics.
 
 use proptest::prelude::*;
-use smg_core::collision::{Agent, CollisionWorld, Point3, Vector3};
+use smg_core::collision::{check_trajectories_points, Agent, CollisionWorld, Point3, PointObstacles, Vector3};
 use smg_core::grid::NavGrid;
 
 const AGENT: Agent = Agent { radius: 0.18, height: 0.88 };
@@ -116,6 +116,52 @@ proptest! {
             let [x, z] = grid.to_world((c / 20) as i64, (c % 20) as i64);
             let euclid = (x - gx).hypot(z - gz);
             prop_assert!(d >= euclid - 1e-5, "cell {c}: {d} < {euclid}");
+        }
+    }
+    #[test]
+    fn point_cloud_check_matches_brute_force(
+        points in prop::collection::vec(prop::array::uniform3(-4.0f32..4.0), 0..300),
+        waypoints in prop::collection::vec(prop::array::uniform3(-6.0f32..6.0), 12),
+    ) {
+        // Heights of points in [-4, 4] and of waypoints in [-6, 6]: many points fall outside each span.
+        let body = PointObstacles { radius: 0.3, height: 1.5, floor_clearance: 0.1 };
+        let got = check_trajectories_points(&points, &waypoints, 3, 4, body).unwrap();
+        for t in 0..3 {
+            let (mut clearance, mut first) = (f32::INFINITY, -1i64);
+            for (i, w) in waypoints[t * 4..t * 4 + 4].iter().enumerate() {
+                let nearest = points
+                    .iter()
+                    .filter(|p| p[1] >= w[1] + body.floor_clearance && p[1] <= w[1] + body.height)
+                    .map(|p| (p[0] - w[0]).hypot(p[2] - w[2]))
+                    .fold(f32::INFINITY, f32::min);
+                let gap = nearest - body.radius;
+                clearance = clearance.min(gap.max(0.0));
+                if gap <= 0.0 && first < 0 {
+                    first = i as i64;
+                }
+            }
+            prop_assert!((got.clearance[t] - clearance).abs() < 1e-5 || got.clearance[t] == clearance, "{} vs {clearance}", got.clearance[t]);
+            prop_assert_eq!(got.first_hit[t], first);
+        }
+    }
+
+    #[test]
+    fn shortest_path_is_free_and_not_shorter_than_euclidean(seed_cells in prop::collection::vec(any::<bool>(), 400),
+                                                             s in prop::array::uniform2(0.0f32..2.0), g in prop::array::uniform2(0.0f32..2.0)) {
+        let occupied: Vec<bool> = seed_cells.chunks(2).flat_map(|p| [p[0] && p[1], false]).collect();
+        let grid = NavGrid::new(20, 20, occupied, [0.0, 0.0], 0.1).unwrap();
+        prop_assume!(grid.is_free(s) && grid.is_free(g));
+        let geodesic = grid.geodesic(s, &[g]).unwrap();
+        match grid.shortest_path(s, g) {
+            Ok(path) => {
+                let length: f64 = path.windows(2).map(|w| ((w[1][0] - w[0][0]) as f64).hypot((w[1][1] - w[0][1]) as f64)).sum();
+                let euclid = ((g[0] - s[0]) as f64).hypot((g[1] - s[1]) as f64);
+                prop_assert!(length >= euclid - 1e-5 && length <= geodesic + 1e-5, "{length} vs {euclid}, {geodesic}");
+                for w in path.windows(2) {
+                    prop_assert!(grid.line_of_sight(w[0], w[1]), "leg {w:?} crosses an occupied cell");
+                }
+            }
+            Err(_) => prop_assert!(geodesic.is_infinite()),
         }
     }
 }

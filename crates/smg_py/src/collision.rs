@@ -39,7 +39,7 @@ pub(crate) mod input {
     }
 
     fn check_shape(name: &str, shape: &[usize], expect: &[Option<usize>], names: &str) -> PyResult<()> {
-        let ok = shape.len() == expect.len() && shape.iter().zip(expect).all(|(s, e)| e.map_or(true, |e| *s == e));
+        let ok = shape.len() == expect.len() && shape.iter().zip(expect).all(|(s, e)| e.is_none_or(|e| *s == e));
         if ok {
             Ok(())
         } else {
@@ -111,6 +111,11 @@ pub(crate) mod input {
 }
 
 use input::{finite, floats, integers};
+
+/// Two corners of a box, float32 (3,) each.
+type Corners<'py> = (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>);
+/// Per-trajectory (or per-ray) float32 values and int64 indices.
+type Checked<'py> = (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<i64>>);
 
 fn point(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Point3<f32>> {
     let p = floats(obj, name, &[Some(3)], "3")?.fixed::<3>();
@@ -191,7 +196,7 @@ impl PyCollisionWorld {
     }
 
     /// `(min (3,), max (3,))` corners of the box around every object.
-    fn bounds<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>)> {
+    fn bounds<'py>(&self, py: Python<'py>) -> PyResult<Corners<'py>> {
         let (lo, hi) = self.inner.bounds().ok_or_else(|| invalid("bounds() of an empty CollisionWorld"))?;
         Ok((vec3_out(py, [lo.x, lo.y, lo.z]), vec3_out(py, [hi.x, hi.y, hi.z])))
     }
@@ -239,7 +244,7 @@ impl PyCollisionWorld {
         origins: &Bound<'py, PyAny>,
         directions: &Bound<'py, PyAny>,
         max_dist: f64,
-    ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<i64>>)> {
+    ) -> PyResult<Checked<'py>> {
         let o = floats(origins, "origins", &[None, Some(3)], "R, 3")?;
         let d = floats(directions, "directions", &[None, Some(3)], "R, 3")?;
         if o.shape[0] != d.shape[0] {
@@ -262,7 +267,7 @@ impl PyCollisionWorld {
         trajectories: &Bound<'py, PyAny>,
         radius: f64,
         height: f64,
-    ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<i64>>)> {
+    ) -> PyResult<Checked<'py>> {
         let t = floats(trajectories, "trajectories", &[None, None, Some(3)], "K, W, 3")?;
         let (k, w) = (t.shape[0], t.shape[1]);
         let (a, waypoints) = (agent(radius, height)?, t.rows::<3>());
@@ -305,7 +310,7 @@ fn check_trajectories_points<'py>(
     radius: f64,
     height: f64,
     floor_clearance: f64,
-) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<i64>>)> {
+) -> PyResult<Checked<'py>> {
     let p = floats(points, "points", &[None, Some(3)], "P, 3")?.rows::<3>();
     let t = floats(trajectories, "trajectories", &[None, None, Some(3)], "K, W, 3")?;
     let (k, w) = (t.shape[0], t.shape[1]);
