@@ -158,7 +158,7 @@ def test_culling_never_changes_an_image() -> None:
         culled = [w.render(p, y, pitch) for p, y, pitch in poses]
         assert w.renderer._hidden  # culling did hide something
     with World(scene, resolution=32) as w:
-        w.renderer.culling = False
+        w.renderer.set_culling(False)
         for (p, y, pitch), a in zip(poses, culled):
             b = w.render(p, y, pitch)
             assert (a["rgb"] == b["rgb"]).all() and (a["instance"] == b["instance"]).all()

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import time
 
 import numpy as np
 import pybullet as pb
@@ -49,7 +50,7 @@ def _step_rows(resolution: int, seed: int, quick: bool) -> list[Row]:
     episodes = generate_episodes("imagenav", [world], 4, progress=False)
     env = NavEnv("imagenav", scene_seeds=[seed], resolution=resolution)
     rng = np.random.default_rng(0)
-    steps = 60 if quick else 400
+    steps = 60 if quick else 300
     k = 0
 
     def run_steps() -> None:
@@ -61,29 +62,35 @@ def _step_rows(resolution: int, seed: int, quick: bool) -> list[Row]:
             if term or trunc:
                 break
 
+    cpu0 = time.process_time()
     per_step = best_of(run_steps, repeat=3) / steps
-    # the same renders with nothing else: one pybullet camera call per pose of a random walk
-    r = world.renderer
-    cam = world.camera
-    view = pb.computeViewMatrix((1.0, 0.88, 1.0), (1.0, 0.88, 0.0), (0, 1, 0), physicsClientId=r.client)
-    poses = [world.sample_navigable(rng) for _ in range(steps)]
+    cpu_step = (time.process_time() - cpu0) / (3 * steps)
+    # the poses of a random walk, rendered by our World (culling on / off) and by a bare pybullet camera call
+    poses = [(world.sample_navigable(rng), float(rng.uniform(-math.pi, math.pi))) for _ in range(steps)]
+    r, cam = world.renderer, world.camera
+
+    def ours() -> None:
+        for p, yaw in poses:
+            world.render(p, yaw)
 
     def bare() -> None:
-        for p in poses:
-            yaw = float(rng.uniform(-math.pi, math.pi))
-            eye = (float(p[0]), 0.88, float(p[2]))
-            tgt = (eye[0] - math.sin(yaw), 0.88, eye[2] - math.cos(yaw))
-            v = pb.computeViewMatrix(eye, tgt, (0, 1, 0), physicsClientId=r.client)
+        for p, yaw in poses:
+            eye = (float(p[0]), world.agent.camera_height, float(p[2]))
+            v = pb.computeViewMatrix(eye, (eye[0] - math.sin(yaw), eye[1], eye[2] - math.cos(yaw)), (0, 1, 0), physicsClientId=r.client)
             pb.getCameraImage(cam.width, cam.height, v, r._projection, renderer=pb.ER_TINY_RENDERER, shadow=0, physicsClientId=r.client)
 
-    del view
+    culled = best_of(ours, repeat=3) / steps
+    r.set_culling(False)
+    unculled = best_of(ours, repeat=3) / steps
     bare_s = best_of(bare, repeat=3) / steps
     env.close()
     world.close()
     size = f"{resolution}x{resolution}"
     return [
-        Row("env step (RGB-D + segmentation)", size, per_step, "bare pybullet getCameraImage", bare_s,
-            target=">= 300 steps/s", note=f"{1 / per_step:.0f} steps/s; ratio < 1 = overhead above the render"),
+        Row("env step (RGB-D + segmentation)", size, per_step, "bare pybullet getCameraImage, whole scene", bare_s,
+            target=">= 300 steps/s", note=f"{1 / per_step:.0f} steps/s wall, CPU {1e3 * cpu_step:.2f} ms/step"),
+        Row("World.render, portal + frustum culling", size, culled, "World.render without culling", unculled,
+            note="identical images (tests/test_sim_world.py)"),
     ]
 
 

@@ -380,7 +380,7 @@ def generate_episodes(
     for world in worlds:
         rng = np.random.default_rng([seed, world.scene.seed, TASKS.index(task)])
         made = 0
-        for k in range(episodes_per_scene * 3):
+        for k in range(episodes_per_scene * 6):  # a bin a small scene cannot offer is skipped, not fatal
             if made == episodes_per_scene:
                 break
             ep = make(world, rng, str(len(out)), _bin_for(made + k), config)

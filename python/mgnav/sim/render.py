@@ -208,6 +208,14 @@ class SceneRenderer:
         instance = self._lut[np.clip(seg + 1, 0, len(self._lut) - 1)]
         return {"rgb": np.ascontiguousarray(rgba[:, :, :3]), "depth": depth[:, :, None], "instance": instance}
 
+    def set_culling(self, enabled: bool) -> None:
+        """Turn culling on or off; off shows every body again (the plain pybullet rendering)."""
+        self.culling = bool(enabled)
+        if not self.culling:
+            for body in list(self._hidden):
+                pb.changeVisualShape(body, -1, rgbaColor=self._rgba[body], physicsClientId=self.client)
+            self._hidden.clear()
+
     def _cull(self, eye: np.ndarray, fwd: np.ndarray, up: np.ndarray, yaw: float, pitch: float) -> None:
         """Hide bodies in rooms no doorway lets the camera see (portals.py) or whose box lies wholly outside one
         frustum plane; show the others. Conservative: a body that may cover a pixel is always drawn, so images
