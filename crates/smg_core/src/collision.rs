@@ -488,22 +488,56 @@ impl CollisionWorld {
             {
                 continue;
             }
+            let footprint = Footprint::of(o);
             for i in cell_range(aabb.mins.z, aabb.maxs.z, zmin, rows) {
                 for j in cell_range(aabb.mins.x, aabb.maxs.x, xmin, cols) {
                     let cell = &mut cells[i * cols + j];
                     if *cell != 0 {
                         continue;
                     }
-                    let x = xmin + (j as f32 + 0.5) * resolution;
-                    let z = zmin + (i as f32 + 0.5) * resolution;
-                    let pose = Isometry3::translation(x, y_mid, z);
-                    if query::intersection_test(&pose, &probe, &o.pose, &*o.shape).unwrap_or(false) {
-                        *cell = 1;
-                    }
+                    let centre = Point3::new(xmin + (j as f32 + 0.5) * resolution, y_mid, zmin + (i as f32 + 0.5) * resolution);
+                    let blocked = match footprint {
+                        Some(f) => f.within(&o.pose, &centre, radius),
+                        None => query::intersection_test(&Isometry3::from(centre.coords), &probe, &o.pose, &*o.shape)
+                            .unwrap_or(false),
+                    };
+                    *cell = blocked as u8;
                 }
             }
         }
         Ok(Raster { rows, cols, cells })
+    }
+}
+
+/// The floor-plan shape of a vertical prism (a box yawed about y, a vertical cylinder). A vertical cylinder meets
+/// such a prism exactly when their height ranges overlap (checked by the caller on the AABB) and their
+/// footprints meet, so the raster needs a 2-D distance per cell instead of a GJK run.
+#[derive(Clone, Copy)]
+enum Footprint {
+    Rectangle { hx: f32, hz: f32 },
+    Disk { radius: f32 },
+}
+
+impl Footprint {
+    fn of(o: &Object) -> Option<Self> {
+        if let Some(c) = o.shape.as_cuboid() {
+            Some(Self::Rectangle { hx: c.half_extents.x, hz: c.half_extents.z })
+        } else {
+            o.shape.as_cylinder().map(|c| Self::Disk { radius: c.radius })
+        }
+    }
+
+    /// Whether the point's floor-plan distance to the footprint is at most `radius` (touching counts, as in
+    /// `intersection_test`).
+    fn within(self, pose: &Isometry3<f32>, p: &Point3<f32>, radius: f32) -> bool {
+        let local = pose.inverse_transform_point(p);
+        match self {
+            Self::Rectangle { hx, hz } => {
+                let (dx, dz) = ((local.x.abs() - hx).max(0.0), (local.z.abs() - hz).max(0.0));
+                dx * dx + dz * dz <= radius * radius
+            }
+            Self::Disk { radius: r } => local.x * local.x + local.z * local.z <= (r + radius) * (r + radius),
+        }
     }
 }
 

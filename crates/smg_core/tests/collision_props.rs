@@ -1,7 +1,7 @@
 //! Property tests of the collision queries and grid geodesics.
 
 use proptest::prelude::*;
-use smg_core::collision::{check_trajectories_points, Agent, CollisionWorld, Point3, PointObstacles, Vector3};
+use smg_core::collision::{check_trajectories_points, Agent, CollisionWorld, FloorRect, Point3, PointObstacles, Vector3};
 use smg_core::grid::NavGrid;
 
 const AGENT: Agent = Agent { radius: 0.18, height: 0.88 };
@@ -162,6 +162,30 @@ proptest! {
                 }
             }
             Err(_) => prop_assert!(geodesic.is_infinite()),
+        }
+    }
+}
+
+proptest! {
+    // Each case checks 1,600 cells against a GJK overlap test: fewer cases keep the debug run short.
+    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+
+    #[test]
+    fn occupancy_agrees_with_agent_overlap(rows in boxes(), pillar in prop::array::uniform3(-2.0f32..2.0),
+                                           inflate in 0.05f32..0.4, y_min in 0.0f32..0.5) {
+        let mut w = world(&rows);
+        w.add_cylinder(pillar, 0.3, 0.5).unwrap();
+        let (res, y_max) = (0.2f32, y_min + 0.8);
+        let rect = FloorRect { xmin: -4.0, zmin: -4.0, xmax: 4.0, zmax: 4.0 };
+        let raster = w.occupancy(rect, res, y_min, y_max, inflate).unwrap();
+        let probe = Agent::new(inflate, y_max - y_min).unwrap();
+        for (c, &cell) in raster.cells.iter().enumerate() {
+            let (i, j) = (c / raster.cols, c % raster.cols);
+            let base = Point3::new(-4.0 + (j as f32 + 0.5) * res, y_min, -4.0 + (i as f32 + 0.5) * res);
+            if (cell == 1) != w.agent_collides(&probe, &base) {
+                // Only a cell whose probe just touches the geometry may go either way.
+                prop_assert!(w.agent_clearance(&probe, &base) < 1e-3, "cell ({i}, {j}) = {cell} disagrees");
+            }
         }
     }
 }
