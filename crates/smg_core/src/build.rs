@@ -331,7 +331,7 @@ fn temporal_edges(positions: &[f32], centres: &[usize], index: &CentreIndex) -> 
 }
 
 fn dot(a: &[f32], b: &[f32]) -> f32 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    crate::retrieval::dot(a, b)
 }
 
 /// Greedy max-min feature diversity (step 4a): the node's own frame first, then the frame least similar to the
@@ -367,7 +367,8 @@ fn diversity_pool(frames: &[usize], centre: usize, embeddings: &[f32], dim: usiz
 
 /// Rotation angle (radians) between two unit quaternions, sign-invariant.
 pub fn rotation_angle(a: &[f32], b: &[f32]) -> f32 {
-    2.0 * dot(a, b).abs().min(1.0).acos()
+    let cos: f32 = a.iter().zip(b).map(|(x, y)| x * y).sum();
+    2.0 * cos.abs().min(1.0).acos()
 }
 
 /// Greedy max-min rotation spread (step 4b): the pool's first frame, then the frame whose smallest angle to the
@@ -453,8 +454,11 @@ fn merge_objects(
             let e = &objects.embedding[row * dim..(row + 1) * dim];
             let mut best: Option<(f32, usize)> = None;
             for (i, (c, _, mean)) in clusters.iter().enumerate() {
+                if *c != category {
+                    continue;
+                }
                 let cos = dot(mean, e);
-                if *c == category && cos > tau && best.map_or(true, |(s, _)| cos > s) {
+                if cos > tau && best.map_or(true, |(s, _)| cos > s) {
                     best = Some((cos, i));
                 }
             }
