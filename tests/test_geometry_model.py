@@ -155,3 +155,12 @@ def test_rotary_embedding_depends_only_on_relative_position():
     assert not torch.allclose(score((1, 2), (3, 5)), score((1, 2), (5, 3)), atol=1e-3)
     rotated = rope(q, torch.tensor([[[7, 3]]]))
     assert torch.allclose(rotated.norm(dim=-1), q.norm(dim=-1), atol=1e-5)
+
+
+def test_the_aggregator_alone_gives_the_same_tokens():
+    model = GeometryModel(TINY).eval()
+    obs, goal = _pair(2)
+    with torch.no_grad():
+        assert torch.equal(model.aggregator.pooled_tokens(obs, goal), model.pooled_tokens(obs, goal))
+    with pytest.raises(InvalidInputError, match="goal"):
+        model.aggregator.pooled_tokens(obs, goal[:, :, :16])

@@ -334,6 +334,39 @@ class AggregatorOutput:
         return self.layers[layer][:, :, 0]
 
 
+def check_pair(obs: Tensor, goal: Tensor, size: int) -> None:
+    """Raises InvalidInputError unless obs and goal are (B, 3, size, size) float tensors in [0, 1], finite,
+    with the same non-zero batch."""
+    for name, x in (("obs", obs), ("goal", goal)):
+        if not isinstance(x, Tensor):
+            raise InvalidInputError(f"{name} must be a torch.Tensor (B, 3, {size}, {size}); got {type(x).__name__}")
+        if not x.is_floating_point():
+            raise InvalidInputError(
+                f"{name} has dtype {x.dtype}; expected a float tensor in [0, 1] "
+                "(mgnav.policy.geometry.prepare_images converts uint8 images)"
+            )
+        if x.ndim != 4 or tuple(x.shape[1:]) != (3, size, size):
+            raise InvalidInputError(
+                f"{name} has shape {tuple(x.shape)}; expected (B, 3, {size}, {size}) "
+                "(prepare_images resizes to the model's image_size)"
+            )
+        if not bool(torch.isfinite(x).all()):
+            raise InvalidInputError(f"{name} contains NaN or infinite values")
+        lo, hi = float(x.min()), float(x.max())
+        if lo < -1e-3 or hi > 1 + 1e-3:
+            raise InvalidInputError(f"{name} has values in [{lo:.3g}, {hi:.3g}]; expected [0, 1]")
+    if obs.shape[0] != goal.shape[0] or obs.shape[0] == 0:
+        raise InvalidInputError(f"obs batch {obs.shape[0]} and goal batch {goal.shape[0]} must be equal and non-zero")
+
+
+def pool_tokens(maps: Tensor, grid: tuple[int, int]) -> Tensor:
+    """(B, S, D, h, w) -> (B, S*gh*gw, D): average-pooled to gh x gw, row-major, frame after frame."""
+    gh, gw = _check_grid(grid, min(maps.shape[-2:]))
+    b, s, d, h, w = maps.shape
+    pooled = F.adaptive_avg_pool2d(maps.reshape(b * s, d, h, w), (gh, gw))
+    return pooled.reshape(b, s, d, gh * gw).transpose(2, 3).reshape(b, s * gh * gw, d)
+
+
 class GeometryAggregator(nn.Module):
     """Alternating frame / global attention over S frames; the first frame is the reference."""
 
@@ -394,6 +427,22 @@ class GeometryAggregator(nn.Module):
             global_out = tokens.reshape(b, s, n_tok, c)
             layers.append(torch.cat((frame_out, global_out), dim=-1))
         return AggregatorOutput(layers=layers, patch_start=self.config.patch_start, grid=(h, w))
+
+    def aggregate_pair(self, obs: Tensor, goal: Tensor) -> AggregatorOutput:
+        """Validated forward over (observation, goal): frame 0 is the observation, the reference."""
+        check_pair(obs, goal, self.config.image_size)
+        return self(torch.stack((obs, goal), dim=1))
+
+    def feature_maps(self, obs: Tensor, goal: Tensor) -> Tensor:
+        """(B, 2, D', h, w): geometry-aware feature maps of the observation (index 0) and the goal (index 1),
+        from layer `config.feature_layer`."""
+        return self.aggregate_pair(obs, goal).feature_maps(self.config.feature_layer)
+
+    def pooled_tokens(self, obs: Tensor, goal: Tensor, grid: tuple[int, int] = (2, 2)) -> Tensor:
+        """(B, 2*gh*gw, D'): feature maps average-pooled to a gh x gw grid, flattened row-major, the
+        observation's tokens first then the goal's ([F_obs | F_goal] of paper 3.4.1)."""
+        _check_grid(grid, self.config.grid)  # before the forward pass
+        return pool_tokens(self.feature_maps(obs, goal), grid)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -461,40 +510,10 @@ class GeometryModel(nn.Module):
     def num_pooled_tokens(self, grid: tuple[int, int] = (2, 2)) -> int:
         return 2 * grid[0] * grid[1]
 
-    # -- input checking ------------------------------------------------------------------------------------
-
-    def check_pair(self, obs: Tensor, goal: Tensor) -> None:
-        """Raises InvalidInputError unless obs and goal are (B, 3, S, S) float tensors in [0, 1] with the
-        same batch, S = config.image_size."""
-        size = self.config.image_size
-        for name, x in (("obs", obs), ("goal", goal)):
-            if not isinstance(x, Tensor):
-                raise InvalidInputError(f"{name} must be a torch.Tensor (B, 3, {size}, {size}); got {type(x).__name__}")
-            if not x.is_floating_point():
-                raise InvalidInputError(
-                    f"{name} has dtype {x.dtype}; expected a float tensor in [0, 1] "
-                    "(mgnav.policy.geometry.prepare_images converts uint8 images)"
-                )
-            if x.ndim != 4 or tuple(x.shape[1:]) != (3, size, size):
-                raise InvalidInputError(
-                    f"{name} has shape {tuple(x.shape)}; expected (B, 3, {size}, {size}) "
-                    "(prepare_images resizes to the model's image_size)"
-                )
-            if not bool(torch.isfinite(x).all()):
-                raise InvalidInputError(f"{name} contains NaN or infinite values")
-            lo, hi = float(x.min()), float(x.max())
-            if lo < -1e-3 or hi > 1 + 1e-3:
-                raise InvalidInputError(f"{name} has values in [{lo:.3g}, {hi:.3g}]; expected [0, 1]")
-        if obs.shape[0] != goal.shape[0] or obs.shape[0] == 0:
-            raise InvalidInputError(
-                f"obs batch {obs.shape[0]} and goal batch {goal.shape[0]} must be equal and non-zero"
-            )
-
     # -- forward passes ------------------------------------------------------------------------------------
 
     def aggregate(self, obs: Tensor, goal: Tensor) -> AggregatorOutput:
-        self.check_pair(obs, goal)
-        return self.aggregator(torch.stack((obs, goal), dim=1))
+        return self.aggregator.aggregate_pair(obs, goal)
 
     def forward(self, obs: Tensor, goal: Tensor) -> GeometryOutput:
         out = self.aggregate(obs, goal)
@@ -507,17 +526,12 @@ class GeometryModel(nn.Module):
         )
 
     def feature_maps(self, obs: Tensor, goal: Tensor) -> Tensor:
-        """(B, 2, D', h, w): geometry-aware feature maps of the observation (index 0) and the goal (index 1)."""
-        return self.aggregate(obs, goal).feature_maps(self.config.feature_layer)
+        """See `GeometryAggregator.feature_maps`."""
+        return self.aggregator.feature_maps(obs, goal)
 
     def pooled_tokens(self, obs: Tensor, goal: Tensor, grid: tuple[int, int] = (2, 2)) -> Tensor:
-        """(B, 2*gh*gw, D'): feature maps average-pooled to a gh x gw grid, flattened row-major, the
-        observation's tokens first then the goal's ([F_obs | F_goal] of paper 3.4.1)."""
-        gh, gw = _check_grid(grid, self.config.grid)
-        maps = self.feature_maps(obs, goal)
-        b, s, d, h, w = maps.shape
-        pooled = F.adaptive_avg_pool2d(maps.reshape(b * s, d, h, w), (gh, gw))
-        return pooled.reshape(b, s, d, gh * gw).transpose(2, 3).reshape(b, s * gh * gw, d)
+        """See `GeometryAggregator.pooled_tokens`: what the policy's MLP adapter consumes."""
+        return self.aggregator.pooled_tokens(obs, goal, grid)
 
     def _require_heads(self) -> None:
         if not self.heads_trained:
@@ -589,6 +603,7 @@ __all__ = [
     "AggregatorOutput",
     "GeometryModel",
     "GeometryOutput",
+    "check_pair",
     "prepare_images",
     "load_geometry",
 ]
