@@ -5,8 +5,8 @@ localized on it and a query counts as correct when the retrieved node's region c
 its centre is within the region radius `r` of the camera. A camera inside no region (possible since
 `r` < `d`) counts the nearest node as its region, so every query has at least one correct node.
 
-Two query sets: random observations (navigable poses, random heading) and goal images (views of one object
-instance from 0.8-2.5 m, the object covering at least 4% of the image, as InstanceImageNav goals).
+Two query sets: random observations (navigable poses, random heading) and goal images (InstanceImageNav goal
+views of one object instance, made as the simulator's episode generator makes them).
 """
 
 from __future__ import annotations
@@ -45,26 +45,30 @@ def observation_queries(world, n: int, rng: np.random.Generator) -> Queries:
     return _render_all(world, views)
 
 
-def goal_queries(world, n: int, rng: np.random.Generator, min_cover: float = 0.04, tries: int = 40) -> Queries:
-    """Up to `n` views each centred on one object instance (an object of the scene chosen at random per view),
-    taken from a navigable point 0.8-2.5 m away and kept when the object covers `min_cover` of the image."""
+def goal_queries(world, n: int, rng: np.random.Generator, min_cover: float = 0.01) -> Queries:
+    """Up to `n` InstanceImageNav goal images, made as the simulator's episode generator makes them: a random
+    object, one of its view points (`mgnav.sim.episodes.object_view_points`: navigable, facing it, in line of
+    sight), kept when the object covers `min_cover` of the image."""
+    from mgnav.sim.episodes import object_view_points
+    from mgnav.sim.world import yaw_from_quaternion
+
     objects = list(world.scene.objects)
     if not objects:
         raise InvalidInputError(f"scene {world.scene.scene_id}: has no objects to make goal images of")
     frames, views = [], []
-    for _ in range(n):
+    for _ in range(4 * n):
+        if len(frames) == n:
+            break
         obj = objects[int(rng.integers(len(objects)))]
-        cx, _, cz = obj.center
-        for _ in range(tries):
-            p = world.sample_navigable(rng, min_clearance=0.1)
-            if not 0.8 <= math.hypot(p[0] - cx, p[2] - cz) <= 2.5:
-                continue
-            yaw = math.atan2(-(cx - p[0]), -(cz - p[2]))  # the view direction (-sin, -cos) points at the object
-            frame = world.render(p, yaw)
-            if (frame["instance"] == obj.id).mean() >= min_cover:
-                frames.append(frame)
-                views.append((p, yaw))
-                break
+        vps = object_view_points(world, obj.id)
+        if not vps:
+            continue
+        vp = vps[int(rng.integers(len(vps)))]
+        p, yaw = np.asarray(vp.position, np.float64), yaw_from_quaternion(vp.rotation)
+        frame = world.render(p, yaw)
+        if (frame["instance"] == obj.id).mean() >= min_cover:
+            frames.append(frame)
+            views.append((p, yaw))
     return _stack(frames, views)
 
 
