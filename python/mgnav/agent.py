@@ -70,6 +70,7 @@ class AgentConfig:
     stall_steps: int = 24  # steps without 0.25 m of progress toward the next node => edge blocked
     image_goal_hops: int = 0  # switch to image-goal mode this many hops before the goal node
     max_pose_jump: float = 1.5  # metres; a re-localized pose further than this from odometry needs 2 votes
+    pose_blend: float = 0.5  # weight of a new confident pose estimate against the current belief
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -91,7 +92,7 @@ class AgentState:
     map_pose: tuple[float, float, float] | None = None
     relocalizations: int = 0
     replans: int = 0
-    blocked: list[tuple[int, int]] = field(default_factory=list)
+    blocked: list[tuple[int, int]] = field(default_factory=list)  # every edge this episode found blocked
     trajectory: list[tuple[float, float]] = field(default_factory=list)  # estimated map (x, z) per step
 
 
@@ -145,12 +146,16 @@ class MGNavAgent:
         self._goal_rgb = goal_image
         self.timings = defaultdict(float)
         self.state = AgentState()
+        if self.graph is not None:  # blocks are episode knowledge: a new episode starts from the full graph
+            for a, b in self.graph.blocked_edges:
+                self.graph.unblock_edge(a, b)
         self._steps = 0
         self.scheduler.reset()
         self._progress_ref: tuple[int, float, int] | None = None  # (next node, best distance, at step)
         self._pending_jump: tuple[float, float, float] | None = None
         self._waypoints: np.ndarray | None = None
         self.policy.reset()
+        self._oracle_pose = start_pose is not None
         if start_pose is not None:
             self.state.map_from_odom = tuple(float(v) for v in start_pose)
         if self.config.variant == "policy-only":
@@ -225,20 +230,25 @@ class MGNavAgent:
         return (x, z, yaw)
 
     def _accept_pose(self, estimate, odom, score: float) -> None:
-        """Updates the map pose of the odometry origin; a far jump needs a second agreeing estimate."""
+        """Updates the map pose of the odometry origin from a re-localization.
+
+        An oracle start pose is never overridden. The first estimate is taken as it is; later ones only from
+        the geometry model (a bare keyframe pose is too coarse to correct odometry), only when confident,
+        blended with the current belief, and a far jump needs a second agreeing estimate first."""
         s = self.state
         candidate = frames.compose(estimate, frames.relative(odom, (0.0, 0.0, 0.0)))
-        if s.map_from_odom is not None:
-            here = frames.compose(s.map_from_odom, odom)
-            if math.dist(here[:2], estimate[:2]) > self.config.max_pose_jump:
-                prev = self._pending_jump
-                self._pending_jump = estimate
-                if prev is None or math.dist(prev[:2], estimate[:2]) > self.config.max_pose_jump:
-                    return
-            elif score < self.config.confidence_threshold:
-                return  # a weak match never moves a consistent estimate
+        if s.map_from_odom is None:
+            s.map_from_odom = candidate
+            return
+        if self._oracle_pose or self.pose_estimator is None or score < self.config.confidence_threshold:
+            return
+        here = frames.compose(s.map_from_odom, odom)
+        if math.dist(here[:2], estimate[:2]) > self.config.max_pose_jump:
+            prev, self._pending_jump = self._pending_jump, estimate
+            if prev is None or math.dist(prev[:2], estimate[:2]) > self.config.max_pose_jump:
+                return
         self._pending_jump = None
-        s.map_from_odom = candidate
+        s.map_from_odom = frames.blend(s.map_from_odom, candidate, self.config.pose_blend)
 
     def _replan(self) -> None:
         s = self.state
@@ -247,9 +257,8 @@ class MGNavAgent:
             path = self.graph.plan(s.current_node, s.goal_node)
         except NoPathError:
             # Every route is blocked: forget the blocks (obstacles may have been passed) and try once more.
-            for a, b in s.blocked:
+            for a, b in self.graph.blocked_edges:
                 self.graph.unblock_edge(a, b)
-            s.blocked.clear()
             try:
                 path = self.graph.plan(s.current_node, s.goal_node)
             except NoPathError:

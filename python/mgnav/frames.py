@@ -54,3 +54,12 @@ def yaw_from_quaternion(q: np.ndarray) -> float:
 
 def quaternion_from_yaw(yaw: float) -> np.ndarray:
     return np.array([0.0, math.sin(yaw / 2.0), 0.0, math.cos(yaw / 2.0)])
+
+
+def blend(a: tuple[float, float, float], b: tuple[float, float, float], w: float) -> tuple[float, float, float]:
+    """(1 - w) * a + w * b, the heading interpolated along the shorter arc."""
+    return (
+        (1.0 - w) * a[0] + w * b[0],
+        (1.0 - w) * a[1] + w * b[1],
+        wrap_angle(a[2] + w * wrap_angle(b[2] - a[2])),
+    )

@@ -30,8 +30,11 @@ class SceneMemory:
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         self.graph.save(folder / GRAPH_FILE)
-        atomic_write(folder / KEYFRAMES_FILE,
-                     lambda p: np.savez(open(p, "wb"), poses=self.keyframe_poses, images=self.keyframe_images))
+        def write(tmp: Path) -> None:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, poses=self.keyframe_poses, images=self.keyframe_images)
+
+        atomic_write(folder / KEYFRAMES_FILE, write)
         return folder
 
     @classmethod

@@ -1,0 +1,143 @@
+"""The dual-scale loop on a real built-in scene, with the classical encoder and a scripted local policy, so the
+assertions are about the loop (localization, planning, switching, blocking), not about trained weights."""
+
+import numpy as np
+import pytest
+
+from mgnav.agent import STOP, AgentConfig, MGNavAgent, odometry_pose
+from mgnav.errors import ConfigError, InvalidInputError
+from mgnav.frames import compose, relative
+from mgnav.memory import SceneMemory, build_memory
+from mgnav.perception import ObjectEmbedder, load_encoder, make_segmenter
+from mgnav.policy import PolicyStep
+from mgnav.sim import NavEnv, World, generate_episodes, generate_scene, record_tour
+from mgnav.smg import SmgConfig
+
+
+class StraightPolicy:
+    """Point-goal: a straight line to the goal. Image-goal: stop. `stuck` makes it never go anywhere."""
+
+    def __init__(self, stuck=False):
+        self.stuck = stuck
+        self.calls = {"pointgoal": 0, "imagegoal": 0}
+
+    def reset(self):
+        pass
+
+    def pointgoal(self, rgb, depth, goal_fl):
+        self.calls["pointgoal"] += 1
+        goal = np.zeros(2) if self.stuck else np.asarray(goal_fl, float)
+        w = np.linspace(0, 1, 8)[1:, None] * goal[None]
+        return PolicyStep(w, w[None], np.zeros(1), False)
+
+    def imagegoal(self, rgb, depth, goal_rgb):
+        self.calls["imagegoal"] += 1
+        w = np.zeros((7, 2))
+        return PolicyStep(w, w[None], np.zeros(1), True)
+
+
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory):
+    root = tmp_path_factory.mktemp("agent")
+    world = World(generate_scene(1000), resolution=64)
+    tour = record_tour(world, root / "tour", progress=False)
+    encoder = load_encoder("classical")
+    segmenter = make_segmenter("gt-perfect", categories=world.instance_categories)
+    memory = build_memory(tour, encoder, segmenter, SmgConfig(spacing=1.0, radius=0.5), cache_dir=root / "cache")
+    episodes = generate_episodes("imagenav", [world], 3, seed=0, progress=False)
+    yield world, memory, encoder, segmenter, episodes, root
+    world.close()
+
+
+def _agent(scene, policy, **cfg):
+    world, memory, encoder, segmenter, _, _ = scene
+    return MGNavAgent(memory, encoder, policy, segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
+                      config=AgentConfig(**cfg))
+
+
+def _start_pose(episode):
+    return (episode.start_position[0], episode.start_position[2], episode.start_yaw)
+
+
+def test_reaches_goal_node_then_switches_to_image_goal_and_stops(scene):
+    world, memory, *_, episodes, _ = scene
+    env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
+    policy = StraightPolicy()
+    agent = _agent(scene, policy)
+    ep = max(episodes, key=lambda e: e.info.get("geodesic_distance", 0) if hasattr(e, "info") else 0)
+    obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
+    agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+    assert agent.state.goal_node is not None
+    modes, action = [], None
+    for _ in range(300):
+        action = agent.act(obs)
+        modes.append(agent.state.mode)
+        if action == STOP:
+            break
+        obs, _, term, trunc, info = env.step(action)
+        if term or trunc:
+            break
+    assert action == STOP, "the scripted image-goal mode stops as soon as it is reached"
+    assert modes[-1] == "image-goal"
+    assert agent.state.relocalizations >= 1 and agent.state.replans >= 1
+    # the agent ends in the region of the node it believed was the goal's
+    goal_p = memory.graph.positions[agent.state.goal_node][[0, 2]]
+    assert np.linalg.norm(env.state.position[[0, 2]] - goal_p) < 1.0
+    assert set(agent.timings) >= {"encoder", "retrieval", "policy"}
+
+
+def test_a_stalled_edge_is_blocked_and_replanned(scene):
+    world, memory, *_, episodes, _ = scene
+    env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
+    agent = _agent(scene, StraightPolicy(stuck=True), stall_steps=5)
+    for ep in episodes:
+        obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
+        agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+        if agent.state.goal_node is None:
+            continue
+        for _ in range(40):
+            obs, *_ = env.step(agent.act(obs))
+        if agent.state.path or agent.state.blocked:
+            break
+    assert agent.state.blocked, "no progress toward the next node must block that edge"
+    assert agent.state.replans >= 2
+    for a, b in agent.state.blocked:
+        memory.graph.unblock_edge(a, b)
+
+
+def test_policy_only_goes_straight_to_image_goal_mode(scene):
+    world, _, encoder, segmenter, episodes, _ = scene
+    policy = StraightPolicy()
+    agent = MGNavAgent(None, encoder, policy, config=AgentConfig(variant="policy-only"))
+    env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
+    obs, _ = env.reset(seed=0, options={"episode": episodes[0], "world": world})
+    agent.reset(obs["imagegoal"])
+    assert agent.act(obs) == STOP and policy.calls == {"pointgoal": 0, "imagegoal": 1}
+
+
+def test_memory_round_trip(scene, tmp_path):
+    memory = scene[1]
+    memory.save(tmp_path / "m")
+    again = SceneMemory.load(tmp_path / "m")
+    np.testing.assert_array_equal(again.keyframe_images, memory.keyframe_images)
+    np.testing.assert_allclose(again.graph.positions, memory.graph.positions)
+
+
+def test_bad_input(scene):
+    with pytest.raises(ConfigError, match="unknown variant"):
+        AgentConfig(variant="magic")
+    with pytest.raises(ConfigError, match="needs a scene memory"):
+        MGNavAgent(None, scene[2], StraightPolicy())
+    agent = _agent(scene, StraightPolicy())
+    with pytest.raises(InvalidInputError, match="goal_image must be a uint8"):
+        agent.reset(np.zeros((8, 8), np.uint8))
+    with pytest.raises(InvalidInputError, match="must be finite"):
+        odometry_pose({"gps": [np.nan, 0.0], "compass": [0.0]})
+
+
+def test_odometry_and_pose_composition():
+    # Habitat GPS is (forward, right); our robot frame is (forward, left).
+    assert odometry_pose({"gps": np.array([1.0, 2.0]), "compass": np.array([0.5])}) == (1.0, -2.0, 0.5)
+    base, rel = (1.0, -2.0, 0.3), (0.7, 0.2, -1.1)
+    back = relative(base, compose(base, rel))
+    np.testing.assert_allclose(back, rel, atol=1e-9)
