@@ -306,7 +306,7 @@ impl CollisionWorld {
     }
 
     /// Distance from the agent's cylinder at `base` to the nearest object (0 when overlapping, infinity when the
-    /// world is empty).
+    /// world is empty). Closed form for boxes and cylinders (all vertical prisms), GJK for meshes.
     pub fn agent_clearance(&self, agent: &Agent, base: &Point3<f32>) -> f32 {
         let (pose, shape, aabb) = (agent.pose(base), agent.shape(), agent.aabb(base));
         self.bvh
@@ -315,7 +315,10 @@ impl CollisionWorld {
                 |node, _| aabb_gap(&node.aabb(), &aabb),
                 |id, _| {
                     let o = self.object(id);
-                    query::distance(&pose, &shape, &o.pose, &*o.shape).ok().map(|d| d.max(0.0))
+                    match Footprint::of(o) {
+                        Some(f) => Some(f.distance_to_agent(&o.pose, agent, base)),
+                        None => query::distance(&pose, &shape, &o.pose, &*o.shape).ok().map(|d| d.max(0.0)),
+                    }
                 },
             )
             .map_or(f32::INFINITY, |(_, d)| d)
@@ -514,30 +517,45 @@ impl CollisionWorld {
 /// footprints meet, so the raster needs a 2-D distance per cell instead of a GJK run.
 #[derive(Clone, Copy)]
 enum Footprint {
-    Rectangle { hx: f32, hz: f32 },
-    Disk { radius: f32 },
+    Rectangle { hx: f32, hz: f32, half_height: f32 },
+    Disk { radius: f32, half_height: f32 },
 }
 
 impl Footprint {
     fn of(o: &Object) -> Option<Self> {
         if let Some(c) = o.shape.as_cuboid() {
-            Some(Self::Rectangle { hx: c.half_extents.x, hz: c.half_extents.z })
+            let h = c.half_extents;
+            Some(Self::Rectangle { hx: h.x, hz: h.z, half_height: h.y })
         } else {
-            o.shape.as_cylinder().map(|c| Self::Disk { radius: c.radius })
+            o.shape.as_cylinder().map(|c| Self::Disk { radius: c.radius, half_height: c.half_height })
+        }
+    }
+
+    /// Floor-plan distance from the point to the footprint (0 inside).
+    fn plan_distance(self, pose: &Isometry3<f32>, p: &Point3<f32>) -> f32 {
+        let local = pose.inverse_transform_point(&Point3::new(p.x, pose.translation.vector.y, p.z));
+        match self {
+            Self::Rectangle { hx, hz, .. } => (local.x.abs() - hx).max(0.0).hypot((local.z.abs() - hz).max(0.0)),
+            Self::Disk { radius, .. } => (local.x.hypot(local.z) - radius).max(0.0),
         }
     }
 
     /// Whether the point's floor-plan distance to the footprint is at most `radius` (touching counts, as in
     /// `intersection_test`).
     fn within(self, pose: &Isometry3<f32>, p: &Point3<f32>, radius: f32) -> bool {
-        let local = pose.inverse_transform_point(p);
-        match self {
-            Self::Rectangle { hx, hz } => {
-                let (dx, dz) = ((local.x.abs() - hx).max(0.0), (local.z.abs() - hz).max(0.0));
-                dx * dx + dz * dz <= radius * radius
-            }
-            Self::Disk { radius: r } => local.x * local.x + local.z * local.z <= (r + radius) * (r + radius),
-        }
+        self.plan_distance(pose, p) <= radius
+    }
+
+    /// Exact distance from the agent standing at `base` to the prism: both are products of a floor-plan shape
+    /// and a height interval, so the squared distance is the sum of the two parts' squared distances.
+    fn distance_to_agent(self, pose: &Isometry3<f32>, agent: &Agent, base: &Point3<f32>) -> f32 {
+        let half_height = match self {
+            Self::Rectangle { half_height, .. } | Self::Disk { half_height, .. } => half_height,
+        };
+        let y = pose.translation.vector.y;
+        let plan = (self.plan_distance(pose, base) - agent.radius).max(0.0);
+        let vertical = ((y - half_height) - (base.y + agent.height)).max(base.y - (y + half_height)).max(0.0);
+        plan.hypot(vertical)
     }
 }
 

@@ -164,6 +164,27 @@ proptest! {
             Err(_) => prop_assert!(geodesic.is_infinite()),
         }
     }
+    #[test]
+    fn closed_form_clearance_matches_gjk(rows in boxes(), pillar in prop::array::uniform3(-2.0f32..2.0),
+                                          base in prop::array::uniform3(-3.5f32..3.5)) {
+        use parry3d::na::{Isometry3, UnitQuaternion, Vector3 as V};
+        use parry3d::query::distance;
+        use parry3d::shape::{Cuboid, Cylinder};
+        let mut w = world(&rows);
+        w.add_cylinder(pillar, 0.3, 0.5).unwrap();
+        let base = Point3::from(base);
+        let agent_pose = Isometry3::translation(base.x, base.y + 0.5 * AGENT.height, base.z);
+        let agent_shape = Cylinder::new(0.5 * AGENT.height, AGENT.radius);
+        let mut gjk = rows.iter().map(|r| {
+            let pose = Isometry3::from_parts(V::new(r[0], r[1], r[2]).into(), UnitQuaternion::from_axis_angle(&V::y_axis(), r[6]));
+            distance(&agent_pose, &agent_shape, &pose, &Cuboid::new(V::new(r[3], r[4], r[5]))).unwrap()
+        }).fold(f32::INFINITY, f32::min);
+        let pillar_pose = Isometry3::translation(pillar[0], pillar[1], pillar[2]);
+        gjk = gjk.min(distance(&agent_pose, &agent_shape, &pillar_pose, &Cylinder::new(0.5, 0.3)).unwrap()).max(0.0);
+        let ours = w.agent_clearance(&AGENT, &base);
+        // GJK on cylinders stops within a tolerance and its estimates are upper bounds of the true distance.
+        prop_assert!(ours <= gjk + 1e-4 && gjk - ours < 1e-3 * (1.0 + gjk), "closed form {ours} vs GJK {gjk}");
+    }
 }
 
 proptest! {
