@@ -232,3 +232,18 @@ def test_farthest_point_sampling_covers_every_position():
         farthest_point_sampling(positions, 0.0)
     with pytest.raises(InvalidInputError, match="NaN"):
         farthest_point_sampling(np.full((3, 3), np.nan), 1.0)
+
+
+def test_pickle_round_trip_keeps_blocked_edges(graph):
+    import pickle
+
+    a, b = graph.edges[1]
+    graph.block_edge(a, b)
+    try:
+        back = pickle.loads(pickle.dumps(graph))
+    finally:
+        graph.unblock_edge(a, b)
+    assert back.blocked_edges == [(a, b)] and back.metadata == graph.metadata
+    np.testing.assert_array_equal(back.keyframes, graph.keyframes)
+    with pytest.raises(GraphFileError):
+        SparseMemoryGraph.from_bytes(b"\x00" * 64)

@@ -397,6 +397,21 @@ class SparseMemoryGraph:
     def object_category(self) -> np.ndarray:
         return self._core.object_category
 
+    def to_bytes(self) -> bytes:
+        """The graph file's bytes (what `save` writes)."""
+        return self._core.to_bytes()
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> SparseMemoryGraph:
+        """A graph from a graph file's bytes; `GraphFileError` if they are not a valid graph."""
+        return cls(_core.SmgGraph.from_bytes(bytes(data)))
+
+    def __getstate__(self) -> bytes:  # pickling (worker processes) goes through the checked file format
+        return self.to_bytes()
+
+    def __setstate__(self, state: bytes) -> None:
+        self._core = _core.SmgGraph.from_bytes(state)
+
     def __len__(self) -> int:
         return self.num_nodes
 

@@ -309,6 +309,19 @@ impl PyGraph {
         Ok(Self::wrap(graph))
     }
 
+    /// The graph file's bytes (for pickling and sending to worker processes).
+    fn to_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyBytes>> {
+        let graph = &self.graph;
+        let bytes = py.detach(|| io::to_bytes(graph)).py()?;
+        Ok(pyo3::types::PyBytes::new(py, &bytes))
+    }
+
+    #[staticmethod]
+    fn from_bytes(py: Python<'_>, data: &[u8]) -> PyResult<Self> {
+        let graph = py.detach(|| io::from_bytes(data)).py()?;
+        Ok(Self::wrap(graph))
+    }
+
     #[getter]
     fn num_nodes(&self) -> usize {
         self.graph.num_nodes()
