@@ -28,6 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="results folder; a rerun into it resumes")
     parser.add_argument("--cache", help="cache of tours, embeddings and graphs (default ~/.cache/mgnav)")
     parser.add_argument("--seed", type=int, default=0, help="seed of episode sampling and obstacles")
+    parser.add_argument("--max-steps", type=int, default=500, help="episode step limit (Habitat: 500)")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -50,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
         policy=args.policy,
         seed=args.seed,
         episodes_file=args.episodes_file,
+        max_steps=args.max_steps,
     )
     summary = evaluate(config, args.out, workers=args.workers, backend=args.backend,
                        ray_address=args.ray_address, cache=args.cache, progress=not args.no_progress)

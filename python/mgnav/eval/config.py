@@ -60,6 +60,8 @@ class EvalConfig:
             raise ConfigError(f"unknown variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
         if self.episodes < 1:
             raise ConfigError(f"--episodes must be at least 1, got {self.episodes}")
+        if not 1 <= self.max_steps <= 10_000:
+            raise ConfigError(f"--max-steps must be within [1, 10000], got {self.max_steps}")
         if self.obstacles < 0:
             raise ConfigError(f"--obstacles must be 0 or more, got {self.obstacles}")
         if not (0.2 <= self.spacing <= 10.0):

@@ -122,7 +122,8 @@ class EpisodeWorker:
         return episodes
 
     # ---- one episode ---------------------------------------------------------------------------------------
-    def run(self, seed: int, index: int) -> dict[str, Any]:
+    def run(self, seed: int, index: int, recorder=None) -> dict[str, Any]:
+        """One episode; `recorder(observation, agent, env)` is called after each step when given (videos)."""
         from mgnav.agent import GeometryPoseEstimator, MGNavAgent
         from mgnav.sim import NavEnv
 
@@ -141,14 +142,20 @@ class EpisodeWorker:
         world_s = time.perf_counter() - t0
         agent.reset(obs[goal_key], goal_instances=obs["goal_instance"])
         positions = [env.state.position[[0, 2]].round(3).tolist()]
+        first_plan: list[int] = []
         done = False
         while not done:
             action = agent.act(obs)
+            if not first_plan and agent.state.current_node is not None:
+                first_plan = [agent.state.current_node, *agent.state.path]
+            if recorder is not None:
+                recorder(obs, agent, env)
             t1 = time.perf_counter()
             obs, _, terminated, truncated, info = env.step(action)
             world_s += time.perf_counter() - t1
             positions.append(env.state.position[[0, 2]].round(3).tolist())
             done = terminated or truncated
+        obstacles = [[round(v, 3) for v in part.footprint_aabb()] for parts in scene["world"].obstacles for part in parts]
         scene["world"].clear_obstacles()
         record = {
             "scene_id": episode.scene_id,
@@ -169,6 +176,10 @@ class EpisodeWorker:
             "relocalizations": agent.state.relocalizations,
             "replans": agent.state.replans,
             "blocked_edges": [list(e) for e in agent.state.blocked],
+            "node_path": first_plan,
+            "memory": str(self.memory_dir(seed).relative_to(self.cache)) if scene["memory"] is not None else None,
+            "obstacles": obstacles,
+            "goal_points": [[round(float(p[0]), 3), round(float(p[2]), 3)] for p in episode.success_points()],
             "time_s": {**{k: round(v, 4) for k, v in agent.timings.items()}, "world": round(world_s, 4)},
             "trajectory": positions,
             "estimated_trajectory": [[round(float(x), 3), round(float(z), 3)] for x, z in agent.state.trajectory],

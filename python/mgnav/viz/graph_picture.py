@@ -25,9 +25,10 @@ def draw_graph(canvas: Canvas, graph, regions: bool = True, blocked: set[tuple[i
 def graph_canvas(memory, scene=None, scale: float = 40.0) -> Canvas:
     """A canvas framing the graph; on the scene's top-down map when the scene is known."""
     if scene is not None:
-        from mgnav.sim.topdown import scene_canvas
+        from mgnav.sim.topdown import map_frame, topdown_map
 
-        return scene_canvas(scene, scale=scale)
+        frame = map_frame(scene, scale)
+        return Canvas(topdown_map(scene, pixels_per_metre=scale), frame.x0, frame.z0, scale)
     return Canvas.around(np.asarray(memory.graph.positions)[:, [0, 2]], scale=scale)
 
 

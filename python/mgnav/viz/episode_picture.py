@@ -1,0 +1,44 @@
+"""Top-down picture of one episode: the scene, the SMG (nodes, edges, blocked edges), the first node plan,
+inserted obstacles, the true and the believed trajectory, start and goal."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from mgnav.viz.canvas import BLOCKED, GOAL, OBSTACLE, PLAN, START, TRAJECTORY, Canvas, save_png
+from mgnav.viz.graph_picture import draw_graph, graph_canvas
+
+
+def episode_image(record: dict, memory=None, scene=None) -> np.ndarray:
+    canvas = graph_canvas(memory, scene) if (memory is not None or scene is not None) else \
+        Canvas.around(np.asarray(record["trajectory"]))
+    for x0, z0, x1, z1 in record.get("obstacles", []):
+        a, b = canvas.px([[x0, z0], [x1, z1]])
+        cv2.rectangle(canvas.image, tuple(int(v) for v in a), tuple(int(v) for v in b), OBSTACLE, -1)
+    if memory is not None:
+        blocked = {tuple(sorted(e)) for e in record.get("blocked_edges", [])}
+        draw_graph(canvas, memory.graph, regions=False, blocked=blocked)
+        path = record.get("node_path") or []
+        if len(path) >= 2:
+            canvas.polyline(np.asarray(memory.graph.positions)[path][:, [0, 2]], PLAN, 3)
+    est = np.asarray(record.get("estimated_trajectory") or [], dtype=np.float64).reshape(-1, 2)
+    if len(est) >= 2:
+        canvas.polyline(est, (150, 150, 150), 1)
+    traj = np.asarray(record["trajectory"], dtype=np.float64)
+    canvas.polyline(traj, TRAJECTORY, 2)
+    canvas.dots(traj[:1], START, 6)
+    goals = np.asarray(record.get("goal_points") or [], dtype=np.float64).reshape(-1, 2)
+    if len(goals):
+        canvas.star(goals, GOAL, 9)
+    verdict = "success" if record.get("success") else "failure"
+    canvas.legend([
+        (f"{record['scene_id']} ep {record['episode_id']}: {verdict}, SPL {100 * record.get('spl', 0):.0f}", (255, 255, 255)),
+        ("trajectory", TRAJECTORY), ("believed trajectory", (150, 150, 150)), ("node plan", PLAN),
+        ("blocked edge", BLOCKED), ("start", START), ("goal", GOAL), ("inserted obstacle", OBSTACLE),
+    ])
+    return canvas.image
+
+
+def write_episode_picture(path, record: dict, memory=None, scene=None) -> None:
+    save_png(path, episode_image(record, memory, scene))

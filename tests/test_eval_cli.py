@@ -1,0 +1,57 @@
+"""`mgnav eval` end to end on one tiny run: resumable, never duplicating, refusing to mix configurations;
+then `mgnav table` and `mgnav viz` on its folder. Few steps per episode: this checks the harness, not SR."""
+
+import json
+
+import pytest
+
+from mgnav.cli import main
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("eval")
+    return root
+
+
+def _eval(root, *extra):
+    return main(["eval", "--task", "imagenav", "--scene-seeds", "1000", "--max-steps", "8", "--encoder", "classical",
+                 "--out", str(root / "res"), "--cache", str(root / "cache"), "--no-progress", *extra])
+
+
+def _lines(root):
+    return [json.loads(l) for l in (root / "res" / "episodes.jsonl").read_text().splitlines()]
+
+
+def test_eval_resumes_and_never_repeats(run_dir, capsys):
+    assert _eval(run_dir, "--episodes", "2") == 0
+    first = _lines(run_dir)
+    assert len(first) == 2 and {r["episode_id"] for r in first} == {"0", "1"}
+    assert all(r["steps"] <= 8 and set(r["time_s"]) >= {"policy", "world"} for r in first)
+    summary = json.loads((run_dir / "res" / "summary.json").read_text())
+    assert summary["episodes"] == 2 and 0.0 <= summary["sr"] <= 100.0
+    assert _eval(run_dir, "--episodes", "3") == 0
+    again = _lines(run_dir)
+    assert len(again) == 3 and again[:2] == first  # the finished episodes were kept, not re-run
+    capsys.readouterr()
+
+
+def test_eval_refuses_another_configuration(run_dir, capsys):
+    assert _eval(run_dir, "--episodes", "3", "--variant", "keyframe-only") == 2
+    err = capsys.readouterr().err
+    assert "another configuration" in err and "variant" in err
+    assert len(_lines(run_dir)) == 3
+
+
+def test_table_and_pictures_from_the_folder(run_dir, capsys):
+    assert main(["table", str(run_dir / "res"), "--tables", "main"]) == 0
+    assert "| ImageNav | MG-Nav | SMG (RGB) |" in capsys.readouterr().out
+    assert main(["viz", "episodes", "--results", str(run_dir / "res"), "--cache", str(run_dir / "cache"),
+                 "--limit", "1"]) == 0
+    assert len(list((run_dir / "res" / "pictures").glob("*.png"))) == 1
+
+
+def test_bad_arguments_are_one_line_errors(tmp_path, capsys):
+    assert main(["eval", "--scene-seeds", "3-4", "--out", str(tmp_path)]) == 2
+    assert "training scenes" in capsys.readouterr().err
+    assert main(["table", str(tmp_path / "nothing")]) == 2
