@@ -126,11 +126,13 @@ class SceneRenderer:
             fov=self.camera.vfov, aspect=self.camera.width / self.camera.height,
             nearVal=self.camera.near, farVal=self.camera.far, physicsClientId=self.client,
         )
-        for part in scene.walls + scene.surfaces:
-            self.add_part(part, instance=-1, room=_room_containing(scene, part.center))
+        # front-to-back-ish creation order: TinyRenderer draws bodies in order and rejects hidden pixels by depth
+        # before shading them, so objects (usually in front) go first, then walls, then floors and ceilings
         for obj in scene.objects:
             for part in obj.parts:
                 self.add_part(part, instance=obj.id, room=obj.room)
+        for part in scene.walls + scene.surfaces:
+            self.add_part(part, instance=-1, room=_room_containing(scene, part.center))
 
     # ---- bodies ---------------------------------------------------------------------------------------------
 
