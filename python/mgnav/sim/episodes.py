@@ -27,6 +27,7 @@ import gzip
 import json
 import math
 import os
+import zlib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -378,7 +379,9 @@ def generate_episodes(
     worlds = list(worlds)
     bar = tqdm(total=len(worlds) * episodes_per_scene, desc=f"{task} episodes", disable=not progress)
     for world in worlds:
-        rng = np.random.default_rng([seed, world.scene.seed, TASKS.index(task)])
+        # hand-made scenes have seed -1: their name keys the stream instead
+        scene_key = world.scene.seed if world.scene.seed >= 0 else zlib.crc32(world.scene.scene_id.encode())
+        rng = np.random.default_rng([seed, scene_key, TASKS.index(task)])
         made = 0
         for k in range(episodes_per_scene * 6):  # a bin a small scene cannot offer is skipped, not fatal
             if made == episodes_per_scene:
