@@ -749,6 +749,17 @@ mod tests {
     }
 
     #[test]
+    fn cast_normal_is_in_the_world_frame() {
+        // A box yawed by 45 degrees is a diamond seen from above; an agent coming diagonally from -x, -z meets
+        // the face whose outward normal is (-1, 0, -1) / sqrt(2), which a local-frame normal would miss.
+        let mut w = CollisionWorld::new();
+        w.add_box([2.0, 1.0, 2.0], [0.5, 1.0, 0.5], std::f32::consts::FRAC_PI_4).unwrap();
+        let hit = w.cast_agent(&agent(), &Point3::new(0.3, 0.0, 0.0), &Vector3::new(2.0, 0.0, 2.0)).unwrap();
+        let expected = Vector3::new(-1.0, 0.0, -1.0).normalize();
+        assert!((hit.normal - expected).norm() < 1e-2, "normal {:?}", hit.normal);
+    }
+
+    #[test]
     fn move_slides_along_the_wall() {
         let w = wall_world();
         let (end, collided) = w.move_agent(&agent(), &Point3::new(0.0, 0.0, 0.0), &Vector3::new(2.0, 0.0, 1.0));

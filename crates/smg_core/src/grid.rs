@@ -11,6 +11,8 @@
 //! Euclidean near obstacles, which the success metric must never do). World points join the grid through the
 //! free cells they can see directly (their own cell and its axial neighbours), plus the straight distance to
 //! those cell centres; a point inside an occupied cell is snapped to the nearest free cell the same way.
+//! `geodesic` and `shortest_path` also take the straight segment when it crosses only free cells, so a goal in
+//! plain sight is at exactly its Euclidean distance.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -313,9 +315,16 @@ impl NavGrid {
     }
 
     /// Geodesic distance from `start` to the nearest goal (infinity when unreachable).
+    /// A goal in plain sight of the start (the straight segment crosses only free cells) counts at its exact
+    /// Euclidean distance.
     pub fn geodesic(&self, start: [f32; 2], goals: &[[f32; 2]]) -> Result<f64> {
         let (d, _) = self.search_to_start(start, goals, None)?;
-        Ok(d)
+        let direct = goals
+            .iter()
+            .filter(|g| self.line_of_sight(start, **g))
+            .map(|g| Self::distance(start, *g))
+            .fold(f64::INFINITY, f64::min);
+        Ok(d.min(direct))
     }
 
     /// Samples a field (one value per cell, e.g. from [`Self::distance_field`]) at world points: bilinear between
@@ -387,6 +396,11 @@ impl NavGrid {
     /// Shortest path from `start` to `goal` as world `(x, z)` waypoints, `start` first and `goal` last, with the
     /// grid staircase pulled taut (a waypoint is kept only where the straight line would cross an occupied cell).
     pub fn shortest_path(&self, start: [f32; 2], goal: [f32; 2]) -> Result<Vec<[f32; 2]>> {
+        self.check_on_grid("start", start)?;
+        self.check_on_grid("goal", goal)?;
+        if self.line_of_sight(start, goal) {
+            return Ok(vec![start, goal]);
+        }
         let mut parents = vec![NO_PARENT; self.rows * self.cols];
         let (d, entry) = self.search_to_start(start, &[goal], Some(&mut parents))?;
         let Some(mut c) = entry.filter(|_| d.is_finite()) else {

@@ -3,8 +3,8 @@
 - 4,096 ray casts against a 200-box scene vs pybullet's `rayTestBatch` on the same boxes (target: faster);
 - 16 trajectories x 24 waypoints against a 10,000-point cloud vs scipy's `cKDTree` (built and queried on the
   same in-span points, as ours builds its hash on every call) (target: < 200 us);
-- the same trajectories against the 200-box scene, and agent shape casts / sliding moves (no baseline:
-  pybullet exposes no cylinder sweep);
+- the same trajectories against the 200-box scene vs a numpy brute force of the same closed-form distance, and
+  agent shape casts / sliding moves (no baseline: pybullet exposes no cylinder sweep);
 - a 400 x 400 (20 m at 5 cm) geodesic distance field vs scikit-image's `MCP_Geometric` (8-connected, so it is
   also less accurate: up to 8% above Euclidean, ours <= 3%), and the ESDF vs `scipy.ndimage.distance_transform_edt`.
 
@@ -123,19 +123,39 @@ def point_cloud_rows(rng: np.random.Generator, quick: bool) -> list[Row]:
                 "scipy cKDTree (build + query)", theirs, "< 200 us", f"same clearance and first hit: {same}")]
 
 
+def numpy_prism_clearance(boxes: np.ndarray, trajectories: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Brute-force clearance of agent cylinders to yawed boxes in numpy: boxes and the agent are vertical prisms,
+    so the distance splits into a floor-plan part and a height part (the same closed form as ours)."""
+    p = trajectories.reshape(-1, 1, 3).astype(np.float64)
+    c, h, yaw = boxes[None, :, :3], boxes[None, :, 3:6], boxes[None, :, 6]
+    dx, dz = p[..., 0] - c[..., 0], p[..., 2] - c[..., 2]
+    cos, sin = np.cos(yaw), np.sin(yaw)
+    lx, lz = cos * dx - sin * dz, sin * dx + cos * dz
+    plan = np.hypot(np.maximum(np.abs(lx) - h[..., 0], 0), np.maximum(np.abs(lz) - h[..., 2], 0)) - RADIUS
+    vertical = np.maximum.reduce([c[..., 1] - h[..., 1] - (p[..., 1] + HEIGHT), p[..., 1] - (c[..., 1] + h[..., 1]),
+                                  np.zeros_like(dx)])
+    d = np.hypot(np.maximum(plan, 0), vertical).min(1).reshape(trajectories.shape[:2])
+    hit = d <= 0
+    return d.min(1), np.where(hit.any(1), hit.argmax(1), -1)
+
+
 def scene_query_rows(rng: np.random.Generator, quick: bool) -> list[Row]:
+    boxes = scene_boxes(rng)
     world = CollisionWorld()
-    world.add_boxes(scene_boxes(rng))
+    world.add_boxes(boxes)
     start = np.zeros(3, np.float32)
     while world.agent_collides(start, RADIUS, HEIGHT):
         start = np.array([rng.uniform(-10, 10), 0.0, rng.uniform(-10, 10)], np.float32)
     trajectories = fan(start)
     step = np.array([0.0, 0.0, -0.25], np.float32)
-    clearance, _ = world.check_trajectories(trajectories, RADIUS, HEIGHT)
+    clearance, first_hit = world.check_trajectories(trajectories, RADIUS, HEIGHT)
+    ref_clearance, ref_first = numpy_prism_clearance(boxes, trajectories)
+    same = bool(np.allclose(clearance, ref_clearance, atol=1e-4) and (first_hit == ref_first).all())
     return [
         Row("trajectories vs scene", "16 x 24 agent cylinders, 200 boxes",
-            _micro(lambda: world.check_trajectories(trajectories, RADIUS, HEIGHT), quick), "-", None, "",
-            f"min clearance {clearance.min():.2f} m"),
+            _micro(lambda: world.check_trajectories(trajectories, RADIUS, HEIGHT), quick),
+            "numpy brute force (same closed form)", _micro(lambda: numpy_prism_clearance(boxes, trajectories), quick),
+            "", f"same clearance and first hit: {same}"),
         Row("agent shape cast", "0.25 m step, 200 boxes",
             _micro(lambda: world.cast_agent(start, step, RADIUS, HEIGHT), quick), "-", None, "",
             "incl. Python call"),
