@@ -108,6 +108,8 @@ impl Retriever {
 /// Number of keyframe rows scored against every query of a batch before moving on (~400 KB at C = 384, an L2's
 /// worth).
 const BATCH_BLOCK_ROWS: usize = 256;
+/// Bytes of queries scored against one keyframe row while it sits in L1 (half a 48 KB L1).
+const BATCH_GROUP_BYTES: usize = 24 * 1024;
 /// Queries scored together in a batch: bounds the per-node score table to `BATCH_QUERIES * N` floats.
 const BATCH_QUERIES: usize = 64;
 
@@ -203,19 +205,24 @@ fn keyframe_scores(graph: &SmgGraph, unit: &[f32], node_scores: &mut [f32]) {
     }
 }
 
-/// Like [`keyframe_scores`] for `B` queries at once (`units` is `(B, C)`, `table` is `(B, N)`), block by block.
+/// Like [`keyframe_scores`] for `B` queries at once (`units` is `(B, C)`, `table` is `(B, N)`). Keyframes go by
+/// blocks that stay in L2 and queries by groups that stay in L1, so each keyframe row is fetched from memory once
+/// per batch and from L2 once per query group.
 fn batch_keyframe_scores(graph: &SmgGraph, units: &[f32], table: &mut [f32]) {
     let a = graph.arrays();
     let (dim, n) = (a.dim, graph.num_nodes());
     let rows = a.keyframe_node.len();
+    let group = (BATCH_GROUP_BYTES / (4 * dim)).max(1);
     for start in (0..rows).step_by(BATCH_BLOCK_ROWS) {
         let end = (start + BATCH_BLOCK_ROWS).min(rows);
-        for (b, unit) in units.chunks_exact(dim).enumerate() {
-            let scores = &mut table[b * n..(b + 1) * n];
+        for (g, queries) in units.chunks(group * dim).enumerate() {
             for row in start..end {
-                let s = dot(&a.keyframes[row * dim..(row + 1) * dim], unit);
-                let slot = &mut scores[a.keyframe_node[row] as usize];
-                *slot = slot.max(s);
+                let keyframe = &a.keyframes[row * dim..(row + 1) * dim];
+                let node = a.keyframe_node[row] as usize;
+                for (i, unit) in queries.chunks_exact(dim).enumerate() {
+                    let slot = &mut table[(g * group + i) * n + node];
+                    *slot = slot.max(dot(keyframe, unit));
+                }
             }
         }
     }
