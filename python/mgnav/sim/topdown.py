@@ -176,12 +176,3 @@ def tour_picture(scene: Scene, tour: object, views: int = 6, pixels_per_metre: f
         cv2.putText(strip, f"#{int(i)}", (k * tile + 4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1, cv2.LINE_AA)
     strip = np.pad(strip, ((0, 0), (0, top.shape[1] - strip.shape[1]), (0, 0)), constant_values=255)
     return np.concatenate([top, strip], axis=0)
-
-
-def scene_canvas(scene: Scene, scale: float = 40.0, **overlays: object):
-    """The scene's top-down map wrapped in the viz module's drawing `Canvas` (same pixel transform), for callers
-    that draw graphs and trajectories on top. Imported lazily: the simulator itself never depends on viz."""
-    from mgnav.viz.canvas import Canvas
-
-    frame = map_frame(scene, scale)
-    return Canvas(topdown_map(scene, pixels_per_metre=scale, **overlays), frame.x0, frame.z0, frame.pixels_per_metre)  # type: ignore[arg-type]
