@@ -800,6 +800,12 @@ mod tests {
         assert_eq!(c.clearance, vec![0.0]);
         let c = w.check_trajectories(&agent(), &[[0.0, 0.0, 0.0], [0.5, 0.0, 0.0]], 1, 2).unwrap();
         assert!((c.clearance[0] - 0.3).abs() < 1e-4, "{:?}", c.clearance);
+        // Rim of the agent's base to a box's top edge, diagonally above a corner.
+        let mut w = CollisionWorld::new();
+        w.add_box([0.0, 0.5, 0.0], [0.5, 0.5, 0.5], 0.0).unwrap();
+        let d = w.agent_clearance(&agent(), &Point3::new(1.0, 1.3, 1.0));
+        let expected = (0.5f32.hypot(0.5) - 0.2).hypot(0.3);
+        assert!((d - expected).abs() < 1e-5, "{d} vs {expected}");
     }
 
     #[test]
