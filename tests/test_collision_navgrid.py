@@ -130,3 +130,30 @@ def test_grid_from_collision_occupancy() -> None:
 def test_bad_input_is_named(call, match: str) -> None:
     with pytest.raises(InvalidInputError, match=match):
         call()
+
+
+def test_paths_on_the_inflated_raster_keep_the_agent_clear() -> None:
+    """The contract between the two halves: a path planned on `occupancy(inflate = radius + res)` keeps the
+    agent's cylinder off every box all along (a point of a free cell is within res / sqrt(2) of its centre)."""
+    rng = np.random.default_rng(3)
+    radius, height = 0.18, 0.88
+    world = CollisionWorld()
+    boxes = np.column_stack([rng.uniform(0.5, 5.5, 25), np.full(25, 0.5), rng.uniform(0.5, 5.5, 25),
+                             rng.uniform(0.1, 0.5, (25, 3)), rng.uniform(-np.pi, np.pi, 25)])
+    world.add_boxes(boxes)
+    occ = world.occupancy((0.0, 0.0, 6.0, 6.0), RES, 0.05, height, radius + RES)
+    grid = NavGrid(occ, (0.0, 0.0), RES)
+    free = np.argwhere(occ == 0)
+    checked = 0
+    for _ in range(10):
+        a, b = grid.to_world(free[rng.integers(0, len(free), 2)])
+        try:
+            path = grid.shortest_path(a, b)
+        except NoPathError:
+            continue
+        dense = np.concatenate([p + np.linspace(0, 1, 50)[:, None] * (q - p) for p, q in zip(path[:-1], path[1:])])
+        waypoints = np.column_stack([dense[:, 0], np.zeros(len(dense)), dense[:, 1]])[None]
+        clearance, first_hit = world.check_trajectories(waypoints, radius, height)
+        assert first_hit[0] == -1 and clearance[0] > 0
+        checked += 1
+    assert checked >= 5
