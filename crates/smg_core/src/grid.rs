@@ -7,8 +7,9 @@
 //! Geodesics are Dijkstra on a 16-neighbourhood (4 axial, 4 diagonal, 8 knight moves). Every step is a straight
 //! segment between two free cell centres that crosses only free cells (no corner cutting), so a distance is the
 //! length of a real polyline and can never fall below the Euclidean distance; with 16 directions it exceeds the
-//! true geodesic by at most ~2.7% on open ground (fast marching would be closer on open ground but can undercut
-//! Euclidean near obstacles, which the success metric must never do). World points join the grid through the
+//! true geodesic by at most 2.8% on open ground (worst near 13 degrees off an axis). Fast marching is closer on
+//! open ground, but its values are not lengths of real paths and would need a correction to stay above the
+//! Euclidean distance, which the success and SPL measures rely on. World points join the grid through the
 //! free cells they can see directly (their own cell and its axial neighbours), plus the straight distance to
 //! those cell centres; a point inside an occupied cell is snapped to the nearest free cell the same way.
 //! `geodesic` and `shortest_path` also take the straight segment when it crosses only free cells, so a goal in
