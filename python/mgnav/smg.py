@@ -93,14 +93,15 @@ def _shape_text(shape: Sequence[int | None]) -> str:
     return "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
 
 
-def _floats(value: Any, name: str, shape: Sequence[int | None]) -> np.ndarray:
-    """float32/float64 array-like of the given shape (None = any length) -> C-contiguous float32."""
+def _floats(value: Any, name: str, shape: Sequence[int | None], check_finite: bool = True) -> np.ndarray:
+    """float32/float64 array-like of the given shape (None = any length) -> C-contiguous float32. Query paths skip
+    the finiteness scan (`check_finite=False`) because the core checks every value it reads anyway."""
     arr = np.asarray(value)
     if arr.dtype not in (np.float32, np.float64):
         raise InvalidInputError(f"{name} must be a float32 or float64 array, got dtype {arr.dtype}")
     if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
         raise InvalidInputError(f"{name} must have shape {_shape_text(shape)}, got {arr.shape}")
-    if not np.isfinite(arr).all():
+    if check_finite and not np.isfinite(arr).all():
         raise InvalidInputError(f"{name} holds NaN or inf; expected finite values")
     return np.ascontiguousarray(arr, dtype=np.float32)
 
@@ -145,7 +146,7 @@ def _query_objects(objects: Any, dim: int, name: str = "objects") -> tuple[np.nd
     if not isinstance(objects, (tuple, list)) or len(objects) != 2:
         raise InvalidInputError(f"{name} must be a (categories (K,), embeddings (K, C)) pair or None, got {type(objects).__name__}")
     categories = _ids(objects[0], f"{name} categories")
-    embeddings = _floats(objects[1], f"{name} embeddings", (len(categories), dim))
+    embeddings = _floats(objects[1], f"{name} embeddings", (len(categories), dim), check_finite=False)
     return categories, embeddings
 
 
@@ -268,7 +269,7 @@ class SparseMemoryGraph:
         mode "hybrid" (paper): top_k nodes by keyframe score, then mean of keyframe and object scores (the
         keyframe score alone when the query has no objects); "keyframe": keyframe score only; "object": object
         score over all nodes, ties by keyframe score. `top_k` defaults to the config's."""
-        q = _floats(embedding, "embedding", (self.dim,))
+        q = _floats(embedding, "embedding", (self.dim,), check_finite=False)
         categories, emb = _query_objects(objects, self.dim)
         nodes, kf, ob, sc = self._core.localize(q, categories, emb, _mode(mode), _top_k(top_k))
         return Localization(int(nodes[0]), float(sc[0]), nodes, sc, kf, ob, mode)

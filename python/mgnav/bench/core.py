@@ -157,11 +157,12 @@ def retrieval_rows(rng: np.random.Generator, quick: bool) -> list[Row]:
     ours = g.localize(q, objects=(cats, objs))
     theirs = numpy_hybrid(arrays, q, cats, objs, 5)
     agree = ours.node == theirs[0] and abs(ours.score - theirs[1]) < 1e-4
-    number = 200 if quick else 2000
+    # Many short rounds: on a shared machine the best round is the one least disturbed by other processes.
+    repeat = 10 if quick else 40
     rows = [
         Row("hybrid retrieval", f"{nodes} nodes x {KEYFRAMES} kf x {DIM}-d, {QUERY_OBJECTS} objects",
-            best_of(lambda: g.localize(q, objects=(cats, objs)), repeat=5, number=number),
-            "numpy", best_of(lambda: numpy_hybrid(arrays, q, cats, objs, 5), repeat=5, number=number // 4),
+            best_of(lambda: g.localize(q, objects=(cats, objs)), repeat=repeat, number=50),
+            "numpy", best_of(lambda: numpy_hybrid(arrays, q, cats, objs, 5), repeat=repeat, number=10),
             ">= 10x", f"same node: {agree}"),
         Row("graph build from tour", f"{len(positions)} frames, {len(objects.frame)} objects -> {nodes} nodes",
             build_s, "-", None, "", f"{g.bytes_per_node:.0f} bytes/node ({len(g.objects) // nodes} objects/node)"),
@@ -203,9 +204,10 @@ def astar_rows(rng: np.random.Generator, quick: bool) -> list[Row]:
     ours_path = g.plan(start, goal)
     theirs_path = nx.astar_path(nxg, start, goal, heuristic=heuristic, weight="weight")
     same = abs(g.path_length(ours_path) - g.path_length(theirs_path)) < 1e-6 * g.path_length(theirs_path)
-    return [Row("A* corner to corner", f"{nodes} nodes, {len(edges)} edges", best_of(lambda: g.plan(start, goal)),
+    return [Row("A* corner to corner", f"{nodes} nodes, {len(edges)} edges",
+                best_of(lambda: g.plan(start, goal), repeat=20),
                 "networkx.astar_path",
-                best_of(lambda: nx.astar_path(nxg, start, goal, heuristic=heuristic, weight="weight"), repeat=2),
+                best_of(lambda: nx.astar_path(nxg, start, goal, heuristic=heuristic, weight="weight"), repeat=3),
                 ">= 50x", f"same cost: {same}, {len(ours_path)} nodes")]
 
 
