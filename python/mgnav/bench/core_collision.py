@@ -148,6 +148,11 @@ def scene_query_rows(rng: np.random.Generator, quick: bool) -> list[Row]:
         start = np.array([rng.uniform(-10, 10), 0.0, rng.uniform(-10, 10)], np.float32)
     trajectories = fan(start)
     step = np.array([0.0, 0.0, -0.25], np.float32)
+    # A 1 m motion that does run into something, for the sliding case.
+    for heading in rng.uniform(0, 2 * np.pi, 1000):
+        blocked = np.array([np.cos(heading), 0.0, np.sin(heading)], np.float32)
+        if world.cast_agent(start, blocked, RADIUS, HEIGHT)[0] < 1.0:
+            break
     clearance, first_hit = world.check_trajectories(trajectories, RADIUS, HEIGHT)
     ref_clearance, ref_first = numpy_prism_clearance(boxes, trajectories)
     same = bool(np.allclose(clearance, ref_clearance, atol=1e-4) and (first_hit == ref_first).all())
@@ -158,10 +163,10 @@ def scene_query_rows(rng: np.random.Generator, quick: bool) -> list[Row]:
             "", f"same clearance and first hit: {same}"),
         Row("agent shape cast", "0.25 m step, 200 boxes",
             _micro(lambda: world.cast_agent(start, step, RADIUS, HEIGHT), quick), "-", None, "",
-            "incl. Python call"),
-        Row("agent sliding move", "0.25 m step, 200 boxes",
-            _micro(lambda: world.move_agent(start, step, RADIUS, HEIGHT), quick), "-", None, "",
-            "incl. Python call"),
+            "free step, incl. Python call"),
+        Row("agent sliding move", "1 m into a box, 200 boxes",
+            _micro(lambda: world.move_agent(start, blocked, RADIUS, HEIGHT), quick), "-", None, "",
+            f"contact: {bool(world.move_agent(start, blocked, RADIUS, HEIGHT)[1])}, incl. Python call"),
         Row("occupancy raster", "20 m x 20 m at 5 cm, inflate 0.18 m, 200 boxes",
             best_of(lambda: world.occupancy((-10.0, -10.0, 10.0, 10.0), 0.05, FLOOR_CLEARANCE, HEIGHT, RADIUS),
                     repeat=3), "-", None, "", ""),
