@@ -172,3 +172,23 @@ def test_classical_descriptor_is_normalised_and_discriminative():
     np.testing.assert_allclose(np.linalg.norm(out.cls, axis=1), 1.0, atol=1e-5)
     assert out.cls[0] @ out.cls[2] > out.cls[0] @ out.cls[1]
     assert out.patches.shape == (3, 4, 4, enc.dim)
+
+
+def test_conv_stem_vit_keeps_the_token_grid_and_round_trips(tmp_path):
+    from mgnav.perception import COMPACT_SPEC
+
+    assert COMPACT_SPEC.stem == "conv"
+    spec = VitSpec(**{**TINY.to_dict(), "stem": "conv"})
+    torch.manual_seed(0)
+    model = build_vit(spec)
+    enc = VitEncoder(model, spec, name="conv", device="cpu")
+    imgs = _images()
+    out = enc.encode(imgs)
+    assert out.patches.shape == (3, spec.grid, spec.grid, spec.embed_dim)
+    path = save_vit(model, spec, tmp_path / "conv.safetensors")
+    assert read_vit(path)[1] == spec
+    np.testing.assert_allclose(load_encoder(f"compact:{path}", device="cpu").encode(imgs).cls, out.cls, atol=2e-2)
+    with pytest.raises(CheckpointError, match="linear patch embedding"):
+        timm_to_official(model, spec)
+    with pytest.raises(ConfigError, match="stem"):
+        VitSpec(embed_dim=32, depth=1, num_heads=2, stem="resnet")

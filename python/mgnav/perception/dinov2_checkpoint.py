@@ -50,6 +50,8 @@ def read_state_dict(path: str | os.PathLike) -> dict[str, torch.Tensor]:
 
 
 def official_keys(spec: VitSpec) -> set[str]:
+    if spec.stem != "patch":
+        raise CheckpointError(f"the DINOv2 hub layout has a linear patch embedding, not a {spec.stem!r} stem")
     keys = {"cls_token", "pos_embed", "patch_embed.proj.weight", "patch_embed.proj.bias", "norm.weight", "norm.bias"}
     if spec.registers:
         keys.add("register_tokens")
@@ -98,6 +100,7 @@ def official_to_timm(sd: dict[str, torch.Tensor], spec: VitSpec, source: str = "
 
 def timm_to_official(model: VisionTransformer, spec: VitSpec) -> dict[str, torch.Tensor]:
     """The hub layout of a timm ViT built by `build_vit(spec)` (exact inverse of `official_to_timm`)."""
+    official_keys(spec)  # refuses a convolutional stem, which the hub layout cannot hold
     sd = {k: v.detach().clone() for k, v in model.state_dict().items()}
     dim = spec.embed_dim
     out = {k: v for k, v in sd.items() if k not in ("reg_token", "cls_token", "pos_embed")}

@@ -35,15 +35,15 @@ VAL_SEEDS = tuple(range(990, 1000))  # held out of training, still in the traini
 class TrainConfig:
     scenes: int = 200  # training scenes: seeds 0 .. scenes-1
     places: int = 24  # places per scene (two views each)
-    steps: int = 320
+    steps: int = 220
     batch_scenes: int = 4
     batch_places: int = 8  # places per scene in a batch: batch = batch_scenes * batch_places * 2 frames
     lr: float = 1e-3
     weight_decay: float = 0.05
-    warmup: int = 30
+    warmup: int = 20
     temperature: float = 0.07
     seed: int = 0
-    val_every: int = 80
+    val_every: int = 55
     checkpoint_every: int = 20
 
     def __post_init__(self) -> None:

@@ -10,7 +10,9 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 
 import torch
+from timm.layers import PatchEmbed
 from timm.models.vision_transformer import VisionTransformer
+from torch import nn
 
 from mgnav.errors import ConfigError
 from mgnav.perception.encoder import TorchEncoder
@@ -28,6 +30,8 @@ class VitSpec:
     mlp_ratio: float = 4.0
     layer_scale_init: float = 1e-5
     registers: int = 0
+    stem: str = "patch"  # "patch": DINOv2's linear patch embedding; "conv": a small convolutional stem
+
 
     def __post_init__(self) -> None:
         if self.embed_dim <= 0 or self.depth <= 0 or self.num_heads <= 0 or self.embed_dim % self.num_heads:
@@ -41,6 +45,8 @@ class VitSpec:
             )
         if self.registers < 0:
             raise ConfigError(f"ViT: registers={self.registers} must be >= 0")
+        if self.stem not in ("patch", "conv") or (self.stem == "conv" and self.patch_size % 2):
+            raise ConfigError(f"ViT: stem={self.stem!r} must be 'patch' or 'conv' (conv needs an even patch size)")
 
     @property
     def grid(self) -> int:
@@ -71,12 +77,33 @@ DINOV2_SPECS: dict[str, VitSpec] = {
 # The compact default: 8 x 8 patches of 14 px at 112 px, 4 blocks of width 192 (about 1.9 M parameters), sized
 # so that it trains in half an hour on two shared CPU cores and encodes well over 100 images/s there.
 # Layer scale starts at 0.1, not DINOv2's 1e-5, because it is trained from scratch in minutes, not distilled.
-COMPACT_SPEC = VitSpec(embed_dim=192, depth=4, num_heads=3, patch_size=14, image_size=112, layer_scale_init=0.1)
+COMPACT_SPEC = VitSpec(embed_dim=192, depth=4, num_heads=3, patch_size=14, image_size=112, layer_scale_init=0.1, stem="conv")
+
+
+class ConvStemPatchEmbed(PatchEmbed):
+    """Patch embedding by early convolutions (Xiao et al., 2021): two 3x3 convs (the first of stride 2), then
+    a (p/2)x(p/2) stride-p/2 projection, giving the same token grid as a p x p linear patch embedding. The
+    convolutional prior helps a ViT trained from scratch in minutes on a CPU pick up local image structure."""
+
+    def __init__(self, *args, width: int = 32, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        half = self.patch_size[0] // 2
+        embed_dim = self.proj.out_channels
+        self.proj = nn.Sequential(
+            nn.Conv2d(3, width, 3, stride=2, padding=1),
+            nn.GroupNorm(8, width),  # not BatchNorm: batch statistics would leak across a contrastive batch
+            nn.GELU(),
+            nn.Conv2d(width, width, 3, padding=1),
+            nn.GroupNorm(8, width),
+            nn.GELU(),
+            nn.Conv2d(width, embed_dim, half, stride=half),
+        )
 
 
 def build_vit(spec: VitSpec) -> VisionTransformer:
     """A randomly initialised timm ViT with the DINOv2 token layout (CLS, optional registers, patches)."""
     return VisionTransformer(
+        embed_layer=ConvStemPatchEmbed if spec.stem == "conv" else PatchEmbed,
         img_size=spec.image_size,
         patch_size=spec.patch_size,
         embed_dim=spec.embed_dim,
