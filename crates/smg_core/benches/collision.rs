@@ -65,8 +65,8 @@ fn collision(c: &mut Criterion) {
         free = Point3::new(rng.uniform(-10.0, 10.0), 0.0, rng.uniform(-10.0, 10.0));
     }
     let step = Vector3::new(0.0, 0.0, -2.0);
-    c.bench_function("cast_agent 2 m, 200 boxes", |b| b.iter(|| world.cast_agent(&AGENT, black_box(&free), &step)));
-    c.bench_function("move_agent 2 m with slides, 200 boxes", |b| b.iter(|| world.move_agent(&AGENT, black_box(&free), &step)));
+    c.bench_function("cast_agent 2 m step, 200 boxes", |b| b.iter(|| world.cast_agent(&AGENT, black_box(&free), &step)));
+    c.bench_function("move_agent 2 m step, 200 boxes", |b| b.iter(|| world.move_agent(&AGENT, black_box(&free), &step)));
 
     let waypoints = trajectories([free.x, 0.0, free.z]);
     c.bench_function("check_trajectories 16x24, 200 boxes", |b| {
