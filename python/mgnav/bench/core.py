@@ -9,6 +9,10 @@ measured in the same process:
 - farthest-point sampling of 100,000 poses vs a numpy FPS;
 - the build of a 200-node graph from a tour, and its bytes per node;
 then the collision rows of `mgnav.bench.core_collision` when that module is present.
+
+Run `OPENBLAS_NUM_THREADS=1 mgnav bench core` for a like-for-like single-thread comparison: with numpy's default
+BLAS threads on a busy machine the numpy baseline slows down a lot, which inflates the retrieval ratio. At 200
+nodes the keyframes are 2.4 MB, just beyond a 2 MB L2, so both sides are bound by streaming them.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import math
+import os
 
 import numpy as np
 from tqdm import tqdm
@@ -143,6 +148,12 @@ def numpy_fps(positions: np.ndarray, spacing: float) -> list[int]:
 # ------------------------------------------------------------------------------------------------- cases
 
 
+def _blas_threads() -> str:
+    """numpy's BLAS threading, which decides the baseline on a shared machine (set OPENBLAS_NUM_THREADS=1 for a
+    single-thread comparison: the core is single-threaded)."""
+    return os.environ.get("OPENBLAS_NUM_THREADS") or os.environ.get("OMP_NUM_THREADS") or "default"
+
+
 def retrieval_rows(rng: np.random.Generator, quick: bool) -> list[Row]:
     nodes = 200
     positions, rotations, embeddings, objects = clustered_tour(nodes, rng)
@@ -163,7 +174,7 @@ def retrieval_rows(rng: np.random.Generator, quick: bool) -> list[Row]:
         Row("hybrid retrieval", f"{nodes} nodes x {KEYFRAMES} kf x {DIM}-d, {QUERY_OBJECTS} objects",
             best_of(lambda: g.localize(q, objects=(cats, objs)), repeat=repeat, number=50),
             "numpy", best_of(lambda: numpy_hybrid(arrays, q, cats, objs, 5), repeat=repeat, number=10),
-            ">= 10x", f"same node: {agree}"),
+            ">= 10x", f"same node: {agree}; numpy BLAS threads: {_blas_threads()}"),
         Row("graph build from tour", f"{len(positions)} frames, {len(objects.frame)} objects -> {nodes} nodes",
             build_s, "-", None, "", f"{g.bytes_per_node:.0f} bytes/node ({len(g.objects) // nodes} objects/node)"),
     ]
