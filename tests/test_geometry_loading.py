@@ -144,3 +144,15 @@ def test_dinov2_patch_embedding_matches_timm():
         expected = reference.forward_features(images)[:, reference.num_prefix_tokens :]
         got = ours(images)
     assert torch.allclose(got, expected, atol=1e-5)
+
+
+def test_shipped_compact_model_loads_and_has_a_card():
+    from mgnav.policy.vggt_loading import SHIPPED_DIR
+
+    assert (SHIPPED_DIR / "model.safetensors").stat().st_size <= 10 * 1024 * 1024
+    assert "mgnav train geometry" in (SHIPPED_DIR / "CARD.md").read_text()
+    model = load_geometry()
+    assert model.heads_trained and model.config == GeometryConfig()
+    obs = torch.rand(1, 3, 64, 64)
+    with torch.no_grad():
+        assert model.pooled_tokens(obs, obs).shape == (1, 8, 256)

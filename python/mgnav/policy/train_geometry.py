@@ -240,6 +240,7 @@ def run(args: argparse.Namespace) -> int:
     make = lambda seed: world_source(seed, config.image_size)  # noqa: E731
     train = shards.ensure(train_seeds, make, desc="train pairs")
     held_out = shards.ensure(eval_seeds, make, desc="eval pairs")
+    pairs_s = time.perf_counter() - started  # ~0 when every shard was already cached
     print(f"pairs: {len(train['pose'])} training ({len(train_seeds)} scenes), {len(held_out['pose'])} held-out ({len(eval_seeds)} scenes)")
 
     signature = {
@@ -294,6 +295,7 @@ def run(args: argparse.Namespace) -> int:
     report = {
         "steps": settings.steps,
         "wall_s_total": round(train_s, 1),
+        "wall_s_pairs_this_invocation": round(pairs_s, 1),
         "train_pairs": int(n),
         "eval_pairs": int(len(held_out["pose"])),
         "train_seeds": args.train_seeds,
@@ -335,7 +337,9 @@ Trained by this project on its own simulator; no pretrained weights were used.
 
 - Command: `{command}`
 - Seed: {args.seed}; {report['steps']} steps of batch {args.batch_size}; wall time {report['wall_s_total'] / 60:.1f} min
-  (pair generation + training + evaluation, {platform.machine()} CPU, {args.threads} threads, shared box).
+  over the invocations that trained it ({platform.machine()} CPU, {args.threads} threads, shared box), of which
+  {report['wall_s_pairs_this_invocation'] / 60:.1f} min of pair generation in the last invocation (pairs cached
+  by an earlier invocation into the same --out are not counted).
 - Data: {report['train_pairs']} view pairs from training scenes {report['train_seeds']}; evaluation on
   {report['eval_pairs']} pairs from held-out evaluation scenes {report['eval_seeds']}. A pair is two
   navigable camera poses 0.2-2.5 m apart whose views overlap (>= 20 % of the first view's surface points are
