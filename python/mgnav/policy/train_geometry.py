@@ -35,9 +35,9 @@ TRAIN_SEEDS_MAX = 999  # docs/interfaces.md: training scenes 0..999, evaluation 
 
 @dataclass(frozen=True)
 class TrainSettings:
-    steps: int = 3000
+    steps: int = 600
     batch_size: int = 32
-    lr: float = 5e-4
+    lr: float = 8e-4
     weight_decay: float = 0.05
     warmup: int = 100
     depth_weight: float = 0.5
