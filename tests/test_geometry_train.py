@@ -65,3 +65,28 @@ def test_training_and_evaluation_seeds_never_mix(tmp_path):
     assert main(["train", "geometry", *base, "--train-seeds", "990-1001", "--eval-seeds", "1000"]) == 2
     with pytest.raises(ConfigError, match="eval-seeds"):
         train_geometry.run(train_geometry_parser().parse_args([*base, "--train-seeds", "0", "--eval-seeds", "5"]))
+
+
+def test_augmentations_are_what_the_geometry_says():
+    """Mirroring the room (x -> W - x, yaw -> -yaw) must give the flipped depth and the flipped target;
+    swapping the views must give the pose of the first camera seen from the second."""
+    import math
+
+    import numpy as np
+
+    from mgnav.policy.geometry_data import relative_pose_target
+
+    room = BoxRoom(width=6.0, depth=5.0, size=16)
+    (pa, ya), (pb, yb) = (np.array([2.0, 0.88, 1.5]), 0.4), (np.array([3.1, 0.88, 2.7]), -0.3)
+    mirror = lambda p: np.array([6.0 - p[0], p[1], p[2]])  # noqa: E731
+    rgb_a, d_a = room.render(pa, ya)
+    rgb_b, d_b = room.render(pb, yb)
+    pose = relative_pose_target(pa, ya, pb, yb)[None]
+    one, no = np.array([True]), np.array([False])
+    _, _, fa, fb, flipped = train_geometry.augment(rgb_a[None], rgb_b[None], d_a[None, ..., 0], d_b[None, ..., 0], pose, no, one)
+    assert np.allclose(fa[0], room.render(mirror(pa), -ya)[1][..., 0], atol=1e-4)
+    assert np.allclose(fb[0], room.render(mirror(pb), -yb)[1][..., 0], atol=1e-4)
+    assert np.allclose(flipped[0], relative_pose_target(mirror(pa), -ya, mirror(pb), -yb), atol=1e-5)
+    _, _, sa, _, swapped = train_geometry.augment(rgb_a[None], rgb_b[None], d_a[None, ..., 0], d_b[None, ..., 0], pose, one, no)
+    assert np.allclose(sa[0], d_b[..., 0]) and np.allclose(swapped[0], relative_pose_target(pb, yb, pa, ya), atol=1e-5)
+    assert not math.isclose(float(swapped[0, 0]), float(pose[0, 0]))

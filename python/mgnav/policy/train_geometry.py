@@ -69,28 +69,36 @@ def _images(rgb: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(rgb).permute(0, 3, 1, 2).float().div_(255.0)
 
 
+def augment(
+    obs: np.ndarray, goal: np.ndarray, d_obs: np.ndarray, d_goal: np.ndarray, pose: np.ndarray, swap: np.ndarray, flip: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pairs where `swap`: the two views exchanged, the pose inverted. Pairs where `flip`: both views mirrored
+    left-right, which mirrors the scene, so the goal's left offset and heading change sign."""
+    obs, goal = np.where(swap[:, None, None, None], goal, obs), np.where(swap[:, None, None, None], obs, goal)
+    d_obs, d_goal = np.where(swap[:, None, None], d_goal, d_obs), np.where(swap[:, None, None], d_obs, d_goal)
+    pose = pose.copy()
+    pose[swap] = swap_pose(pose[swap])
+    obs[flip], goal[flip] = obs[flip][:, :, ::-1], goal[flip][:, :, ::-1]
+    d_obs[flip], d_goal[flip] = d_obs[flip][:, :, ::-1], d_goal[flip][:, :, ::-1]
+    pose[flip, 1] *= -1.0
+    pose[flip, 2] *= -1.0
+    return obs, goal, d_obs, d_goal, pose
+
+
 def _batch(data: dict[str, np.ndarray], index: np.ndarray, rng: np.random.Generator | None) -> dict[str, torch.Tensor]:
-    """Tensors of pairs `index`; with `rng`, augmented by swapping the two views (inverse pose) and by a
-    horizontal mirror of both (left and dyaw change sign), each with probability 1/2."""
+    """Tensors of pairs `index`; with `rng`, each pair swapped and mirrored with probability 1/2 (`augment`)."""
     obs, goal = data["obs_rgb"][index], data["goal_rgb"][index]
     d_obs, d_goal = data["obs_depth"][index].astype(np.float32), data["goal_depth"][index].astype(np.float32)
-    pose = data["pose"][index].copy()
+    pose = data["pose"][index]
     if rng is not None:
-        swap = rng.random(len(index)) < 0.5
-        obs, goal = np.where(swap[:, None, None, None], goal, obs), np.where(swap[:, None, None, None], obs, goal)
-        d_obs, d_goal = np.where(swap[:, None, None], d_goal, d_obs), np.where(swap[:, None, None], d_obs, d_goal)
-        pose[swap] = swap_pose(pose[swap])
-        flip = rng.random(len(index)) < 0.5
-        obs[flip], goal[flip] = obs[flip][:, :, ::-1], goal[flip][:, :, ::-1]
-        d_obs[flip], d_goal[flip] = d_obs[flip][:, :, ::-1], d_goal[flip][:, :, ::-1]
-        pose[flip, 1] *= -1.0
-        pose[flip, 2] *= -1.0
+        swap, flip = rng.random(len(index)) < 0.5, rng.random(len(index)) < 0.5
+        obs, goal, d_obs, d_goal, pose = augment(obs, goal, d_obs, d_goal, pose, swap, flip)
     depth = np.stack((d_obs, d_goal), axis=1)
     return {
         "obs": _images(np.ascontiguousarray(obs)),
         "goal": _images(np.ascontiguousarray(goal)),
         "depth": torch.from_numpy(np.ascontiguousarray(depth)),
-        "pose": torch.from_numpy(pose),
+        "pose": torch.from_numpy(np.ascontiguousarray(pose)),
     }
 
 
@@ -361,4 +369,4 @@ depth at every pixel.
 """
 
 
-__all__ = ["HELP", "add_arguments", "run", "evaluate", "pose_errors", "TrainSettings"]
+__all__ = ["HELP", "add_arguments", "run", "augment", "evaluate", "pose_errors", "TrainSettings"]
