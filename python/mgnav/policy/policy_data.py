@@ -131,6 +131,7 @@ class ExpertSample:
     labels: np.ndarray  # (M,) critic labels
     stop: int
     goal_distance: float  # geodesic metres to the goal
+    pose: np.ndarray  # (3,) world x, z, yaw of the agent (diagnostics)
 
 
 def _downsample(rgb: np.ndarray, depth: np.ndarray, size: int) -> tuple[np.ndarray, np.ndarray]:
@@ -210,7 +211,8 @@ def make_sample(
         if mode == IMAGE:
             g_rgb, g_depth = world.render(float(goal[0]), float(goal[1]), goal_yaw)
             goal_rgb, _ = _downsample(g_rgb, g_depth, config.image_size)
-        return ExpertSample(rgb_s, depth_s, goal_rgb, mode, goal_fl, expert, cands, labels, stop, sub_len)
+        pose = np.array([start[0], start[1], yaw], dtype=np.float32)
+        return ExpertSample(rgb_s, depth_s, goal_rgb, mode, goal_fl, expert, cands, labels, stop, sub_len, pose)
     return None
 
 
@@ -235,6 +237,7 @@ def generate_scene_samples(world: ExpertWorld, seed: int, config: ExpertDataConf
         "labels": np.stack([s.labels for s in samples]),
         "stop": np.array([s.stop for s in samples], dtype=np.uint8),
         "goal_distance": np.array([s.goal_distance for s in samples], dtype=np.float32),
+        "pose": np.stack([s.pose for s in samples]),
     }
 
 

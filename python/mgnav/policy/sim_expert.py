@@ -43,7 +43,11 @@ class SimExpertWorld:
         self.nav = _core.NavGrid(nav.astype(bool), origin, GRID_RESOLUTION)
         self.plain = _core.NavGrid(raw.astype(bool), origin, GRID_RESOLUTION)
         self._clearance = self.plain.clearance()
+        # Free cells inside a room only: the band of the grid outside the outer walls is free but not the scene.
         free = np.argwhere(~nav.astype(bool))
+        centres = self.nav.to_world(free.astype(np.int64))
+        inside = np.array([scene.room_at(float(x), float(z)) is not None for x, z in centres], dtype=bool)
+        free = free[inside]
         if len(free) == 0:
             raise SceneError(f"scene {scene.scene_id} has no free space for the agent")
         self._free_cells = free
