@@ -270,7 +270,7 @@ class SparseMemoryGraph:
         keyframe score alone when the query has no objects); "keyframe": keyframe score only; "object": object
         score over all nodes, ties by keyframe score. `top_k` defaults to the config's."""
         q = _floats(embedding, "embedding", (self.dim,), check_finite=False)
-        categories, emb = _query_objects(objects, self.dim)
+        categories, emb = (None, None) if objects is None else _query_objects(objects, self.dim)
         nodes, kf, ob, sc = self._core.localize(q, categories, emb, _mode(mode), _top_k(top_k))
         return Localization(int(nodes[0]), float(sc[0]), nodes, sc, kf, ob, mode)
 
