@@ -72,4 +72,6 @@ def random_compact(seed: int = 0, spec: VitSpec = COMPACT_SPEC, **kwargs) -> Vit
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
         model = build_vit(spec)
-    return VitEncoder(model, spec, name=f"random-compact-s{seed}", **kwargs)
+    # The name carries the architecture too: tour caches keyed by it must not outlive a change of COMPACT_SPEC.
+    arch = hashlib.sha256(json.dumps(spec.to_dict(), sort_keys=True).encode()).hexdigest()[:6]
+    return VitEncoder(model, spec, name=f"random-compact-{arch}-s{seed}", **kwargs)
