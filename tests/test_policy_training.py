@@ -172,3 +172,22 @@ def test_geometry_tokens_are_cached_and_train_the_adapter(tmp_path):
     torch.manual_seed(0)
     net, _ = train(data, cfg, TrainConfig(steps=3, batch=8, lr=1e-2, adapter_dropout=0.0, save_every=3), tmp_path, progress=False)
     assert not torch.allclose(net.adapter.mlp[1].weight, before)  # gradients reached the adapter
+
+
+def test_stop_threshold_calibration_prefers_precise_stops(tmp_path):
+    from mgnav.policy import save_checkpoint
+    from mgnav.policy.navpolicy import calibrated_stop_threshold
+    from mgnav.policy.train_policy import calibrate_stop_threshold
+
+    rng = np.random.default_rng(0)
+    labels = rng.random(400) < 0.3
+    probs = np.clip(np.where(labels, 0.75, 0.45) + rng.normal(0, 0.12, 400), 0, 1)  # positives score higher
+    t, stats = calibrate_stop_threshold(probs, labels, precision=0.9)
+    assert 0.5 < t < 0.95 and stats["precision"] >= 0.9
+    assert calibrate_stop_threshold(probs, labels, precision=0.5)[0] <= t
+    cfg = PolicyConfig(image_size=16, obs_size=(32, 32), token_dim=32, heads=2, depth=1, backbone_dim=16,
+                       patch_size=4, former_heads=2, former_layers=1, former_ff=32, queries_per_frame=4, horizon=6)
+    path = save_checkpoint(NavDPNetwork(cfg), tmp_path / "p.safetensors",
+                           extra={"stop_calibration": {"no-adapter": stats}})
+    assert calibrated_stop_threshold(path, adapter=False) == stats["threshold"]
+    assert calibrated_stop_threshold(path, adapter=True) == 0.5  # not calibrated: the default

@@ -120,7 +120,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--pointgoal-success", type=float, default=0.3)
     parser.add_argument("--imagegoal-success", type=float, default=1.0)
     parser.add_argument("--max-steps", type=int, default=60)
-    parser.add_argument("--stop-threshold", type=float, default=0.5)
+    parser.add_argument("--stop-threshold", type=float, default=None,
+                        help="goal-match threshold (default: the one calibrated into the checkpoint, else 0.5)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1, help="torch threads (more only help on an idle machine)")
     parser.add_argument("--out", type=Path, default=None, help="write episodes.jsonl and summary.json here")
@@ -169,11 +170,19 @@ def run(args: argparse.Namespace) -> int:
         from mgnav.policy.geometry import load_geometry
 
         geometry = load_geometry(args.geometry).eval()
-    policies = {
-        v: NavPolicy(network, geometry=geometry if v == "adapter" else None, use_adapter=v == "adapter",
-                     samples=args.samples, stop_threshold=args.stop_threshold, seed=args.seed)
+    from mgnav.policy.navpolicy import calibrated_stop_threshold
+
+    checkpoint = args.checkpoint or DEFAULT_CHECKPOINT
+    thresholds = {
+        v: args.stop_threshold if args.stop_threshold is not None else calibrated_stop_threshold(checkpoint, v == "adapter")
         for v in variants
     }
+    policies = {
+        v: NavPolicy(network, geometry=geometry if v == "adapter" else None, use_adapter=v == "adapter",
+                     samples=args.samples, stop_threshold=thresholds[v], seed=args.seed)
+        for v in variants
+    }
+    print(f"stop thresholds: {thresholds}")
     worlds: dict[int, SimExpertWorld] = {}
     results: list[EpisodeResult] = []
     per_episode = sum(len(variants) if t == "imagegoal" else 1 for t in tasks)

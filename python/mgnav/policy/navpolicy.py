@@ -318,9 +318,19 @@ def load_policy(
     learned 'absent' tokens the network was trained with (adapter dropout), and no geometry model is run."""
     path = Path(path or DEFAULT_CHECKPOINT)
     network = load_network(path)
+    if "stop_threshold" not in options:
+        options["stop_threshold"] = calibrated_stop_threshold(path, adapter)
     if adapter and geometry is None and network.adapter is not None:
         geometry = _matching_geometry(path, device)
     return NavPolicy(network, geometry=geometry, use_adapter=adapter, device=device, **options)
+
+
+def calibrated_stop_threshold(path: str | Path, adapter: bool, default: float = 0.5) -> float:
+    """The goal-match threshold `mgnav train policy` calibrated on held-out training scenes (per variant)."""
+    _, _, metadata = read_checkpoint(path)
+    calibration = json.loads(metadata.get("stop_calibration", "{}"))
+    entry = calibration.get("adapter" if adapter else "no-adapter")
+    return float(entry["threshold"]) if entry else default
 
 
 def trained_geometry(path: str | Path) -> str | None:

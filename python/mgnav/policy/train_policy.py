@@ -305,6 +305,71 @@ def train(
     return net, summary
 
 
+# --- stop threshold ---------------------------------------------------------------------------------------------
+
+
+@torch.no_grad()
+def stop_probabilities(net: NavDPNetwork, data: dict[str, np.ndarray], use_geometry: bool, batch: int = 64) -> np.ndarray:
+    """Goal-match probability of every image-goal sample of `data` (geometry tokens used when asked and present)."""
+    net.eval()
+    rows = np.flatnonzero(data["mode"] == IMAGE)
+    out = []
+    for i in range(0, len(rows), batch):
+        idx = rows[i : i + batch]
+        rgb = torch.from_numpy(data["rgb"][idx]).permute(0, 3, 1, 2).float() / 255.0
+        goal = torch.from_numpy(data["goal_rgb"][idx]).permute(0, 3, 1, 2).float() / 255.0
+        depth = torch.from_numpy(data["depth"][idx].astype(np.float32))[:, None]
+        queue = net.rgbd_encoder.rgb_tokens(rgb)[:, None]
+        memory = net.memory_tokens(queue, depth)
+        geo = torch.from_numpy(data["geometry"][idx].astype(np.float32)) if use_geometry and "geometry" in data else None
+        cond = net.condition(memory, net.image_goal_token(goal, rgb), geo)
+        out.append(torch.sigmoid(net.predict_stop(cond)).numpy())
+    return np.concatenate(out) if out else np.zeros(0, np.float32)
+
+
+def calibrate_stop_threshold(probs: np.ndarray, labels: np.ndarray, precision: float = 0.9) -> tuple[float, dict[str, float]]:
+    """Smallest threshold whose stops are right at least `precision` of the time on held-out samples: a wrong
+    stop ends an episode, a missed one only costs steps."""
+    labels = labels.astype(bool)
+    best = 0.95
+    for t in np.arange(0.5, 0.96, 0.05):
+        called = probs > t
+        if called.sum() >= 5 and labels[called].mean() >= precision:
+            best = float(t)
+            break
+    called = probs > best
+    stats = {
+        "threshold": round(best, 2),
+        "precision": round(float(labels[called].mean()) if called.any() else 0.0, 3),
+        "recall": round(float(called[labels].mean()) if labels.any() else 0.0, 3),
+        "samples": int(len(labels)),
+    }
+    return best, stats
+
+
+def calibrate(args: argparse.Namespace, policy_config: PolicyConfig, data_config: ExpertDataConfig) -> dict[str, Any]:
+    """Held-out training scenes (never seen in training, never evaluation scenes) -> stop thresholds per variant,
+    written into the shipped checkpoint's metadata."""
+    from mgnav.policy.navpolicy import load_network, read_checkpoint
+
+    seeds = parse_range(args.calib_scenes)
+    folder = args.data.parent / (args.data.name + "_calibration")
+    generate_data(folder, seeds, data_config)
+    data = load_shards(folder, seeds, data_config)
+    net = load_network(args.out)
+    result: dict[str, Any] = {"scenes": args.calib_scenes}
+    if net.adapter is not None:
+        geometry_id = _attach_geometry_or_skip(data, policy_config, args)
+        if geometry_id is not None:
+            result["adapter"] = calibrate_stop_threshold(stop_probabilities(net, data, True), data["stop"][data["mode"] == IMAGE])[1]
+    result["no-adapter"] = calibrate_stop_threshold(stop_probabilities(net, data, False), data["stop"][data["mode"] == IMAGE])[1]
+    _, _, metadata = read_checkpoint(args.out)
+    extra = {k: json.loads(v) for k, v in metadata.items() if k not in ("format", "version", "config")}
+    extra["stop_calibration"] = result
+    save_checkpoint(net, args.out, extra=extra)
+    return result
+
+
 # --- command ----------------------------------------------------------------------------------------------------
 
 
@@ -324,6 +389,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest on a shared box)")
     parser.add_argument("--data-only", action="store_true", help="only generate the expert data")
+    parser.add_argument("--calib-scenes", default="900-915", help="held-out training scenes for the stop threshold")
+    parser.add_argument("--calibrate-only", action="store_true", help="only calibrate the stop threshold of --out")
 
 
 def _attach_geometry_or_skip(data: dict[str, np.ndarray], policy_config: PolicyConfig, args: argparse.Namespace) -> str | None:
@@ -361,6 +428,11 @@ def run(args: argparse.Namespace) -> int:
         horizon=policy_config.horizon, step_m=policy_config.step_scale, image_size=policy_config.image_size,
         samples_per_scene=args.samples_per_scene,
     )
+    if args.calibrate_only:
+        torch.set_num_threads(args.threads)
+        args.work.mkdir(parents=True, exist_ok=True)
+        print(json.dumps(calibrate(args, policy_config, data_config)))
+        return 0
     t0 = time.perf_counter()
     generate_data(args.data, seeds, data_config)
     data_wall = time.perf_counter() - t0
@@ -383,4 +455,5 @@ def run(args: argparse.Namespace) -> int:
     save_checkpoint(net, args.out, extra={"train": {k: v for k, v in summary.items() if k != "log"}})
     atomic_write_json(args.out.with_suffix(".json"), summary)
     print(f"policy: {summary['steps']} steps in {summary['wall_s']} s on {summary['samples']} samples -> {args.out}")
+    print(f"stop calibration: {json.dumps(calibrate(args, policy_config, data_config))}")
     return 0
