@@ -197,11 +197,23 @@ fn prepare<'q>(
 /// Highest keyframe cosine per node, into `node_scores` (pre-filled with -inf).
 fn keyframe_scores(graph: &SmgGraph, unit: &[f32], node_scores: &mut [f32]) {
     let a = graph.arrays();
-    let dim = a.dim;
-    for (emb, &node) in a.keyframes.chunks_exact(dim).zip(&a.keyframe_node) {
-        let s = dot(emb, unit);
-        let slot = &mut node_scores[node as usize];
-        *slot = slot.max(s);
+    #[cfg(target_arch = "x86_64")]
+    {
+        if has_avx2_fma() {
+            // SAFETY: the CPU supports the features the scan is compiled for (checked just above).
+            unsafe { x86::max_scores(&a.keyframes, &a.keyframe_node, a.dim, unit, node_scores) };
+            return;
+        }
+    }
+    max_scores(dot, &a.keyframes, &a.keyframe_node, a.dim, unit, node_scores);
+}
+
+/// `scores[node[r]] = max(scores[node[r]], rows[r] . unit)` over all rows `r`.
+#[inline(always)]
+fn max_scores(dot: impl Fn(&[f32], &[f32]) -> f32, rows: &[f32], node: &[u32], dim: usize, unit: &[f32], scores: &mut [f32]) {
+    for (row, &n) in rows.chunks_exact(dim).zip(node) {
+        let slot = &mut scores[n as usize];
+        *slot = slot.max(dot(row, unit));
     }
 }
 
@@ -216,16 +228,45 @@ fn batch_keyframe_scores(graph: &SmgGraph, units: &[f32], table: &mut [f32]) {
     for start in (0..rows).step_by(BATCH_BLOCK_ROWS) {
         let end = (start + BATCH_BLOCK_ROWS).min(rows);
         for (g, queries) in units.chunks(group * dim).enumerate() {
-            for row in start..end {
-                let keyframe = &a.keyframes[row * dim..(row + 1) * dim];
-                let node = a.keyframe_node[row] as usize;
-                for (i, unit) in queries.chunks_exact(dim).enumerate() {
-                    let slot = &mut table[(g * group + i) * n + node];
-                    *slot = slot.max(dot(keyframe, unit));
+            let (rows_block, nodes_block) = (&a.keyframes[start * dim..end * dim], &a.keyframe_node[start..end]);
+            let first = g * group * n;
+            let scores = &mut table[first..first + (queries.len() / dim) * n];
+            #[cfg(target_arch = "x86_64")]
+            {
+                if has_avx2_fma() {
+                    // SAFETY: the CPU supports the features the block scan is compiled for (checked just above).
+                    unsafe { x86::block_max_scores(rows_block, nodes_block, dim, queries, n, scores) };
+                    continue;
                 }
             }
+            block_max_scores(dot, rows_block, nodes_block, dim, queries, n, scores);
         }
     }
+}
+
+/// [`max_scores`] for a group of queries (`queries` is `(G, C)`, `scores` is `(G, N)`), row by row so each row
+/// is scored against the whole group while it sits in L1.
+#[inline(always)]
+fn block_max_scores(
+    dot: impl Fn(&[f32], &[f32]) -> f32,
+    rows: &[f32],
+    node: &[u32],
+    dim: usize,
+    queries: &[f32],
+    n: usize,
+    scores: &mut [f32],
+) {
+    for (row, &v) in rows.chunks_exact(dim).zip(node) {
+        for (i, unit) in queries.chunks_exact(dim).enumerate() {
+            let slot = &mut scores[i * n + v as usize];
+            *slot = slot.max(dot(row, unit));
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+fn has_avx2_fma() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
 }
 
 /// Object score of one node: mean over query objects of the best same-category cosine (0 if none).
@@ -322,7 +363,7 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
     debug_assert_eq!(a.len(), b.len());
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
+        if has_avx2_fma() {
             // SAFETY: the CPU supports the features the kernel is compiled for (checked just above).
             return unsafe { x86::dot(a, b) };
         }
@@ -347,7 +388,27 @@ pub fn sum(a: &[f32]) -> f32 {
 mod x86 {
     use std::arch::x86_64::*;
 
+    /// The scans with the kernel inlined (one feature check per scan, not per row); same arithmetic as `dot`.
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn max_scores(rows: &[f32], node: &[u32], dim: usize, unit: &[f32], scores: &mut [f32]) {
+        for (row, &n) in rows.chunks_exact(dim).zip(node) {
+            let slot = &mut scores[n as usize];
+            *slot = slot.max(dot(row, unit));
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn block_max_scores(rows: &[f32], node: &[u32], dim: usize, queries: &[f32], n: usize, scores: &mut [f32]) {
+        for (row, &v) in rows.chunks_exact(dim).zip(node) {
+            for (i, unit) in queries.chunks_exact(dim).enumerate() {
+                let slot = &mut scores[i * n + v as usize];
+                *slot = slot.max(dot(row, unit));
+            }
+        }
+    }
+
     /// Four independent 8-wide accumulators hide the FMA latency.
+    #[inline]
     #[target_feature(enable = "avx2,fma")]
     pub unsafe fn dot(a: &[f32], b: &[f32]) -> f32 {
         let n = a.len().min(b.len());
