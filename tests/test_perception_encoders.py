@@ -192,3 +192,23 @@ def test_conv_stem_vit_keeps_the_token_grid_and_round_trips(tmp_path):
         timm_to_official(model, spec)
     with pytest.raises(ConfigError, match="stem"):
         VitSpec(embed_dim=32, depth=1, num_heads=2, stem="resnet")
+
+
+def test_place_rule_and_loss():
+    from mgnav.perception.place_data import PositiveRule
+    from mgnav.perception.train_encoder import multi_positive_infonce
+
+    rule = PositiveRule()
+    pos = np.array([[0, 0, 0], [0.5, 0, 0], [2.0, 0, 0], [6.0, 0, 0], [0, 0, 0]], float)
+    yaw = np.array([0.0, 0.3, 0.0, 0.0, 3.0])
+    scene = np.array([0, 0, 0, 0, 0])
+    p, grey = rule.mask(pos, yaw, scene), rule.ignore_mask(pos, yaw, scene)
+    assert p[0].tolist() == [False, True, False, False, False]  # frame 4 looks the other way
+    assert grey[0].tolist() == [True, False, True, False, False]  # 2 m ahead: neither positive nor negative
+    torch.manual_seed(0)
+    z = torch.nn.functional.normalize(torch.randn(5, 8), dim=-1)
+    good = z.clone()
+    good[1] = good[0]
+    assert multi_positive_infonce(good, torch.from_numpy(p), 0.1, torch.from_numpy(grey)) < multi_positive_infonce(
+        z, torch.from_numpy(p), 0.1, torch.from_numpy(grey)
+    )

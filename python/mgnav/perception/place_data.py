@@ -34,17 +34,35 @@ class PairConfig:
 
 @dataclass(frozen=True)
 class PositiveRule:
-    """Two frames of one scene show the same place when their cameras are this close in position and heading."""
+    """Two frames of one scene show the same place when their cameras are this close in position and heading.
+
+    Frames that are not positives but still close (within `ignore_distance` and `ignore_turn_deg`) see much of
+    the same scene: they are left out of the loss instead of being pushed apart, so the encoder is not taught
+    to separate views a localizer must find alike (the "grey zone" of place-recognition training)."""
 
     max_distance: float = 1.0
     max_turn_deg: float = 50.0
+    ignore_distance: float = 2.5
+    ignore_turn_deg: float = 90.0
 
-    def mask(self, positions: np.ndarray, yaws: np.ndarray, scene: np.ndarray) -> np.ndarray:
+    def _geometry(self, positions: np.ndarray, yaws: np.ndarray, scene: np.ndarray):
         d = np.linalg.norm(positions[:, None, [0, 2]] - positions[None, :, [0, 2]], axis=-1)
         turn = np.abs((yaws[:, None] - yaws[None, :] + math.pi) % (2 * math.pi) - math.pi)
-        same = (scene[:, None] == scene[None, :]) & (d <= self.max_distance) & (turn <= math.radians(self.max_turn_deg))
+        return d, turn, scene[:, None] == scene[None, :]
+
+    def mask(self, positions: np.ndarray, yaws: np.ndarray, scene: np.ndarray) -> np.ndarray:
+        d, turn, same_scene = self._geometry(positions, yaws, scene)
+        same = same_scene & (d <= self.max_distance) & (turn <= math.radians(self.max_turn_deg))
         np.fill_diagonal(same, False)
         return same
+
+    def ignore_mask(self, positions: np.ndarray, yaws: np.ndarray, scene: np.ndarray) -> np.ndarray:
+        """Pairs neither positive nor negative (the diagonal included)."""
+        d, turn, same_scene = self._geometry(positions, yaws, scene)
+        grey = same_scene & (d <= self.ignore_distance) & (turn <= math.radians(self.ignore_turn_deg))
+        grey &= ~self.mask(positions, yaws, scene)
+        np.fill_diagonal(grey, True)
+        return grey
 
 
 def free_positions(scene, rng: np.random.Generator, n: int, cfg: PairConfig, tries: int = 200) -> np.ndarray:

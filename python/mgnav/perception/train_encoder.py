@@ -3,7 +3,8 @@
 Frames come in pairs of nearby, overlapping views (see `place_data`); every batch holds a few places of a few
 scenes, so most negatives are other places of the same scene - the ones localization must tell apart. The
 loss is the multi-positive InfoNCE on the CLS token (the descriptor the SMG stores), with the positive set of
-each frame given by `PositiveRule` over all pairs of the batch. Checkpoints are atomic and the run resumes.
+each frame given by `PositiveRule` over all pairs of the batch and its grey zone (close, not positive) left out
+of the softmax. Checkpoints are atomic and the run resumes.
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ VAL_SEEDS = tuple(range(990, 1000))  # held out of training, still in the traini
 class TrainConfig:
     scenes: int = 200  # training scenes: seeds 0 .. scenes-1
     places: int = 24  # places per scene (two views each)
-    steps: int = 220
+    steps: int = 360
     batch_scenes: int = 4
     batch_places: int = 8  # places per scene in a batch: batch = batch_scenes * batch_places * 2 frames
     lr: float = 1e-3
@@ -43,7 +44,7 @@ class TrainConfig:
     warmup: int = 20
     temperature: float = 0.07
     seed: int = 0
-    val_every: int = 55
+    val_every: int = 60
     checkpoint_every: int = 20
 
     def __post_init__(self) -> None:
@@ -111,11 +112,12 @@ def prepare(rgb: np.ndarray, size: int, g: torch.Generator | None) -> torch.Tens
 # ---- objective and metric -----------------------------------------------------------------------------------------
 
 
-def multi_positive_infonce(z: torch.Tensor, positive: torch.Tensor, temperature: float) -> torch.Tensor:
-    """Mean over anchors with a positive of -mean_p log softmax_j(z_a . z_j / t)[p], j != a."""
+def multi_positive_infonce(z: torch.Tensor, positive: torch.Tensor, temperature: float, ignore: torch.Tensor | None = None) -> torch.Tensor:
+    """Mean over anchors with a positive of -mean_p log softmax_j(z_a . z_j / t)[p], over j neither the anchor
+    nor in its ignored (grey-zone) set."""
     sim = z @ z.T / temperature
-    eye = torch.eye(len(z), dtype=torch.bool)
-    log_prob = sim.masked_fill(eye, -1e9).log_softmax(dim=1)
+    skip = torch.eye(len(z), dtype=torch.bool) if ignore is None else ignore
+    log_prob = sim.masked_fill(skip, -1e9).log_softmax(dim=1)
     pos = positive.float()
     has = pos.sum(1) > 0
     per_anchor = -(log_prob * pos).sum(1)[has] / pos.sum(1)[has]
@@ -212,9 +214,10 @@ def run(args: argparse.Namespace) -> int:
             break
         model.train()
         idx = sample_batch(train, by_scene, cfg, rng)
-        positive = torch.from_numpy(rule.mask(train.positions[idx], train.yaws[idx], train.scene[idx]))
+        pose = (train.positions[idx], train.yaws[idx], train.scene[idx])
+        positive, ignore = torch.from_numpy(rule.mask(*pose)), torch.from_numpy(rule.ignore_mask(*pose))
         z = F.normalize(model.forward_features(prepare(train.rgb[idx], size, g))[:, 0], dim=-1)
-        loss = multi_positive_infonce(z, positive, cfg.temperature)
+        loss = multi_positive_infonce(z, positive, cfg.temperature, ignore)
         for group in opt.param_groups:
             group["lr"] = lr_at(state["step"], cfg)
         opt.zero_grad(set_to_none=True)
