@@ -45,7 +45,7 @@ def main() -> None:
 
     # 3. Run the agent: it localizes itself, plans, and drives with the diffusion policy.
     agent = MGNavAgent(memory, worker.encoder, worker.policy, segmenter=scene["segmenter"],
-                       object_embedder=worker.object_embedder, pose_estimator=worker.pose_estimator)
+                       object_embedder=worker.object_embedder)
     agent.reset(obs["instance_imagegoal"], goal_instances=obs["goal_instance"])
     done, info = False, {}
     while not done:

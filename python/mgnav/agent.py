@@ -18,7 +18,7 @@ import math
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
@@ -30,30 +30,6 @@ STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
 
 VARIANTS = ("full", "no-adapter", "keyframe-only", "object-only", "policy-only")
 RETRIEVAL_MODE = {"full": "hybrid", "no-adapter": "hybrid", "keyframe-only": "keyframe", "object-only": "object"}
-
-
-class PoseEstimator(Protocol):
-    """Relative camera pose of `other` seen from `obs`: (forward, left, dyaw) in obs's robot frame."""
-
-    def relative_pose(self, obs_rgb: np.ndarray, other_rgb: np.ndarray) -> tuple[float, float, float]: ...
-
-
-class GeometryPoseEstimator:
-    """`PoseEstimator` on the VGGT-style geometry model's relative-pose head."""
-
-    def __init__(self, model) -> None:
-        self.model = model
-
-    def relative_pose(self, obs_rgb: np.ndarray, other_rgb: np.ndarray) -> tuple[float, float, float]:
-        import torch
-
-        from mgnav.policy.geometry import prepare_images
-
-        size = self.model.config.image_size
-        with torch.inference_mode():
-            pose = self.model.predict_relative_pose(prepare_images(obs_rgb, size), prepare_images(other_rgb, size))
-        f, l, s, c = (float(v) for v in pose[0])
-        return (f, l, math.atan2(s, c))
 
 
 @dataclass
@@ -69,8 +45,12 @@ class AgentConfig:
     arrive_radius: float = 0.45  # metres to a node centre that count as arrival
     stall_steps: int = 24  # steps without 0.25 m of progress toward the next node => edge blocked
     image_goal_hops: int = 0  # switch to image-goal mode this many hops before the goal node
-    max_pose_jump: float = 1.5  # metres; a re-localized pose further than this from odometry needs 2 votes
+    max_correction: float = 0.3  # metres; a tracked pose further than this from the belief is rejected
+    track_min_inliers: float = 0.75  # scan-match quality a drift correction needs
     pose_blend: float = 0.5  # weight of a new confident pose estimate against the current belief
+    initial_spin: int = 12  # views taken turning in place at the start, for global localization (0: none)
+    spin_candidates: int = 5  # candidate nodes the panorama is scan-matched against
+    spin_min_inliers: float = 0.5  # panorama match quality below which the keyframe guess is used instead
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -116,11 +96,12 @@ class MGNavAgent:
         policy,
         segmenter=None,
         object_embedder=None,
-        pose_estimator: PoseEstimator | None = None,
+        localizer=None,
         config: AgentConfig | None = None,
     ) -> None:
-        """`memory` is a `mgnav.memory.SceneMemory` (graph + keyframe poses and images); None only for the
-        policy-only variant."""
+        """`memory` is a `mgnav.memory.SceneMemory` (graph, keyframe poses and images, scan map); None only for
+        the policy-only variant. `localizer` (default: a `ScanLocalizer` on the memory's scan map) gives metric
+        poses: `global_pose(views)` and `track(depth, belief)`."""
         self.config = config or AgentConfig()
         if self.config.variant != "policy-only" and memory is None:
             raise ConfigError(f"variant {self.config.variant!r} needs a scene memory; only 'policy-only' runs without")
@@ -130,7 +111,11 @@ class MGNavAgent:
         self.policy = policy
         self.segmenter = segmenter
         self.object_embedder = object_embedder
-        self.pose_estimator = pose_estimator
+        if localizer is None and memory is not None and len(memory.scan_map) >= 50:
+            from mgnav.scan_match import ScanLocalizer
+
+            localizer = ScanLocalizer(memory.scan_map, memory.scan_seeds)
+        self.localizer = localizer
         c = self.config
         self.scheduler = DualFrequencyScheduler(c.t_global, c.t_local, c.confidence_threshold, c.hysteresis)
         self.timings: dict[str, float] = defaultdict(float)
@@ -152,10 +137,11 @@ class MGNavAgent:
         self._steps = 0
         self.scheduler.reset()
         self._progress_ref: tuple[int, float, int] | None = None  # (next node, best distance, at step)
-        self._pending_jump: tuple[float, float, float] | None = None
         self._waypoints: np.ndarray | None = None
         self.policy.reset()
         self._oracle_pose = start_pose is not None
+        self._pose_measured = False
+        self._spin: list | None = None
         if start_pose is not None:
             self.state.map_from_odom = tuple(float(v) for v in start_pose)
         if self.config.variant == "policy-only":
@@ -169,15 +155,22 @@ class MGNavAgent:
             self.state.mode = "image-goal"
             return
         self.state.goal_node = int(loc.node)
+        if not self._oracle_pose and self.config.initial_spin > 1 and self.localizer is not None:
+            self._spin = []
 
     def act(self, observation: dict[str, Any]) -> int:
         rgb = _check_rgb(observation["rgb"], "observation['rgb']")
         odom = odometry_pose(observation)
         self._steps += 1
+        if self._spin is not None:
+            self._spin.append((rgb, observation["depth"], odom))
+            if len(self._spin) < self.config.initial_spin:
+                return TURN_LEFT  # turning in place adds no path length
+            self._localize_from_spin()
         local_due = True
         if self.config.variant != "policy-only":
             if self.scheduler.tick():
-                self._global_update(rgb, observation.get("instance"), odom)
+                self._global_update(rgb, observation["depth"], observation.get("instance"), odom)
             local_due = self.scheduler.local_due
         if self.state.map_from_odom is not None:
             self.state.map_pose = frames.compose(self.state.map_from_odom, odom)
@@ -187,36 +180,61 @@ class MGNavAgent:
         return self._local_step(rgb, observation["depth"], local_due)
 
     # ----------------------------------------------------------------------------------------- global scale
-    def _global_update(self, rgb: np.ndarray, instance_ids, odom) -> None:
+    def _global_update(self, rgb: np.ndarray, depth, instance_ids, odom) -> None:
         cls, objects = self._describe(rgb, instance_ids)
         loc = self._localize(cls, objects)
         s = self.state
         s.relocalizations += 1
         node = self.scheduler.select_localization(loc)
         self.scheduler.report_confidence(float(loc.score))
-        estimate = self._map_pose_from_node(rgb, node)
-        if estimate is not None:
-            self._accept_pose(estimate, odom, loc.score)
+        self._update_pose(rgb, depth, node, odom, float(loc.score))
         changed = node != s.current_node
         s.current_node = node
         if s.goal_node is not None and (changed or not s.path):
             self._replan()
 
-    def _map_pose_from_node(self, rgb, node: int) -> tuple[float, float, float] | None:
-        kf = self._best_keyframe(node)
-        if kf is None:
-            return None
-        kf_pose = self._keyframe_pose(kf)
-        if self.pose_estimator is None:
-            return kf_pose
+    def _localize_from_spin(self) -> None:
+        """Global localization from the panorama of the initial spin, matched against the scan map."""
+        views, self._spin = self._spin, None
         t0 = time.perf_counter()
-        f, l, dyaw = self.pose_estimator.relative_pose(rgb, self.memory.keyframe_images[kf])
-        self.timings["geometry"] += time.perf_counter() - t0
-        # The keyframe camera sits at (f, l) in our robot frame, turned by dyaw: invert that.
-        yaw = frames.wrap_angle(kf_pose[2] - dyaw)
-        me = (0.0, 0.0, yaw)
-        offset = frames.robot_to_world(me, np.array([f, l]))
-        return (kf_pose[0] - offset[0], kf_pose[1] - offset[1], yaw)
+        found = self.localizer.global_pose([(d, o) for _, d, o in views])
+        self.timings["pose"] += time.perf_counter() - t0
+        if found is not None and found[1] >= self.config.spin_min_inliers:
+            self.state.map_from_odom, self._pose_measured = found[0], True
+
+    def _update_pose(self, rgb, depth, node: int, odom, score: float) -> None:
+        """Keeps the map pose of the odometry origin up to date at a global update.
+
+        An oracle start pose is never overridden. Without a measured pose, the best keyframe of the localized
+        node is the guess. A measured belief is refined by scan matching the current view; the result is
+        blended in when it is good and close to the belief (drift is small between global updates)."""
+        from mgnav.scan_match import odometry_origin
+
+        s = self.state
+        if self._oracle_pose:
+            return
+        if s.map_from_odom is None or not self._pose_measured:
+            kf = self._best_keyframe(node)
+            if kf is None:
+                return
+            s.map_from_odom = odometry_origin(self._keyframe_pose(kf), odom)
+        if self.localizer is None:
+            return
+        belief = frames.compose(s.map_from_odom, odom)
+        t0 = time.perf_counter()
+        found = self.localizer.track(depth, belief)
+        self.timings["pose"] += time.perf_counter() - t0
+        if found is None or found[1] < self.config.spin_min_inliers:
+            return
+        origin = odometry_origin(found[0], odom)
+        if not self._pose_measured:
+            s.map_from_odom, self._pose_measured = origin, True
+            return
+        # Tracking only corrects drift: a large correction from one view is more likely a wrong match.
+        if found[1] < self.config.track_min_inliers or math.dist(belief[:2], found[0][:2]) > self.config.max_correction \
+                or abs(frames.wrap_angle(found[0][2] - belief[2])) > math.radians(10):
+            return
+        s.map_from_odom = frames.blend(s.map_from_odom, origin, self.config.pose_blend)
 
     def _best_keyframe(self, node: int) -> int | None:
         idx = np.flatnonzero(self.graph.keyframe_node == node)
@@ -228,27 +246,6 @@ class MGNavAgent:
     def _keyframe_pose(self, kf: int) -> tuple[float, float, float]:
         x, z, yaw = (float(v) for v in self.memory.keyframe_poses[kf])
         return (x, z, yaw)
-
-    def _accept_pose(self, estimate, odom, score: float) -> None:
-        """Updates the map pose of the odometry origin from a re-localization.
-
-        An oracle start pose is never overridden. The first estimate is taken as it is; later ones only from
-        the geometry model (a bare keyframe pose is too coarse to correct odometry), only when confident,
-        blended with the current belief, and a far jump needs a second agreeing estimate first."""
-        s = self.state
-        candidate = frames.compose(estimate, frames.relative(odom, (0.0, 0.0, 0.0)))
-        if s.map_from_odom is None:
-            s.map_from_odom = candidate
-            return
-        if self._oracle_pose or self.pose_estimator is None or score < self.config.confidence_threshold:
-            return
-        here = frames.compose(s.map_from_odom, odom)
-        if math.dist(here[:2], estimate[:2]) > self.config.max_pose_jump:
-            prev, self._pending_jump = self._pending_jump, estimate
-            if prev is None or math.dist(prev[:2], estimate[:2]) > self.config.max_pose_jump:
-                return
-        self._pending_jump = None
-        s.map_from_odom = frames.blend(s.map_from_odom, candidate, self.config.pose_blend)
 
     def _replan(self) -> None:
         s = self.state

@@ -63,3 +63,10 @@ def blend(a: tuple[float, float, float], b: tuple[float, float, float], w: float
         (1.0 - w) * a[1] + w * b[1],
         wrap_angle(a[2] + w * wrap_angle(b[2] - a[2])),
     )
+
+
+def invert(rel: tuple[float, float, float]) -> tuple[float, float, float]:
+    """Inverse of a robot-frame relative pose: if B is `rel` = (forward, left, dyaw) seen from A, A seen from B."""
+    f, l, dyaw = rel
+    c, s = math.cos(-dyaw), math.sin(-dyaw)
+    return (-(c * f - s * l), -(s * f + c * l), wrap_angle(-dyaw))

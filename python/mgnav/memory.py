@@ -25,6 +25,8 @@ class SceneMemory:
     graph: SparseMemoryGraph
     keyframe_poses: np.ndarray  # (K, 3) map-frame planar poses (x, z, yaw) of the keyframe cameras
     keyframe_images: np.ndarray  # (K, H, W, 3) uint8
+    scan_map: np.ndarray  # (M, 2) float32 floor-plane point map of the tour's depth (empty without depth)
+    scan_seeds: np.ndarray  # (S, 2) float32 tour positions 0.5 m apart: where global localization starts looking
 
     def save(self, folder: str | os.PathLike) -> Path:
         folder = Path(folder)
@@ -32,7 +34,8 @@ class SceneMemory:
         self.graph.save(folder / GRAPH_FILE)
         def write(tmp: Path) -> None:
             with open(tmp, "wb") as fh:
-                np.savez(fh, poses=self.keyframe_poses, images=self.keyframe_images)
+                np.savez(fh, poses=self.keyframe_poses, images=self.keyframe_images, scan_map=self.scan_map,
+                         scan_seeds=self.scan_seeds)
 
         atomic_write(folder / KEYFRAMES_FILE, write)
         return folder
@@ -44,13 +47,14 @@ class SceneMemory:
         try:
             with np.load(folder / KEYFRAMES_FILE) as data:
                 poses, images = data["poses"], data["images"]
+                scan_map, scan_seeds = data["scan_map"], data["scan_seeds"]
         except (OSError, KeyError, ValueError) as exc:
             raise GraphFileError(f"{folder / KEYFRAMES_FILE} is missing or unreadable: {exc}") from None
         if len(poses) != len(graph.keyframes) or len(images) != len(graph.keyframes):
             raise GraphFileError(
                 f"{folder}: {len(poses)} keyframe poses / {len(images)} images for {len(graph.keyframes)} keyframes"
             )
-        return cls(graph, poses, images)
+        return cls(graph, poses, images, scan_map, scan_seeds)
 
 
 def build_memory(
@@ -77,4 +81,23 @@ def build_memory(
     poses = np.array([[positions[i, 0], positions[i, 2], frames.yaw_from_quaternion(rotations[i])] for i in kf],
                      dtype=np.float32).reshape(-1, 3)
     images = np.stack([np.asarray(tour.rgb(int(i))) for i in kf]) if len(kf) else np.zeros((0, 1, 1, 3), np.uint8)
-    return SceneMemory(graph, poses, images)
+    scan_map, seeds = _scan_map(tour, positions, rotations)
+    return SceneMemory(graph, poses, images, scan_map, seeds)
+
+
+def _scan_map(tour, positions: np.ndarray, rotations: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The tour's floor-plane point map (from its depth frames) and seed positions 0.5 m apart along it."""
+    from mgnav.scan_match import build_scan_map
+
+    xz = positions[:, [0, 2]]
+    seeds = [xz[0]]
+    for p in xz[1:]:
+        if np.linalg.norm(p - seeds[-1]) >= 0.5:
+            seeds.append(p)
+    seeds = np.asarray(seeds, np.float32)
+    depth_of = getattr(tour, "depth", None)
+    if depth_of is None:
+        return np.zeros((0, 2), np.float32), seeds
+    yaws = [frames.yaw_from_quaternion(q) for q in rotations]
+    poses = [(float(p[0]), float(p[1]), y) for p, y in zip(xz, yaws)]
+    return build_scan_map((depth_of(i) for i in range(len(tour))), poses), seeds

@@ -6,7 +6,7 @@ import argparse
 import json
 
 from mgnav.agent import VARIANTS
-from mgnav.eval.config import BACKENDS, TASKS
+from mgnav.eval.config import BACKENDS, LOCALIZATION, TASKS
 
 HELP = "evaluate MG-Nav (SR, SPL, SoftSPL) on built-in ImageNav / InstanceImageNav episodes, resumably"
 
@@ -28,6 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="results folder; a rerun into it resumes")
     parser.add_argument("--cache", help="cache of tours, embeddings and graphs (default ~/.cache/mgnav)")
     parser.add_argument("--seed", type=int, default=0, help="seed of episode sampling and obstacles")
+    parser.add_argument("--localization", choices=LOCALIZATION, default="visual",
+                        help="visual: the agent localizes itself (retrieval + depth scan matching); start-pose: it is "
+                             "told its start pose on the map, as map-based methods are")
     parser.add_argument("--max-steps", type=int, default=500, help="episode step limit (Habitat: 500)")
     parser.add_argument("--no-progress", action="store_true")
 
@@ -52,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         episodes_file=args.episodes_file,
         max_steps=args.max_steps,
+        localization=args.localization,
     )
     summary = evaluate(config, args.out, workers=args.workers, backend=args.backend,
                        ray_address=args.ray_address, cache=args.cache, progress=not args.no_progress)

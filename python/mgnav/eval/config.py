@@ -10,6 +10,7 @@ from mgnav.errors import ConfigError
 
 TASKS = ("imagenav", "instance-imagenav")
 BACKENDS = ("local", "ray")
+LOCALIZATION = ("visual", "start-pose")
 EVAL_SEED_START = 1000  # scenes 0..999 are training scenes (docs/interfaces.md)
 
 
@@ -49,6 +50,7 @@ class EvalConfig:
     policy: str = "shipped"
     resolution: int = 128
     max_steps: int = 500
+    localization: str = "visual"  # "visual": retrieval + scan matching; "start-pose": the start pose on the map is given
     seed: int = 0
     episodes_file: str | None = None
     extra: dict = field(default_factory=dict)
@@ -60,6 +62,8 @@ class EvalConfig:
             raise ConfigError(f"unknown variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
         if self.episodes < 1:
             raise ConfigError(f"--episodes must be at least 1, got {self.episodes}")
+        if self.localization not in LOCALIZATION:
+            raise ConfigError(f"unknown localization {self.localization!r}; expected one of {', '.join(LOCALIZATION)}")
         if not 1 <= self.max_steps <= 10_000:
             raise ConfigError(f"--max-steps must be within [1, 10000], got {self.max_steps}")
         if self.obstacles < 0:

@@ -42,7 +42,6 @@ class EpisodeWorker:
         self.object_embedder = ObjectEmbedder(self.encoder)
         self.agent_config = AgentConfig(variant=config.variant)
         self._policy = None
-        self.pose_estimator = None
         self._scene: dict[str, Any] | None = None
 
     # ---- models --------------------------------------------------------------------------------------------
@@ -50,16 +49,11 @@ class EpisodeWorker:
     def policy(self):
         if self._policy is None:
             from mgnav.policy import load_policy
-            from mgnav.agent import GeometryPoseEstimator
             from mgnav.policy.geometry import load_geometry
 
             adapter = self.config.variant != "no-adapter"
             path = None if self.config.policy == "shipped" else self.config.policy
-            geometry = load_geometry()
-            self._policy = load_policy(path, adapter=adapter, geometry=geometry if adapter else None)
-            # Metric re-localization uses the geometry model in every graph variant (the ablation removes
-            # the adapter tokens from the policy only, as the paper's does).
-            self.pose_estimator = GeometryPoseEstimator(geometry)
+            self._policy = load_policy(path, adapter=adapter, geometry=load_geometry() if adapter else None)
         return self._policy
 
     # ---- scenes --------------------------------------------------------------------------------------------
@@ -124,7 +118,7 @@ class EpisodeWorker:
     # ---- one episode ---------------------------------------------------------------------------------------
     def run(self, seed: int, index: int, recorder=None) -> dict[str, Any]:
         """One episode; `recorder(observation, agent, env)` is called after each step when given (videos)."""
-        from mgnav.agent import GeometryPoseEstimator, MGNavAgent
+        from mgnav.agent import MGNavAgent
         from mgnav.sim import NavEnv
 
         scene = self._load_scene(seed)
@@ -133,14 +127,16 @@ class EpisodeWorker:
         env = NavEnv(task=c.task, scene_seeds=(seed,), resolution=c.resolution, max_steps=c.max_steps,
                      obstacles=c.obstacles)
         agent = MGNavAgent(scene["memory"], self.encoder, self.policy, segmenter=scene["segmenter"],
-                           object_embedder=self.object_embedder, pose_estimator=self.pose_estimator,
-                           config=self.agent_config)
+                           object_embedder=self.object_embedder, config=self.agent_config)
         goal_key = env.goal_key
         t0 = time.perf_counter()
         obs, info = env.reset(seed=_episode_seed(c.seed, seed, index),
                               options={"episode": episode, "world": scene["world"]})
         world_s = time.perf_counter() - t0
-        agent.reset(obs[goal_key], goal_instances=obs["goal_instance"])
+        start_pose = None
+        if c.localization == "start-pose":
+            start_pose = (episode.start_position[0], episode.start_position[2], episode.start_yaw)
+        agent.reset(obs[goal_key], goal_instances=obs["goal_instance"], start_pose=start_pose)
         positions = [env.state.position[[0, 2]].round(3).tolist()]
         first_plan: list[int] = []
         done = False

@@ -1,0 +1,66 @@
+import math
+
+import numpy as np
+import pytest
+
+from mgnav import frames
+from mgnav.errors import InvalidInputError
+from mgnav.scan_match import ScanLocalizer, build_scan_map, floor_scan, odometry_origin
+from mgnav.sim import World, generate_scene
+
+
+@pytest.fixture(scope="module")
+def world():
+    w = World(generate_scene(1002), resolution=96)
+    yield w
+    w.close()
+
+
+def _map(world, rng, n=60):
+    poses = []
+    for _ in range(n):
+        p = world.sample_navigable(rng)
+        poses.append((p, rng.uniform(-math.pi, math.pi)))
+    depths = [world.render(p, y)["depth"] for p, y in poses]
+    return build_scan_map(depths, [(p[0], p[2], y) for p, y in poses]), np.array([[p[0], p[2]] for p, _ in poses])
+
+
+def test_global_localization_from_a_spin_recovers_the_pose(world):
+    rng = np.random.default_rng(3)
+    scan_map, seeds = _map(world, rng)
+    loc = ScanLocalizer(scan_map, seeds)
+    good = 0
+    for trial in range(4):
+        p, yaw0 = seeds[trial], rng.uniform(-math.pi, math.pi)
+        pos = np.array([p[0], 0.0, p[1]]) + np.r_[rng.uniform(-0.3, 0.3), 0, rng.uniform(-0.3, 0.3)]
+        if not world.is_navigable(pos):
+            pos = np.array([p[0], 0.0, p[1]])
+        views = [(world.render(pos, yaw0 + k * math.pi / 6)["depth"], (0.0, 0.0, frames.wrap_angle(k * math.pi / 6)))
+                 for k in range(12)]
+        (x, z, yaw), inliers = loc.global_pose(views)
+        good += math.dist((x, z), pos[[0, 2]]) < 0.15 and abs(frames.wrap_angle(yaw - yaw0)) < math.radians(5)
+    assert good >= 3
+
+
+def test_tracking_refines_a_perturbed_belief(world):
+    rng = np.random.default_rng(5)
+    scan_map, seeds = _map(world, rng)
+    loc = ScanLocalizer(scan_map, seeds)
+    p, yaw = world.sample_navigable(rng), 0.3
+    truth = (p[0], p[2], yaw)
+    found, inliers = loc.track(world.render(p, yaw)["depth"], (p[0] + 0.15, p[2] - 0.1, yaw + 0.08))
+    assert math.dist(found[:2], truth[:2]) < math.dist((0.15, 0.1), (0, 0))
+    assert inliers > 0.5
+
+
+def test_odometry_origin_inverts_composition():
+    origin, odom = (1.0, -2.0, 0.7), (1.5, -0.4, 2.0)
+    now = frames.compose(origin, odom)
+    np.testing.assert_allclose(odometry_origin(now, odom), origin, atol=1e-9)
+
+
+def test_bad_input():
+    with pytest.raises(InvalidInputError, match="depth must be"):
+        floor_scan(np.zeros((2, 3, 4, 5)))
+    with pytest.raises(InvalidInputError, match="at least 50"):
+        ScanLocalizer(np.zeros((3, 2)), np.zeros((1, 2)))
