@@ -15,12 +15,19 @@ use crate::graph::SmgGraph;
 /// Reusable A* / Dijkstra state.
 #[derive(Debug, Default, Clone)]
 pub struct Planner {
-    cost: Vec<f64>,
-    parent: Vec<u32>,
-    stamp: Vec<u32>,
-    closed: Vec<u32>,
+    nodes: Vec<NodeState>,
     generation: u32,
     heap: BinaryHeap<Entry>,
+}
+
+/// Search state of one node, kept together so a relaxation touches one cache line. `cost` and `parent` are valid
+/// when `seen == generation`; the node is settled when `closed == generation`.
+#[derive(Debug, Default, Clone, Copy)]
+struct NodeState {
+    cost: f64,
+    parent: u32,
+    seen: u32,
+    closed: u32,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,18 +71,14 @@ impl Planner {
     }
 
     fn reset(&mut self, n: usize) {
-        if self.stamp.len() != n {
-            self.cost = vec![0.0; n];
-            self.parent = vec![0; n];
-            self.stamp = vec![0; n];
-            self.closed = vec![0; n];
+        if self.nodes.len() != n {
+            self.nodes = vec![NodeState::default(); n];
             self.generation = 0;
         }
         self.generation = self.generation.wrapping_add(1);
         if self.generation == 0 {
             // The stamp wrapped around: old stamps could look current, so clear them once.
-            self.stamp.iter_mut().for_each(|s| *s = 0);
-            self.closed.iter_mut().for_each(|s| *s = 0);
+            self.nodes.iter_mut().for_each(|s| *s = NodeState::default());
             self.generation = 1;
         }
         self.heap.clear();
@@ -92,30 +95,27 @@ impl Planner {
         graph.check_node(goal, "goal")?;
         self.reset(graph.num_nodes());
         let generation = self.generation;
-        self.cost[start] = 0.0;
-        self.parent[start] = start as u32;
-        self.stamp[start] = generation;
+        self.nodes[start] = NodeState { cost: 0.0, parent: start as u32, seen: generation, closed: 0 };
         self.heap.push(Entry { priority: heuristic(graph.position(start)), node: start as u32 });
         while let Some(Entry { node, .. }) = self.heap.pop() {
             let node = node as usize;
-            if self.closed[node] == generation {
+            if self.nodes[node].closed == generation {
                 continue; // a stale heap entry
             }
             if node == goal {
                 return Ok(self.unwind(start, goal));
             }
-            self.closed[node] = generation;
-            let base = self.cost[node];
+            self.nodes[node].closed = generation;
+            let base = self.nodes[node].cost;
             for &(next, edge) in graph.adjacent(node) {
                 let (next, edge) = (next as usize, edge as usize);
-                if graph.is_blocked(edge) || self.closed[next] == generation {
+                let state = &mut self.nodes[next];
+                if state.closed == generation || graph.is_blocked(edge) {
                     continue;
                 }
                 let cost = base + graph.edge_length(edge) as f64;
-                if self.stamp[next] != generation || cost < self.cost[next] {
-                    self.stamp[next] = generation;
-                    self.cost[next] = cost;
-                    self.parent[next] = node as u32;
+                if state.seen != generation || cost < state.cost {
+                    *state = NodeState { cost, parent: node as u32, seen: generation, closed: state.closed };
                     self.heap.push(Entry { priority: cost + heuristic(graph.position(next)), node: next as u32 });
                 }
             }
@@ -127,7 +127,7 @@ impl Planner {
         let mut path = vec![goal];
         let mut node = goal;
         while node != start {
-            node = self.parent[node] as usize;
+            node = self.nodes[node].parent as usize;
             path.push(node);
         }
         path.reverse();
