@@ -13,7 +13,7 @@ import argparse
 import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -46,12 +46,16 @@ class TrainConfig:
     seed: int = 0
     val_every: int = 60
     checkpoint_every: int = 20
+    stem: str = "conv"  # the compact ViT's patch embedding: "conv" (default) or "patch" (DINOv2's linear one)
+    grey_zone: bool = True  # leave close-but-not-positive pairs out of the loss
 
     def __post_init__(self) -> None:
         if not 1 <= self.scenes <= VAL_SEEDS[0]:
             raise ConfigError(f"--scenes {self.scenes}: expected 1..{VAL_SEEDS[0]} (seeds {VAL_SEEDS[0]}+ are held out for validation)")
         if self.batch_places > self.places or self.batch_scenes > self.scenes:
             raise ConfigError(f"batch of {self.batch_scenes} scenes x {self.batch_places} places exceeds the data ({self.scenes} x {self.places})")
+        if self.stem not in ("conv", "patch"):
+            raise ConfigError(f"--stem {self.stem!r}: expected 'conv' or 'patch'")
         if self.steps <= 0 or self.lr <= 0 or self.temperature <= 0:
             raise ConfigError("steps, lr and temperature must be positive")
 
@@ -64,6 +68,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(d, name))
     for name in ("lr", "weight_decay", "temperature"):
         p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(d, name))
+    p.add_argument("--stem", choices=("conv", "patch"), default=d.stem, help="patch embedding of the compact ViT")
+    p.add_argument("--no-grey-zone", dest="grey_zone", action="store_false", help="push every non-positive pair apart")
     p.add_argument("--max-minutes", type=float, default=None, help="stop (and export) after this much training wall time")
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
 
@@ -177,10 +183,11 @@ def run(args: argparse.Namespace) -> int:
     train = load_place_frames(list(range(cfg.scenes)), out / "frames", pairs, desc="training scenes")
     val = load_place_frames(list(VAL_SEEDS), out / "frames", pairs, desc="validation scenes")
     by_scene = {int(s): np.flatnonzero(train.scene == s) for s in np.unique(train.scene)}
-    size = COMPACT_SPEC.image_size
+    spec = replace(COMPACT_SPEC, stem=cfg.stem)
+    size = spec.image_size
 
     torch.manual_seed(cfg.seed)
-    model = build_vit(COMPACT_SPEC)
+    model = build_vit(spec)
     decay = [p for n, p in model.named_parameters() if p.ndim >= 2 and "pos_embed" not in n]
     no_decay = [p for n, p in model.named_parameters() if not (p.ndim >= 2 and "pos_embed" not in n)]
     opt = torch.optim.AdamW([{"params": decay, "weight_decay": cfg.weight_decay}, {"params": no_decay, "weight_decay": 0.0}], lr=cfg.lr)
@@ -215,7 +222,8 @@ def run(args: argparse.Namespace) -> int:
         model.train()
         idx = sample_batch(train, by_scene, cfg, rng)
         pose = (train.positions[idx], train.yaws[idx], train.scene[idx])
-        positive, ignore = torch.from_numpy(rule.mask(*pose)), torch.from_numpy(rule.ignore_mask(*pose))
+        positive = torch.from_numpy(rule.mask(*pose))
+        ignore = torch.from_numpy(rule.ignore_mask(*pose)) if cfg.grey_zone else None
         z = F.normalize(model.forward_features(prepare(train.rgb[idx], size, g))[:, 0], dim=-1)
         loss = multi_positive_infonce(z, positive, cfg.temperature, ignore)
         for group in opt.param_groups:
@@ -252,7 +260,7 @@ def run(args: argparse.Namespace) -> int:
     }
     atomic_write_json(out / "metrics.json", metrics)
     meta = {"steps": state["step"], "seed": cfg.seed, "val_place_recall_at_1": f"{final:.4f}", "train_scenes": f"0-{cfg.scenes - 1}"}
-    path = save_vit(model, COMPACT_SPEC, args.export, meta)
+    path = save_vit(model, spec, args.export, meta)
     print(f"validation place recall@1 {100 * final:.1f}% (untrained {100 * metrics['val_place_recall_at_1_untrained']:.1f}%)")
     print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB) and {out / 'metrics.json'}")
     return 0
