@@ -41,6 +41,7 @@ def test_policy_eval_writes_episodes_and_summary(tiny_checkpoint, tmp_path, caps
         (["--scene-seeds", "10-12"], "seeds >= 1000"),
         (["--tasks", "objectnav"], "unknown task"),
         (["--variants", "vggt"], "unknown variant"),
+        (["--validation", "--scene-seeds", "1000-1001"], "900-999"),
     ],
 )
 def test_policy_eval_bad_arguments_exit_with_one_line(args, message, tiny_checkpoint, capsys):

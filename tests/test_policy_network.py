@@ -65,8 +65,13 @@ def test_imagegoal_runs_geometry_and_reports_stop_probability():
     step = policy.imagegoal(rgb, depth, obs(1)[0])
     assert policy.geometry.calls == 1
     assert step.stop_prob is not None and 0.0 < step.stop_prob < 1.0
-    policy.stop_threshold = -1.0  # any probability crosses it
+    policy.stop_threshold = -1.0  # any probability crosses it; two consecutive matches are needed
+    assert policy.imagegoal(rgb, depth, rgb).stop is False
     assert policy.imagegoal(rgb, depth, rgb).stop is True
+    policy.reset()
+    assert policy.imagegoal(rgb, depth, rgb).stop is False  # reset forgets the matches
+    policy.stop_threshold = 2.0
+    assert policy.imagegoal(rgb, depth, rgb).stop is False
     no_adapter = NavPolicy(policy.network, geometry=FakeGeometry(), use_adapter=False, samples=3)
     no_adapter.imagegoal(rgb, depth, rgb)
     assert no_adapter.geometry.calls == 0

@@ -44,13 +44,16 @@ class EpisodeResult:
     wall_s: float
 
 
-def parse_seeds(text: str) -> list[int]:
+def parse_seeds(text: str, validation: bool = False) -> list[int]:
     try:
         a, _, b = text.partition("-")
         lo, hi = int(a), int(b or a)
     except ValueError:
         raise ConfigError(f"--scene-seeds must look like A-B, got {text!r}") from None
-    if lo < 1000 or hi < lo:
+    if validation:
+        if not 900 <= lo <= hi <= 999:
+            raise ConfigError(f"--validation runs on held-out training scenes 900-999, got {text!r}")
+    elif lo < 1000 or hi < lo:
         raise ConfigError(f"evaluation scenes are seeds >= 1000 (0-999 train the policy), got {text!r}")
     return list(range(lo, hi + 1))
 
@@ -122,6 +125,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-steps", type=int, default=60)
     parser.add_argument("--stop-threshold", type=float, default=None,
                         help="goal-match threshold (default: the one calibrated into the checkpoint, else 0.5)")
+    parser.add_argument("--stop-patience", type=int, default=2, help="consecutive goal matches before stopping")
+    parser.add_argument("--validation", action="store_true",
+                        help="tune on held-out training scenes 900-999 (never used for training data) instead")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1, help="torch threads (more only help on an idle machine)")
     parser.add_argument("--out", type=Path, default=None, help="write episodes.jsonl and summary.json here")
@@ -153,7 +159,7 @@ def run(args: argparse.Namespace) -> int:
     from mgnav.policy.sim_expert import SimExpertWorld
 
     torch.set_num_threads(args.threads)
-    seeds = parse_seeds(args.scene_seeds)
+    seeds = parse_seeds(args.scene_seeds, args.validation)
     tasks = [t for t in args.tasks.split(",") if t]
     variants = [v for v in args.variants.split(",") if v]
     for t in tasks:
@@ -179,7 +185,8 @@ def run(args: argparse.Namespace) -> int:
     }
     policies = {
         v: NavPolicy(network, geometry=geometry if v == "adapter" else None, use_adapter=v == "adapter",
-                     samples=args.samples, stop_threshold=thresholds[v], seed=args.seed)
+                     samples=args.samples, stop_threshold=thresholds[v], seed=args.seed,
+                     stop_patience=args.stop_patience)
         for v in variants
     }
     print(f"stop thresholds: {thresholds}")

@@ -127,6 +127,7 @@ class NavPolicy:
         device: str = "cpu",
         check_collisions: bool = True,
         batch_samples: bool = True,
+        stop_patience: int = 2,  # validated on held-out training scenes 916-925: 1 -> 23%, 2 -> 43%, 3 -> 37% SR
     ) -> None:
         if samples < 1:
             raise InvalidInputError(f"samples must be >= 1, got {samples}")
@@ -143,6 +144,9 @@ class NavPolicy:
         self.device = torch.device(device)
         self.check_collisions = check_collisions
         self.batch_samples = batch_samples
+        # Stop only after this many consecutive goal-match calls: one false match no longer ends an episode.
+        self.stop_patience = stop_patience
+        self._matches = 0
         self.sampler = DiffusionSampler(self.config.diffusion_steps)
         self._queue: torch.Tensor | None = None
         self._generator = torch.Generator(device=self.device)
@@ -151,6 +155,7 @@ class NavPolicy:
     def reset(self) -> None:
         """New episode: empty memory queue, sampler noise restarted from the seed (episodes are repeatable)."""
         self._queue = None
+        self._matches = 0
         self._generator.manual_seed(self.seed)
 
     # --- public modes ---
@@ -237,7 +242,9 @@ class NavPolicy:
         samples = (torch.cumsum(x0 * c.step_scale, dim=1)[..., :2]).cpu().numpy().astype(np.float32)
         points = depth_to_points(depth) if self.check_collisions else None
         best, scores, colliding = select_sample(samples, critic, points, goal, self.selection)
-        stop = stop_prob is not None and stop_prob > self.stop_threshold
+        if stop_prob is not None:
+            self._matches = self._matches + 1 if stop_prob > self.stop_threshold else 0
+        stop = stop_prob is not None and self._matches >= self.stop_patience
         return PolicyStep(
             waypoints=samples[best],
             samples=samples,
