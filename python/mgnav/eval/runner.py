@@ -40,6 +40,30 @@ def plan_tasks(config: EvalConfig) -> list[EpisodeTask]:
     return tasks
 
 
+def model_fingerprint(config: EvalConfig) -> dict[str, str]:
+    """Digests of the weights a run uses, so results of different checkpoints never share a folder."""
+    import hashlib
+
+    from mgnav.policy.navpolicy import DEFAULT_CHECKPOINT
+    from mgnav.policy.vggt_loading import SHIPPED_DIR
+
+    def digest(path) -> str:
+        path = Path(path)
+        files = sorted(path.rglob("*.safetensors")) if path.is_dir() else [path]
+        h = hashlib.sha256()
+        for f in files:
+            h.update(f.read_bytes())
+        return h.hexdigest()[:12]
+
+    policy = DEFAULT_CHECKPOINT if config.policy == "shipped" else config.policy
+    out = {"policy": digest(policy), "geometry": digest(SHIPPED_DIR)}
+    if config.encoder == "compact":
+        from mgnav.perception import SHIPPED_WEIGHTS
+
+        out["encoder"] = digest(SHIPPED_WEIGHTS)
+    return out
+
+
 def default_cache() -> Path:
     return Path(os.environ.get("MGNAV_CACHE", Path.home() / ".cache" / "mgnav"))
 
@@ -94,10 +118,12 @@ def evaluate(
     progress: bool = True,
 ) -> dict[str, Any]:
     """Runs the episodes of `config` not yet in `out`; returns the summary (also written to summary.json)."""
-    folder = ResultsFolder.open(out, config.to_json())
+    folder = ResultsFolder.open(out, {**config.to_json(), "models": model_fingerprint(config)})
     cache = Path(cache) if cache else default_cache()
     tasks = [t for t in plan_tasks(config) if t.key not in folder.done]
-    threads = max(1, (os.cpu_count() or 1) // max(1, workers))
+    # One torch thread per worker: small models gain nothing from more, and oversubscribed cores make every
+    # call ~10x slower (measured: 48 ms -> 0.3-2.8 s per policy call on a loaded 2-core box).
+    threads = 1
     init_args = (config.to_json(), str(cache), threads)
     t0 = time.perf_counter()
     if tasks:
