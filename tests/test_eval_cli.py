@@ -15,7 +15,7 @@ def run_dir(tmp_path_factory):
 
 
 def _eval(root, *extra):
-    return main(["eval", "--task", "imagenav", "--scene-seeds", "1000", "--max-steps", "8", "--encoder", "classical",
+    return main(["eval", "--task", "imagenav", "--scene-seeds", "1000", "--max-steps", "16", "--encoder", "classical",
                  "--out", str(root / "res"), "--cache", str(root / "cache"), "--no-progress", *extra])
 
 
@@ -27,7 +27,7 @@ def test_eval_resumes_and_never_repeats(run_dir, capsys):
     assert _eval(run_dir, "--episodes", "2") == 0
     first = _lines(run_dir)
     assert len(first) == 2 and {r["episode_id"] for r in first} == {"0", "1"}
-    assert all(r["steps"] <= 8 and set(r["time_s"]) >= {"policy", "world"} for r in first)
+    assert all(r["steps"] <= 16 and set(r["time_s"]) >= {"encoder", "pose", "world"} for r in first)
     summary = json.loads((run_dir / "res" / "summary.json").read_text())
     assert summary["episodes"] == 2 and 0.0 <= summary["sr"] <= 100.0
     assert _eval(run_dir, "--episodes", "3") == 0

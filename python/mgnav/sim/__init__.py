@@ -3,6 +3,25 @@ a gymnasium environment. Conventions (frames, actions, shapes) are those of docs
 
 from __future__ import annotations
 
+import os as _os
+import sys as _sys
+
+
+def _import_pybullet_quietly() -> None:
+    """pybullet prints its build date to the C-level stderr on import; keep the commands' output clean."""
+    _sys.stderr.flush()
+    saved, devnull = _os.dup(2), _os.open(_os.devnull, _os.O_WRONLY)
+    try:
+        _os.dup2(devnull, 2)
+        import pybullet  # noqa: F401
+    finally:
+        _os.dup2(saved, 2)
+        _os.close(saved)
+        _os.close(devnull)
+
+
+_import_pybullet_quietly()
+
 from mgnav.sim.categories import CATEGORIES, ROOM_TYPES, category_id, category_name
 from mgnav.sim.generate import SceneConfig, generate_scene
 from mgnav.sim.render import CameraConfig, yaw_quaternion
