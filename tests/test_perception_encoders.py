@@ -212,3 +212,16 @@ def test_place_rule_and_loss():
     assert multi_positive_infonce(good, torch.from_numpy(p), 0.1, torch.from_numpy(grey)) < multi_positive_infonce(
         z, torch.from_numpy(p), 0.1, torch.from_numpy(grey)
     )
+
+
+def test_shipped_compact_encoder_loads_and_is_small():
+    from mgnav.perception import COMPACT_SPEC, SHIPPED_WEIGHTS
+
+    assert SHIPPED_WEIGHTS.stat().st_size <= 20e6
+    assert (SHIPPED_WEIGHTS.parent / "CARD.md").is_file()
+    enc = load_encoder("compact", device="cpu")
+    assert enc.spec == COMPACT_SPEC and enc.name.startswith("compact-")
+    out = enc.encode(_images(2, side=128))
+    assert out.cls.shape == (2, COMPACT_SPEC.embed_dim) and np.isfinite(out.cls).all()
+    # trained weights differ from the untrained network of the same seed
+    assert not np.allclose(out.cls, load_encoder("random-compact", device="cpu").encode(_images(2, side=128)).cls, atol=1e-2)
