@@ -54,14 +54,23 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _segmenter(spec: str, source):
-    """The segmenter named by `spec`; 'auto' uses the world's instance buffer when the source has one."""
+    """The segmenter named by `spec`; 'auto' uses the world's instance buffer when the source is a built-in tour."""
     from mgnav.errors import ConfigError
     from mgnav.perception import make_segmenter
 
+    categories = _instance_categories(source)
     if spec == "auto":
-        spec = "gt" if hasattr(source, "instance") and hasattr(source, "instance_categories") else "none"
-    if spec == "none":
+        spec = "gt" if categories is not None else "none"
+    if spec.startswith("gt") and categories is None:
+        raise ConfigError(f"--segmenter {spec} needs a tour of the built-in world (posed images carry no instance ids)")
+    return make_segmenter(spec, categories=categories)
+
+
+def _instance_categories(source):
+    """Instance id -> category id of the built-in scene a tour was recorded in, or None."""
+    seed = getattr(source, "meta", {}).get("scene_seed") if hasattr(source, "instance") else None
+    if seed is None or seed < 0:
         return None
-    if spec == "gt" and not hasattr(source, "instance_categories"):
-        raise ConfigError("--segmenter gt needs a tour from the built-in world (posed images have no instance ids)")
-    return make_segmenter(spec, categories=getattr(source, "instance_categories", None))
+    from mgnav.sim import generate_scene
+
+    return generate_scene(int(seed)).object_categories()
