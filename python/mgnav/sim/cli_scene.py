@@ -7,7 +7,7 @@ from pathlib import Path
 
 import cv2
 
-from mgnav.sim.scene import atomic_write_bytes
+from mgnav.io_utils import atomic_write_bytes
 
 HELP = "generate a procedural apartment from an integer seed (JSON, optional top-down picture)"
 

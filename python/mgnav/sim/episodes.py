@@ -39,7 +39,7 @@ from tqdm import tqdm
 from mgnav.errors import ConfigError, EpisodeError
 from mgnav.sim.categories import CATEGORIES
 from mgnav.sim.render import yaw_quaternion
-from mgnav.sim.scene import atomic_write_bytes
+from mgnav.io_utils import atomic_write_bytes
 from mgnav.sim.world import World, yaw_from_quaternion
 
 EPISODE_VERSION = 1

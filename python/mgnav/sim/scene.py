@@ -10,12 +10,12 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 from mgnav.errors import SceneError
+from mgnav.io_utils import atomic_write_text
 from mgnav.sim.categories import CATEGORIES, category_id
 
 SCENE_VERSION = 1
@@ -277,21 +277,3 @@ def _part(d: dict[str, Any]) -> Part:
         material=_material(d["material"]),
         hidden_faces=tuple(str(f) for f in d.get("hidden_faces", ())),
     )
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode())
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write to a temporary file in the same folder, then rename: a killed process leaves no half file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

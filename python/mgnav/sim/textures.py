@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 
 from mgnav.errors import InvalidInputError
-from mgnav.sim.scene import atomic_write_bytes
+from mgnav.io_utils import atomic_write_bytes
 
 TEXTURE_SIZE = 128
 _GENERATOR_VERSION = 1

@@ -78,9 +78,9 @@ class Canvas:
 
 
 def save_png(path, image: np.ndarray) -> None:
-    from mgnav.io_utils import atomic_write
+    from mgnav.io_utils import atomic_write_bytes
 
     ok, data = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2BGR))
     if not ok:
         raise RuntimeError(f"could not encode {path} as PNG")
-    atomic_write(path, lambda p: p.write_bytes(data.tobytes()))
+    atomic_write_bytes(path, data.tobytes())
