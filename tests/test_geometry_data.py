@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from mgnav.errors import InvalidInputError
+from mgnav.errors import ConfigError, InvalidInputError
 from mgnav.frames import relative
 from mgnav.policy.geometry_data import (
     PairConfig,
@@ -126,7 +126,6 @@ def test_shards_are_written_once_and_reloaded(tmp_path):
 
 def test_parse_seeds():
     assert parse_seeds("0-3,7") == [0, 1, 2, 3, 7]
-    with pytest.raises(InvalidInputError, match="seed range"):
-        parse_seeds("a-b")
-    with pytest.raises(InvalidInputError, match="before"):
-        parse_seeds("5-2")
+    for bad in ("a-b", "5-2"):  # the one parser of seed ranges (mgnav.sim.seeds)
+        with pytest.raises(ConfigError, match="seed range"):
+            parse_seeds(bad)

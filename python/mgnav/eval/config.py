@@ -7,33 +7,11 @@ from dataclasses import asdict, dataclass, field
 
 from mgnav.agent import VARIANTS
 from mgnav.errors import ConfigError
+from mgnav.sim.seeds import EVAL_SEED_START, parse_seeds  # noqa: F401  (re-exported for the CLI)
 
 TASKS = ("imagenav", "instance-imagenav")
 BACKENDS = ("local", "ray")
 LOCALIZATION = ("visual", "start-pose")
-EVAL_SEED_START = 1000  # scenes 0..999 are training scenes (docs/interfaces.md)
-
-
-def parse_seeds(text: str) -> list[int]:
-    """'1000-1009' or '1000,1003,1005-1007' -> sorted unique seeds."""
-    seeds: set[int] = set()
-    try:
-        for part in str(text).split(","):
-            part = part.strip()
-            if not part:
-                continue
-            if "-" in part:
-                a, b = (int(v) for v in part.split("-", 1))
-                if b < a:
-                    raise ValueError
-                seeds.update(range(a, b + 1))
-            else:
-                seeds.add(int(part))
-    except ValueError:
-        raise ConfigError(f"scene seeds {text!r} are not like '1000-1009' or '1000,1002'") from None
-    if not seeds:
-        raise ConfigError(f"scene seeds {text!r} name no scene")
-    return sorted(seeds)
 
 
 @dataclass(frozen=True)

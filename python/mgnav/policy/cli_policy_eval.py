@@ -45,17 +45,16 @@ class EpisodeResult:
 
 
 def parse_seeds(text: str, validation: bool = False) -> list[int]:
-    try:
-        a, _, b = text.partition("-")
-        lo, hi = int(a), int(b or a)
-    except ValueError:
-        raise ConfigError(f"--scene-seeds must look like A-B, got {text!r}") from None
+    from mgnav.sim.seeds import parse_seeds as parse
+
+    seeds = parse(text)
+    lo, hi = min(seeds), max(seeds)
     if validation:
         if not 900 <= lo <= hi <= 999:
             raise ConfigError(f"--validation runs on held-out training scenes 900-999, got {text!r}")
-    elif lo < 1000 or hi < lo:
+    elif lo < 1000:
         raise ConfigError(f"evaluation scenes are seeds >= 1000 (0-999 train the policy), got {text!r}")
-    return list(range(lo, hi + 1))
+    return seeds
 
 
 def _yaw_of(d: np.ndarray) -> float:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import os
-import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +21,7 @@ from tqdm import tqdm
 from mgnav.errors import ConfigError, InvalidInputError
 from mgnav.frames import relative
 from mgnav.io_utils import atomic_write
+from mgnav.sim.seeds import parse_seeds  # noqa: F401  (the one parser of seed ranges)
 
 FIELDS = ("obs_rgb", "goal_rgb", "obs_depth", "goal_depth", "pose", "overlap", "seed")
 
@@ -248,20 +248,6 @@ class PairShards:
 def _save_npz(path: Path, data: dict[str, np.ndarray]) -> None:
     with open(path, "wb") as fh:
         np.savez_compressed(fh, **data)
-
-
-def parse_seeds(text: str) -> list[int]:
-    """"0-199" or "3,5,9-12" -> list of seeds."""
-    seeds: list[int] = []
-    for part in str(text).split(","):
-        m = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", part)
-        if not m:
-            raise InvalidInputError(f"seed range {text!r}; expected e.g. '0-199' or '3,5,9-12'")
-        a, b = int(m.group(1)), int(m.group(2) or m.group(1))
-        if b < a:
-            raise InvalidInputError(f"seed range {part!r} ends before it starts")
-        seeds.extend(range(a, b + 1))
-    return seeds
 
 
 # ----------------------------------------------------------------------------------------------------------
