@@ -20,6 +20,8 @@ from mgnav.io_utils import atomic_write_json
 EPISODES = "episodes.jsonl"
 SUMMARY = "summary.json"
 CONFIG = "config.json"
+# Keys a rerun may change without making a different experiment: asking for more episodes extends the run.
+GROWABLE = frozenset({"episodes"})
 
 
 def episode_key(record: dict[str, Any]) -> tuple[str, str]:
@@ -43,12 +45,15 @@ class ResultsFolder:
                 old = json.loads(config_path.read_text())
             except json.JSONDecodeError as exc:
                 raise ResultsError(f"{config_path} is not valid JSON: {exc}") from None
-            diff = {k: (old.get(k), config.get(k)) for k in set(old) | set(config) if old.get(k) != config.get(k)}
+            diff = {k: (old.get(k), config.get(k)) for k in set(old) | set(config)
+                    if old.get(k) != config.get(k) and k not in GROWABLE}
             if diff:
                 shown = ", ".join(f"{k}: folder has {a!r}, this run has {b!r}" for k, (a, b) in sorted(diff.items()))
                 raise ResultsError(
                     f"{root} holds results of another configuration ({shown}); use another --out to keep them apart"
                 )
+            if old != config:  # only the episode count changed: the run grows (or is read back) in place
+                atomic_write_json(config_path, config)
         else:
             atomic_write_json(config_path, config)
         folder = cls(root, config)
