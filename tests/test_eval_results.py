@@ -66,3 +66,16 @@ def test_tables_pick_matching_runs(tmp_path):
     assert "| ImageNav | MG-Nav | SMG (RGB) | - / - |" in text
     with pytest.raises(ResultsError):
         discover([tmp_path / "missing"])
+
+
+def test_ablation_rows_are_compared_on_common_episodes(tmp_path):
+    base = EvalConfig(task="instance-imagenav", scene_seeds=(1000,)).to_json()
+    full = ResultsFolder.open(tmp_path / "full", {**base, "variant": "full"})
+    full.append(record(0, success=1.0, spl=1.0))
+    full.append(record(1, success=0.0, spl=0.0))
+    ablation = ResultsFolder.open(tmp_path / "kf", {**base, "variant": "keyframe-only"})
+    ablation.append(record(0, success=0.0, spl=0.0))
+    text = render(discover([tmp_path]), ["ablation"])
+    # the full row is summarised on episode 0 only, the one both runs finished
+    assert "| Retrieval | Global + instance | yes | Global+Object | yes | 1.0 | 0.5 | 100.0 / 100.0 | 1 |" in text
+    assert "| Retrieval | Global match only | yes | Global | yes | 1.0 | 0.5 | 0.0 / 0.0 | 1 |" in text

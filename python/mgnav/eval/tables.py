@@ -1,7 +1,9 @@
 """The paper's tables as markdown, from results folders written by `mgnav eval`.
 
 A folder is identified by its `config.json`; each table picks the folders whose configuration matches its rows.
-Rows without a matching folder are shown as `-`, so a partly run study still prints honestly.
+Rows without a matching folder are shown as `-`, so a partly run study still prints honestly. Within the
+ablation and obstacle tables every row is summarised on the episodes all of its rows finished, so rows are
+compared on the same episodes.
 """
 
 from __future__ import annotations
@@ -20,6 +22,13 @@ class Run:
     path: Path
     config: dict[str, Any]
     summary: dict[str, Any]
+    records: list[dict[str, Any]]
+
+    def on(self, keys: set[tuple[str, str]] | None) -> dict[str, Any]:
+        """The summary over the episodes in `keys` (all when None)."""
+        if keys is None:
+            return self.summary
+        return summarize([r for r in self.records if (r["scene_id"], r["episode_id"]) in keys])
 
 
 def discover(roots: list[str | Path]) -> list[Run]:
@@ -37,7 +46,7 @@ def discover(roots: list[str | Path]) -> list[Run]:
             episodes = cfg.parent / "episodes.jsonl"
             records = [json.loads(l) for l in episodes.read_text().splitlines() if l.strip()] if episodes.exists() else []
             summary = summarize(records) if records else {"episodes": 0}
-            runs.append(Run(cfg.parent, config, summary))
+            runs.append(Run(cfg.parent, config, summary, records))
     if not runs:
         raise ResultsError(f"no results folder (with {CONFIG}) under {', '.join(map(str, roots))}")
     return runs
@@ -59,14 +68,24 @@ def _find(runs: list[Run], **want: Any) -> Run | None:
     return max(found, key=lambda r: r.summary.get("episodes", 0)) if found else None
 
 
-def _cell(run: Run | None) -> str:
-    if run is None or not run.summary.get("episodes"):
+def _cell(run: Run | None, keys: set | None = None) -> str:
+    s = run.on(keys) if run is not None else {}
+    if not s.get("episodes"):
         return "- / -"
-    return f"{run.summary['sr']:.1f} / {run.summary['spl']:.1f}"
+    return f"{s['sr']:.1f} / {s['spl']:.1f}"
 
 
-def _n(run: Run | None) -> str:
-    return str(run.summary.get("episodes", 0)) if run else "0"
+def _n(run: Run | None, keys: set | None = None) -> str:
+    return str(run.on(keys).get("episodes", 0)) if run else "0"
+
+
+def _common(runs: list[Run | None]) -> set[tuple[str, str]] | None:
+    """Episodes every found run of a table finished: rows of one table are compared on the same episodes."""
+    found = [r for r in runs if r is not None and r.records]
+    if not found:
+        return None
+    keys = set.intersection(*({(x["scene_id"], x["episode_id"]) for x in r.records} for r in found))
+    return keys
 
 
 BASE = {"obstacles": 0, "spacing": 1.0, "radius": 0.5}
@@ -96,29 +115,29 @@ def ablation_table(runs: list[Run], task: str = "instance-imagenav") -> str:
         ("Graph sparsity", "Graph 2", "v", "Global+Object", "v", dict(variant="full", obstacles=0, spacing=1.5, radius=0.8)),
         ("Graph sparsity", "Graph 3", "v", "Global+Object", "v", dict(variant="full", **BASE)),
     ]
+    found = [_find(runs, task=task, **want) for *_, want in rows]
+    keys = _common(found)
     lines = [
         f"| Ablation ({TASK_NAMES[task]}) | Variant | Graph | Retrieval | Adapter | d (m) | r (m) | SR / SPL | episodes |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for group, label, graph, retrieval, adapter, want in rows:
-        run = _find(runs, task=task, **want)
+    for (group, label, graph, retrieval, adapter, want), run in zip(rows, found):
         d = "--" if graph == "x" else f"{want['spacing']:.1f}"
         r = "--" if graph == "x" else f"{want['radius']:.1f}"
         mark = {"v": "yes", "x": "no"}
         lines.append(
-            f"| {group} | {label} | {mark[graph]} | {retrieval} | {mark[adapter]} | {d} | {r} | {_cell(run)} | {_n(run)} |"
+            f"| {group} | {label} | {mark[graph]} | {retrieval} | {mark[adapter]} | {d} | {r} | {_cell(run, keys)} "
+            f"| {_n(run, keys)} |"
         )
     return "\n".join(lines)
 
 
 def obstacles_table(runs: list[Run], task: str = "instance-imagenav") -> str:
-    cells = []
-    for k in (0, 5, 10):
-        run = _find(runs, task=task, variant="full", obstacles=k, spacing=1.0, radius=0.5)
-        cells.append((_cell(run), _n(run)))
+    found = [_find(runs, task=task, variant="full", obstacles=k, spacing=1.0, radius=0.5) for k in (0, 5, 10)]
+    keys = _common(found)
     head = "| Obstacles | 0 SR / SPL | 5 SR / SPL | 10 SR / SPL |"
-    return "\n".join([head, "|---|---|---|---|", "| MG-Nav | " + " | ".join(c for c, _ in cells) + " |",
-                      "| episodes | " + " | ".join(n for _, n in cells) + " |"])
+    return "\n".join([head, "|---|---|---|---|", "| MG-Nav | " + " | ".join(_cell(r, keys) for r in found) + " |",
+                      "| episodes | " + " | ".join(_n(r, keys) for r in found) + " |"])
 
 
 TABLES = {"main": main_table, "ablation": ablation_table, "obstacles": obstacles_table}
