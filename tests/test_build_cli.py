@@ -55,3 +55,15 @@ def test_build_bad_input_is_one_line(tour, tmp_path, capsys):
     assert main(["build", "--images", str(tmp_path), "--poses", str(tmp_path / "p.txt"), "--out", str(tmp_path / "g")]) == 2
     assert "expected 8 fields" in capsys.readouterr().err
     assert not (tmp_path / "g").exists(), "no partial output on bad input"
+
+
+def test_localize_refuses_a_graph_of_another_encoder(tour, capsys):
+    root, t = tour
+    out = root / "graph"
+    if not (out / "graph.smg").exists():
+        assert main(["build", "--tour", str(root / "tour"), "--encoder", "classical", "--out", str(out),
+                     "--cache", str(root / "cache")]) == 0
+    query = root / "q2.png"
+    cv2.imwrite(str(query), cv2.cvtColor(t.rgb(1), cv2.COLOR_RGB2BGR))
+    assert main(["localize", "--graph", str(out), "--image", str(query), "--encoder", "random-compact"]) == 2
+    assert "was built with encoder" in capsys.readouterr().err
