@@ -49,6 +49,10 @@ def test_table_and_pictures_from_the_folder(run_dir, capsys):
     assert main(["viz", "episodes", "--results", str(run_dir / "res"), "--cache", str(run_dir / "cache"),
                  "--limit", "1"]) == 0
     assert len(list((run_dir / "res" / "pictures").glob("*.png"))) == 1
+    video = run_dir / "episode.mp4"
+    assert main(["viz", "video", "--results", str(run_dir / "res"), "--cache", str(run_dir / "cache"),
+                 "--out", str(video)]) == 0
+    assert video.stat().st_size > 1000
 
 
 def test_bad_arguments_are_one_line_errors(tmp_path, capsys):

@@ -57,6 +57,13 @@ class EvalConfig:
                     f"scene seeds {bad} are training scenes; evaluation scenes start at {EVAL_SEED_START}"
                 )
 
+    @classmethod
+    def from_json(cls, data: dict) -> EvalConfig:
+        """The configuration stored in a results folder's config.json (extra keys such as weight digests are
+        the folder's, not the configuration's)."""
+        known = {k: v for k, v in data.items() if k in cls.__dataclass_fields__}
+        return cls(**{**known, "scene_seeds": tuple(known.get("scene_seeds", ()))})
+
     def to_json(self) -> dict:
         d = asdict(self)
         d["scene_seeds"] = list(self.scene_seeds)

@@ -80,7 +80,7 @@ def _worker_init(config_json: dict, cache: str, threads: int) -> None:
     torch.set_num_threads(max(1, threads))
     from mgnav.eval.episode import EpisodeWorker
 
-    config = EvalConfig(**{**config_json, "scene_seeds": tuple(config_json["scene_seeds"])})
+    config = EvalConfig.from_json(config_json)
     _WORKER["worker"] = EpisodeWorker(config, Path(cache))
     _WORKER["args"] = (config_json, cache, threads)
 

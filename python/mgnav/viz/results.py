@@ -52,7 +52,7 @@ def episode_video(folder: str | Path, scene_id: str, episode_id: str, cache: str
     config_json, records = read_results(folder)
     if not any(r["scene_id"] == scene_id and r["episode_id"] == episode_id for r in records):
         raise ResultsError(f"{folder} has no finished episode {scene_id}:{episode_id}")
-    config = EvalConfig(**{**config_json, "scene_seeds": tuple(config_json["scene_seeds"])})
+    config = EvalConfig.from_json(config_json)
     worker = EpisodeWorker(config, Path(cache))
     seed = int(scene_id.rsplit("_", 1)[-1])
     index = next(i for i, e in enumerate(worker._load_scene(seed)["episodes"]) if e.episode_id == episode_id)
