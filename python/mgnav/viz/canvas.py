@@ -70,11 +70,16 @@ class Canvas:
         cv2.putText(self.image, text, xy, cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
 
     def legend(self, entries: list[tuple[str, tuple[int, int, int]]]) -> None:
-        y = 14
-        for text, color in entries:
-            cv2.rectangle(self.image, (6, y - 8), (16, y + 2), color, -1)
-            self.label(text, (22, y + 1))
-            y += 15
+        """Appends a legend strip under the map (two columns), so it never hides what is drawn."""
+        rows = (len(entries) + 1) // 2
+        strip = np.full((8 + 15 * rows, self.image.shape[1], 3), 255, np.uint8)
+        top = self.image.shape[0]
+        self.image = np.concatenate([self.image, strip], axis=0)
+        half = self.image.shape[1] // 2
+        for i, (text, color) in enumerate(entries):
+            x, y = 6 + (i % 2) * half, top + 12 + 15 * (i // 2)
+            cv2.rectangle(self.image, (x, y - 8), (x + 10, y + 2), color, -1)
+            self.label(text, (x + 16, y + 1), scale=0.35)
 
 
 def save_png(path, image: np.ndarray) -> None:

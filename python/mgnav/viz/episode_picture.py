@@ -29,13 +29,16 @@ def episode_image(record: dict, memory=None, scene=None) -> np.ndarray:
     canvas.polyline(traj, TRAJECTORY, 2)
     canvas.dots(traj[:1], START, 6)
     goals = np.asarray(record.get("goal_points") or [], dtype=np.float64).reshape(-1, 2)
-    if len(goals):
+    if len(goals) > 3:  # InstanceImageNav: every view point of the goal object counts
+        canvas.dots(goals, GOAL, 2)
+    elif len(goals):
         canvas.star(goals, GOAL, 9)
     verdict = "success" if record.get("success") else "failure"
+    canvas.label(f"{record['scene_id']} episode {record['episode_id']}: {verdict}, SPL {100 * record.get('spl', 0):.0f}",
+                 (6, 12))
     canvas.legend([
-        (f"{record['scene_id']} ep {record['episode_id']}: {verdict}, SPL {100 * record.get('spl', 0):.0f}", (255, 255, 255)),
         ("trajectory", TRAJECTORY), ("believed trajectory", (150, 150, 150)), ("node plan", PLAN),
-        ("blocked edge", BLOCKED), ("start", START), ("goal", GOAL), ("inserted obstacle", OBSTACLE),
+        ("blocked edge", BLOCKED), ("start", START), ("goal (view points)", GOAL), ("inserted obstacle", OBSTACLE),
     ])
     return canvas.image
 
