@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from mgnav.errors import ConfigError, InvalidInputError
+from mgnav.errors import ConfigError
 from mgnav.frames import relative
 from mgnav.policy.geometry_data import (
     PairConfig,

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from mgnav.errors import ResultsError
-from mgnav.eval.results import CONFIG, SUMMARY, summarize
+from mgnav.eval.results import CONFIG, summarize
 
 
 @dataclass

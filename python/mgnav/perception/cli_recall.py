@@ -10,7 +10,6 @@ and object goal images, count a hit when the retrieved node's region contains th
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np

@@ -10,7 +10,6 @@ of the softmax. Checkpoints are atomic and the run resumes.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import time
 from dataclasses import asdict, dataclass, replace
