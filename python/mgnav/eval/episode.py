@@ -94,8 +94,13 @@ class EpisodeWorker:
                                       cache_dir=self.cache / "embeddings",
                                       metadata={"scene_id": world.scene.scene_id})
                 memory.save(mdir)
+        localizer = None
+        if memory is not None and len(memory.scan_map) >= 50:
+            from mgnav.scan_match import ScanLocalizer
+
+            localizer = ScanLocalizer(memory.scan_map, memory.scan_seeds)  # once per scene, not per episode
         self._scene = {"seed": seed, "world": world, "memory": memory, "segmenter": segmenter,
-                       "episodes": self._episodes(world, seed)}
+                       "localizer": localizer, "episodes": self._episodes(world, seed)}
         return self._scene
 
     def _episodes(self, world, seed: int) -> list:
@@ -127,7 +132,8 @@ class EpisodeWorker:
         env = NavEnv(task=c.task, scene_seeds=(seed,), resolution=c.resolution, max_steps=c.max_steps,
                      obstacles=c.obstacles)
         agent = MGNavAgent(scene["memory"], self.encoder, self.policy, segmenter=scene["segmenter"],
-                           object_embedder=self.object_embedder, config=self.agent_config)
+                           object_embedder=self.object_embedder, localizer=scene["localizer"],
+                           config=self.agent_config)
         goal_key = env.goal_key
         t0 = time.perf_counter()
         obs, info = env.reset(seed=_episode_seed(c.seed, seed, index),
