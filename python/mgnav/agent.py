@@ -187,7 +187,7 @@ class MGNavAgent:
         s.relocalizations += 1
         node = self.scheduler.select_localization(loc)
         self.scheduler.report_confidence(float(loc.score))
-        self._update_pose(rgb, depth, node, odom, float(loc.score))
+        self._update_pose(depth, node, odom)
         changed = node != s.current_node
         s.current_node = node
         if s.goal_node is not None and (changed or not s.path):
@@ -202,7 +202,7 @@ class MGNavAgent:
         if found is not None and found[1] >= self.config.spin_min_inliers:
             self.state.map_from_odom, self._pose_measured = found[0], True
 
-    def _update_pose(self, rgb, depth, node: int, odom, score: float) -> None:
+    def _update_pose(self, depth, node: int, odom) -> None:
         """Keeps the map pose of the odometry origin up to date at a global update.
 
         An oracle start pose is never overridden. Without a measured pose, the best keyframe of the localized

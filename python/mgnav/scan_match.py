@@ -33,7 +33,6 @@ class ScanConfig:
     seed_offset: float = 0.6  # translation seeds around each tour position (m)
     refine: int = 16  # best seeds refined by ICP
     iterations: int = 15
-    min_inliers: float = 0.6  # a match below this inlier fraction is not trusted
 
 
 def floor_scan(depth: np.ndarray, config: ScanConfig = ScanConfig(), seed: int = 0) -> np.ndarray:
