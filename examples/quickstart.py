@@ -45,7 +45,7 @@ def main() -> None:
 
     # 3. Run the agent: it localizes itself, plans, and drives with the diffusion policy.
     agent = MGNavAgent(memory, worker.encoder, worker.policy, segmenter=scene["segmenter"],
-                       object_embedder=worker.object_embedder)
+                       object_embedder=worker.object_embedder, depth_model=worker.depth_model)
     agent.reset(obs["instance_imagegoal"], goal_instances=obs["goal_instance"])
     done, info = False, {}
     while not done:

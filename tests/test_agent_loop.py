@@ -6,7 +6,7 @@ import pytest
 
 from mgnav.agent import STOP, AgentConfig, MGNavAgent, odometry_pose
 from mgnav.errors import ConfigError, InvalidInputError
-from mgnav.frames import compose, relative
+from mgnav.frames import compose, relative, yaw_from_quaternion
 from mgnav.memory import SceneMemory, build_memory
 from mgnav.perception import ObjectEmbedder, load_encoder, make_segmenter
 from mgnav.policy import PolicyStep
@@ -141,3 +141,40 @@ def test_odometry_and_pose_composition():
     base, rel = (1.0, -2.0, 0.3), (0.7, 0.2, -1.1)
     back = relative(base, compose(base, rel))
     np.testing.assert_allclose(back, rel, atol=1e-9)
+
+
+class TrueGoalDepth:
+    """Stands in for the depth network: the rendered depth of the goal camera (so the test is about placement
+    and the last hop, not about trained weights)."""
+
+    def __init__(self, world, episode):
+        goal = episode.image_goal
+        self.depth = world.renderer.render(np.asarray(goal.position), yaw_from_quaternion(goal.rotation))["depth"]
+
+    def predict(self, rgb):
+        return self.depth[..., 0]
+
+
+def test_a_placed_goal_ends_with_a_point_goal_hop_and_a_stop_there(scene):
+    world, memory, encoder, segmenter, episodes, _ = scene
+    env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
+    policy = StraightPolicy()
+    ep = episodes[0]
+    agent = MGNavAgent(memory, encoder, policy, segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
+                       depth_model=TrueGoalDepth(world, ep))
+    obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
+    agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+    goal_xz = np.asarray(ep.image_goal.position)[[0, 2]]
+    assert agent.state.goal_pose is not None and agent.state.goal_inliers >= agent.config.goal_min_inliers
+    assert np.linalg.norm(np.asarray(agent.state.goal_pose[:2]) - goal_xz) < 0.3
+    assert agent.state.mode == "point-goal"
+    for _ in range(300):
+        action = agent.act(obs)
+        if action == STOP:
+            break
+        obs, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            break
+    assert action == STOP and agent.state.mode == "point-goal" and policy.calls["imagegoal"] == 0
+    assert np.linalg.norm(env.state.position[[0, 2]] - goal_xz) < 0.5
+    assert "goal placement" in agent.timings

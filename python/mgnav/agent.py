@@ -5,6 +5,11 @@ it on the Sparse Spatial Memory Graph by hybrid retrieval, re-estimate the map p
 with A*. Local scale (every step): the diffusion policy drives to the next node in point-goal mode; on the last
 leg it switches to image-goal mode and decides to stop by itself.
 
+Goal placement (an addition to the paper, on when a depth model is given): the goal image's monocular depth,
+flattened to a floor scan, is matched against the tour's scan map around the best goal candidates. A
+confident match is the goal camera's map pose: the node nearest to it becomes the goal node and the last leg
+is a point-goal hop to it, ending with a stop on arrival; otherwise the image-goal policy takes the last leg.
+
 The agent reads only what a robot has: RGB, depth, GPS and compass (odometry from the episode start). Node
 positions live in the map frame of the tour, so the agent keeps an estimate of the map pose of its odometry
 origin: at each re-localization it takes the best-matching keyframe of the localized node (whose tour pose is in
@@ -51,6 +56,10 @@ class AgentConfig:
     initial_spin: int = 12  # views taken turning in place at the start, for global localization (0: none)
     spin_candidates: int = 5  # candidate nodes the panorama is scan-matched against
     spin_min_inliers: float = 0.5  # panorama match quality below which the keyframe guess is used instead
+    goal_candidates: int = 3  # retrieved goal nodes around which the goal image is placed
+    goal_search_radius: float = 2.0  # metres around each candidate node searched for the goal camera
+    goal_min_inliers: float = 0.6  # placement quality below which the image-goal policy takes the last leg
+    goal_stop_radius: float = 0.3  # metres to the placed goal at which the agent stops
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -68,6 +77,8 @@ class AgentState:
     current_node: int | None = None
     goal_node: int | None = None
     goal_score: float = 0.0
+    goal_pose: tuple[float, float, float] | None = None  # map pose of the goal camera, when placed
+    goal_inliers: float = 0.0  # quality of that placement
     map_from_odom: tuple[float, float, float] | None = None  # map pose of the odometry origin
     map_pose: tuple[float, float, float] | None = None
     relocalizations: int = 0
@@ -98,10 +109,12 @@ class MGNavAgent:
         object_embedder=None,
         localizer=None,
         config: AgentConfig | None = None,
+        depth_model=None,
     ) -> None:
         """`memory` is a `mgnav.memory.SceneMemory` (graph, keyframe poses and images, scan map); None only for
         the policy-only variant. `localizer` (default: a `ScanLocalizer` on the memory's scan map) gives metric
-        poses: `global_pose(views)` and `track(depth, belief)`."""
+        poses: `global_pose(views)`, `track(depth, belief)` and `place_view(depth, centres, radius)`.
+        `depth_model` (`mgnav.perception.depth.MonoDepth`, `predict(rgb) -> depth`) turns on goal placement."""
         self.config = config or AgentConfig()
         if self.config.variant != "policy-only" and memory is None:
             raise ConfigError(f"variant {self.config.variant!r} needs a scene memory; only 'policy-only' runs without")
@@ -111,6 +124,7 @@ class MGNavAgent:
         self.policy = policy
         self.segmenter = segmenter
         self.object_embedder = object_embedder
+        self.depth_model = depth_model
         if localizer is None and memory is not None and len(memory.scan_map) >= 50:
             from mgnav.scan_match import ScanLocalizer
 
@@ -155,6 +169,7 @@ class MGNavAgent:
             self.state.mode = "image-goal"
             return
         self.state.goal_node = int(loc.node)
+        self._place_goal(goal_image, loc)
         if not self._oracle_pose and self.config.initial_spin > 1 and self.localizer is not None:
             self._spin = []
 
@@ -201,6 +216,25 @@ class MGNavAgent:
         self.timings["pose"] += time.perf_counter() - t0
         if found is not None and found[1] >= self.config.spin_min_inliers:
             self.state.map_from_odom, self._pose_measured = found[0], True
+
+    def _place_goal(self, goal_image: np.ndarray, loc) -> None:
+        """The goal camera's map pose from the goal image's predicted depth (see the module docstring)."""
+        c = self.config
+        if self.depth_model is None or self.localizer is None:
+            return
+        t0 = time.perf_counter()
+        nodes = np.asarray(loc.candidates[: c.goal_candidates], dtype=np.int64)
+        centres = self.graph.positions[nodes][:, [0, 2]]
+        found = self.localizer.place_view(self.depth_model.predict(goal_image), centres, c.goal_search_radius)
+        self.timings["goal placement"] += time.perf_counter() - t0
+        if found is None:
+            return
+        self.state.goal_inliers = float(found[1])
+        if found[1] < c.goal_min_inliers:
+            return
+        self.state.goal_pose = found[0]
+        offsets = self.graph.positions[:, [0, 2]] - np.asarray(found[0][:2])
+        self.state.goal_node = int(np.argmin(np.einsum("ij,ij->i", offsets, offsets)))
 
     def _update_pose(self, depth, node: int, odom) -> None:
         """Keeps the map pose of the odometry origin up to date at a global update.
@@ -263,8 +297,7 @@ class MGNavAgent:
         self.timings["planning"] += time.perf_counter() - t0
         s.replans += 1
         s.path = list(path[1:]) if len(path) > 1 else []
-        s.mode = "point-goal" if len(s.path) > self.config.image_goal_hops else "image-goal"
-        self._progress_ref = None
+        s.mode = "point-goal" if len(s.path) > self.config.image_goal_hops or s.goal_pose is not None else "image-goal"
 
     def _describe(self, rgb: np.ndarray, instance_ids):
         """CLS embedding and object rows of one image (the retrieval query)."""
@@ -299,23 +332,29 @@ class MGNavAgent:
                 break
             s.current_node = s.path.pop(0)
             self._progress_ref = None
-        if len(s.path) <= self.config.image_goal_hops:
+        if not s.path and s.goal_pose is not None and s.map_pose is not None:
+            self._check_progress(math.dist(s.map_pose[:2], s.goal_pose[:2]))
+        if len(s.path) <= self.config.image_goal_hops and s.goal_pose is None:
             s.mode = "image-goal"
 
     def _check_progress(self, dist: float) -> None:
-        """Blocks the edge toward the next node when the agent stops getting closer to it."""
+        """Blocks the edge toward the next node when the agent stops getting closer to it; on the hop to a
+        placed goal, hands the last leg to the image-goal policy instead."""
         s = self.state
-        nxt = s.path[0]
+        nxt = s.path[0] if s.path else -1  # -1: the placed goal
         if self._progress_ref is None or self._progress_ref[0] != nxt or dist < self._progress_ref[1] - 0.25:
             self._progress_ref = (nxt, dist, self._steps)
             return
         if self._steps - self._progress_ref[2] < self.config.stall_steps:
             return
+        self._progress_ref = None
+        if nxt == -1:
+            s.goal_pose, s.mode = None, "image-goal"
+            return
         if s.current_node is not None and s.current_node != nxt:
             self.graph.block_edge(s.current_node, nxt)
             s.blocked.append((s.current_node, nxt))
             self.scheduler.report_blocked()  # re-localize before trusting the new plan
-        self._progress_ref = None
         self._replan()
 
     def _local_step(self, rgb: np.ndarray, depth, local_due: bool) -> int:
@@ -324,12 +363,15 @@ class MGNavAgent:
         s = self.state
         if not local_due and self._waypoints is not None:
             return waypoints_to_action(self._waypoints)  # between policy calls, keep tracking the last plan
-        t0 = time.perf_counter()
-        if s.mode == "point-goal" and s.path and s.map_pose is not None:
-            target = self.graph.positions[s.path[0]]
-            goal_fl = frames.world_to_robot(s.map_pose, np.array([target[0], target[2]]))
+        target = self._point_target()
+        if s.mode == "point-goal" and target is not None:
+            if not s.path and math.dist(s.map_pose[:2], target) <= self.config.goal_stop_radius:
+                return STOP  # arrived at the placed goal
+            t0 = time.perf_counter()
+            goal_fl = frames.world_to_robot(s.map_pose, target)
             step = self.policy.pointgoal(rgb, depth, goal_fl.astype(np.float32))
         else:
+            t0 = time.perf_counter()
             s.mode = "image-goal"
             step = self.policy.imagegoal(rgb, depth, self._goal_rgb)
         self.timings["policy"] += time.perf_counter() - t0
@@ -337,6 +379,15 @@ class MGNavAgent:
         if s.mode == "image-goal" and step.stop:
             return STOP
         return waypoints_to_action(step.waypoints)
+
+    def _point_target(self) -> np.ndarray | None:
+        """Map (x, z) of the next point goal: the next node, then the placed goal; None in image-goal mode."""
+        s = self.state
+        if s.map_pose is None:
+            return None
+        if s.path:
+            return self.graph.positions[s.path[0]][[0, 2]].astype(np.float64)
+        return None if s.goal_pose is None else np.asarray(s.goal_pose[:2], dtype=np.float64)
 
 
 def _check_rgb(image, name: str) -> np.ndarray:

@@ -33,6 +33,7 @@ GROUPS: dict[str, tuple[str, dict[str, str]]] = {
         {
             "encoder": "mgnav.perception.train_encoder",
             "geometry": "mgnav.policy.train_geometry",
+            "depth": "mgnav.perception.train_depth",
             "policy": "mgnav.policy.train_policy",
         },
     ),

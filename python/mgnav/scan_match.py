@@ -4,8 +4,9 @@ the floor are aligned with a 2-D point map of the place built from the tour's de
 Retrieval tells the agent *which* node it sees; this tells it *where* it stands, to a few centimetres, so node
 positions from the tour can be used as point goals. At the start the agent turns in place and the whole
 panorama is matched against the map (likelihood-field scoring of many seeds, then ICP on the best ones, as
-AMCL-style global localization does); later single views refine the belief locally. Every result carries its
-inlier fraction, and weak matches are rejected rather than trusted."""
+AMCL-style global localization does); later single views refine the belief locally. The same search, limited
+to the surroundings of a few nodes, places a single view, such as the goal image with predicted depth. Every
+result carries its inlier fraction, and weak matches are rejected rather than trusted."""
 
 from __future__ import annotations
 
@@ -29,10 +30,17 @@ class ScanConfig:
     map_cell: float = 0.05  # the scan map keeps one point per cell of this size
     inlier_m: float = 0.08
     sigma: float = 0.1  # likelihood-field width for seed scoring (m)
-    yaw_seeds: int = 12
-    seed_offset: float = 0.6  # translation seeds around each tour position (m)
-    refine: int = 16  # best seeds refined by ICP
+    yaw_seeds: int = 36  # headings tried per position seed (10 degrees apart: within ICP's basin)
+    seed_grid: float = 0.15  # position seeds: a grid over the map's free area (m), plus the tour positions
+    seed_clearance: float = 0.2  # grid seeds closer than this to a map point are inside walls or furniture
+    coarse_points: int = 300  # panorama points used to score seeds
+    refine: int = 64  # most distinct seeds refined by ICP, best scored first
+    accept: float = 0.95  # inlier fraction at which the search stops early (correct matches reach ~1.0)
     iterations: int = 15
+    free_space_bins: int = 32  # bearings a single view is split into for the free-space check
+    free_space_margin: float = 0.3  # a map point this much nearer than the view's return contradicts it (m)
+    place_min_range: float = 1.2  # single views with a nearer median return are not placed (calibrated on
+    # training scenes 900-911 with the shipped depth network: ~80 % of the placed goals within 1 m)
 
 
 def floor_scan(depth: np.ndarray, config: ScanConfig = ScanConfig(), seed: int = 0) -> np.ndarray:
@@ -86,12 +94,14 @@ class ScanLocalizer:
         idx = ((self.points - self.origin) / c.map_cell).astype(int)
         occupied[idx[:, 0], idx[:, 1]] = False
         self.field = distance_transform_edt(occupied) * c.map_cell
-        seeds = np.asarray(seed_positions, dtype=np.float64).reshape(-1, 2)
-        o = c.seed_offset
-        ring = [(o * math.cos(a), o * math.sin(a)) for a in np.arange(6) * math.pi / 3]
-        ring2 = [(2 * o * math.cos(a), 2 * o * math.sin(a)) for a in (np.arange(8) + 0.5) * math.pi / 4]
-        offsets = np.array([(0.0, 0.0), *ring, *ring2])
-        self.seeds = (seeds[:, None, :] + offsets[None]).reshape(-1, 2)
+        # Seeds everywhere the agent could stand, not only along the tour: episode starts can lie a few metres
+        # off it, beyond the reach of ICP from the nearest tour position.
+        lo, hi = self.points.min(0), self.points.max(0)
+        gx, gz = np.meshgrid(np.arange(lo[0], hi[0], c.seed_grid), np.arange(lo[1], hi[1], c.seed_grid), indexing="ij")
+        grid = np.stack([gx.ravel(), gz.ravel()], 1)
+        gi = ((grid - self.origin) / c.map_cell).astype(int)
+        grid = grid[self.field[gi[:, 0], gi[:, 1]] > c.seed_clearance]
+        self.seeds = np.concatenate([grid, np.asarray(seed_positions, dtype=np.float64).reshape(-1, 2)])
 
     def _score(self, points_map: np.ndarray) -> np.ndarray:
         """Mean likelihood of (..., N, 2) map points."""
@@ -134,21 +144,72 @@ class ScanLocalizer:
         panorama = np.concatenate(parts) if parts else np.zeros((0, 2))
         if len(panorama) < 50:
             return None
+        return self._search(panorama, self.seeds)
+
+    def place_view(self, depth: np.ndarray, centres, radius: float) -> tuple[tuple[float, float, float], float] | None:
+        """Map pose of the camera of one depth image (measured or predicted) found within `radius` metres of
+        any of `centres` (M, 2), at any heading; (pose, inlier fraction), or None when the view has too few
+        points, sees too little of the place (median return nearer than `place_min_range`: a close-up of one
+        object fits many places) or no seed lies in the search area."""
+        scan = floor_scan(depth, self.config)
+        centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+        near = np.min(np.linalg.norm(self.seeds[:, None, :] - centres[None], axis=2), axis=1) <= radius
+        if len(scan) < 30 or not near.any() or np.median(np.hypot(scan[:, 0], scan[:, 1])) < self.config.place_min_range:
+            return None
+        return self._search(scan, self.seeds[near], free_space=True)
+
+    def free_space_agreement(self, scan: np.ndarray, pose: tuple[float, float, float]) -> float:
+        """Share of the view's bearings along which the map has no obstacle in front of what the view sees.
+
+        One view of a few walls fits many places by its points alone; seeing open space where the map has a
+        wall rules a place out (the negative information of a range scan)."""
+        c = self.config
+        bins = c.free_space_bins
+        half = math.radians(c.hfov_deg) / 2
+        angle = np.arctan2(scan[:, 1], scan[:, 0])
+        b = np.clip(((angle + half) / (2 * half) * bins).astype(int), 0, bins - 1)
+        seen = np.full(bins, c.max_range)
+        np.minimum.at(seen, b, np.hypot(scan[:, 0], scan[:, 1]))
+        x, z, yaw = pose
+        rel = self.points - np.array([x, z])
+        fwd, left = rel @ forward_vector(yaw), rel @ left_vector(yaw)
+        rng = np.hypot(fwd, left)
+        a = np.arctan2(left, fwd)
+        inside = (fwd > 0.1) & (np.abs(a) < half) & (rng < c.max_range)
+        mb = np.clip(((a[inside] + half) / (2 * half) * bins).astype(int), 0, bins - 1)
+        blocked = np.zeros(bins, dtype=int)
+        np.add.at(blocked, mb, rng[inside] < seen[mb] - c.free_space_margin)
+        return float(np.mean(blocked < 2))  # one stray map point is noise, not a wall
+
+    def _search(self, scan: np.ndarray, seeds: np.ndarray, free_space: bool = False) -> tuple[tuple[float, float, float], float]:
+        """Best pose of a robot-frame scan over position seeds x headings: every seed scored on the likelihood
+        field, then the most distinct best-scored ones refined by ICP. With `free_space`, a refined pose's
+        inlier fraction is multiplied by its `free_space_agreement` (for single views)."""
+        c = self.config
         rng = np.random.default_rng(0)
-        coarse = panorama[rng.choice(len(panorama), min(300, len(panorama)), replace=False)]
+        coarse = scan[rng.choice(len(scan), min(c.coarse_points, len(scan)), replace=False)]
         yaws = 2 * math.pi * np.arange(c.yaw_seeds) / c.yaw_seeds
-        # Score every (position, heading) seed at once on the likelihood field.
         fv = np.stack([-np.sin(yaws), -np.cos(yaws)], 1)  # forward vectors (Y, 2)
         lv = np.stack([-np.cos(yaws), np.sin(yaws)], 1)
         rotated = coarse[None, :, :1] * fv[:, None, :] + coarse[None, :, 1:2] * lv[:, None, :]  # (Y, N, 2)
-        pts = self.seeds[:, None, None, :] + rotated[None]  # (S, Y, N, 2)
-        scores = self._score(pts).reshape(-1)
-        best = None
-        for flat in np.argsort(scores)[::-1][: c.refine]:
+        scores = np.concatenate([self._score(seeds[a:a + 256, None, None, :] + rotated[None]).reshape(-1)
+                                 for a in range(0, len(seeds), 256)])  # a block of positions at a time
+        best, tried = None, []
+        for flat in np.argsort(scores)[::-1]:
             s, y = divmod(int(flat), c.yaw_seeds)
-            pose, inliers = self._icp(panorama, (self.seeds[s, 0], self.seeds[s, 1], float(yaws[y])))
+            seed = (float(seeds[s, 0]), float(seeds[s, 1]), float(yaws[y]))
+            # Neighbouring seeds of one peak converge to the same pose: refine only distinct ones.
+            if any(math.dist(seed[:2], t[:2]) < 0.4 and abs(math.remainder(seed[2] - t[2], 2 * math.pi)) < 0.3
+                   for t in tried):
+                continue
+            tried.append(seed)
+            pose, inliers = self._icp(scan, seed)
+            if free_space:
+                inliers *= self.free_space_agreement(scan, pose)
             if best is None or inliers > best[1]:
                 best = (pose, inliers)
+            if len(tried) >= c.refine or best[1] >= c.accept:
+                break
         return best
 
     def track(self, depth: np.ndarray, belief: tuple[float, float, float]) -> tuple[tuple[float, float, float], float] | None:

@@ -6,7 +6,7 @@ import argparse
 import json
 
 from mgnav.agent import VARIANTS
-from mgnav.eval.config import BACKENDS, LOCALIZATION, TASKS
+from mgnav.eval.config import BACKENDS, GOAL_PLACEMENT, LOCALIZATION, TASKS
 
 HELP = "evaluate MG-Nav (SR, SPL, SoftSPL) on built-in ImageNav / InstanceImageNav episodes, resumably"
 
@@ -31,6 +31,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--localization", choices=LOCALIZATION, default="visual",
                         help="visual: the agent localizes itself (retrieval + depth scan matching); start-pose: it is "
                              "told its start pose on the map, as map-based methods are")
+    parser.add_argument("--goal-placement", choices=GOAL_PLACEMENT, default="depth",
+                        help="depth: the goal image is placed on the scan map from its predicted depth and the last "
+                             "leg is a point-goal hop when that succeeds; none: the image-goal policy drives the last "
+                             "leg, as in the paper")
     parser.add_argument("--max-steps", type=int, default=500, help="episode step limit (Habitat: 500)")
     parser.add_argument("--no-progress", action="store_true")
 
@@ -56,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
         episodes_file=args.episodes_file,
         max_steps=args.max_steps,
         localization=args.localization,
+        goal_placement=args.goal_placement,
     )
     summary = evaluate(config, args.out, workers=args.workers, backend=args.backend,
                        ray_address=args.ray_address, cache=args.cache, progress=not args.no_progress)

@@ -12,6 +12,7 @@ from mgnav.sim.seeds import EVAL_SEED_START, parse_seeds  # noqa: F401  (re-expo
 TASKS = ("imagenav", "instance-imagenav")
 BACKENDS = ("local", "ray")
 LOCALIZATION = ("visual", "start-pose")
+GOAL_PLACEMENT = ("depth", "none")
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,7 @@ class EvalConfig:
     resolution: int = 128
     max_steps: int = 500
     localization: str = "visual"  # "visual": retrieval + scan matching; "start-pose": the start pose on the map is given
+    goal_placement: str = "depth"  # "depth": the goal image placed on the scan map by its predicted depth; "none"
     seed: int = 0
     episodes_file: str | None = None
     extra: dict = field(default_factory=dict)
@@ -42,6 +44,8 @@ class EvalConfig:
             raise ConfigError(f"--episodes must be at least 1, got {self.episodes}")
         if self.localization not in LOCALIZATION:
             raise ConfigError(f"unknown localization {self.localization!r}; expected one of {', '.join(LOCALIZATION)}")
+        if self.goal_placement not in GOAL_PLACEMENT:
+            raise ConfigError(f"unknown goal placement {self.goal_placement!r}; expected one of {', '.join(GOAL_PLACEMENT)}")
         if not 1 <= self.max_steps <= 10_000:
             raise ConfigError(f"--max-steps must be within [1, 10000], got {self.max_steps}")
         if self.obstacles < 0:

@@ -42,6 +42,11 @@ class EpisodeWorker:
         self.object_embedder = ObjectEmbedder(self.encoder)
         self.agent_config = AgentConfig(variant=config.variant)
         self._policy = None
+        self.depth_model = None
+        if config.goal_placement == "depth" and config.variant != "policy-only":
+            from mgnav.perception.depth import load_depth
+
+            self.depth_model = load_depth()
         self._scene: dict[str, Any] | None = None
 
     # ---- models --------------------------------------------------------------------------------------------
@@ -133,7 +138,7 @@ class EpisodeWorker:
                      obstacles=c.obstacles)
         agent = MGNavAgent(scene["memory"], self.encoder, self.policy, segmenter=scene["segmenter"],
                            object_embedder=self.object_embedder, localizer=scene["localizer"],
-                           config=self.agent_config)
+                           config=self.agent_config, depth_model=self.depth_model)
         goal_key = env.goal_key
         t0 = time.perf_counter()
         obs, info = env.reset(seed=_episode_seed(c.seed, seed, index),
@@ -175,6 +180,8 @@ class EpisodeWorker:
             "called_stop": bool(info["called_stop"]),
             "goal_node": agent.state.goal_node,
             "goal_score": round(agent.state.goal_score, 4),
+            "goal_placed": agent.state.goal_inliers >= agent.config.goal_min_inliers,
+            "goal_inliers": round(agent.state.goal_inliers, 4),
             "relocalizations": agent.state.relocalizations,
             "replans": agent.state.replans,
             "blocked_edges": [list(e) for e in agent.state.blocked],

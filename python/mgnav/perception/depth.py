@@ -1,0 +1,152 @@
+"""Monocular depth of an RGB image: what places the goal image metrically.
+
+A goal image comes without depth (Habitat's ImageNav and InstanceImageNav give RGB only). Predicted depth,
+cut to the agent's body height and flattened onto the floor like a depth frame (`mgnav.scan_match`), can be
+matched against the tour's scan map around the retrieved goal node; the result is the goal camera's map pose,
+which turns the last leg into a point-goal hop. The network is a small U-Net (strided convolutions down to
+1/32, bilinear upsampling with skip connections back to 1/2) that predicts log-depth; the shipped one is
+trained on the project's simulator (`mgnav train depth`, see its CARD.md).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from mgnav.errors import CheckpointError, InvalidInputError
+from mgnav.io_utils import atomic_write
+from mgnav.perception.images import IMAGENET_MEAN, IMAGENET_STD
+
+SHIPPED_DIR = Path(__file__).resolve().parent.parent / "assets" / "depth"
+WEIGHTS_NAME = "depth.safetensors"
+FORMAT = "mgnav-depth-v1"
+
+
+@dataclass(frozen=True)
+class DepthConfig:
+    image_size: int = 128  # input side; the output is half of it
+    widths: tuple[int, ...] = (24, 40, 64, 96, 128)  # channels at 1/2, 1/4, 1/8, 1/16, 1/32
+    min_depth: float = 0.1
+    max_depth: float = 10.0
+
+    def __post_init__(self) -> None:
+        if self.image_size % 32 != 0 or self.image_size < 32:
+            raise InvalidInputError(f"DepthConfig.image_size={self.image_size}; expected a multiple of 32")
+        if len(self.widths) != 5 or min(self.widths) < 1:
+            raise InvalidInputError(f"DepthConfig.widths={self.widths}; expected 5 positive channel counts")
+
+    @property
+    def output_size(self) -> int:
+        return self.image_size // 2
+
+    @classmethod
+    def from_dict(cls, data: dict) -> DepthConfig:
+        data = dict(data)
+        data["widths"] = tuple(data["widths"])
+        return cls(**data)
+
+
+def _conv(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+
+
+class MonoDepth(nn.Module):
+    """RGB (B, 3, S, S) in [0, 1] -> log-depth (B, 1, S/2, S/2)."""
+
+    def __init__(self, config: DepthConfig | None = None) -> None:
+        super().__init__()
+        self.config = c = config or DepthConfig()
+        w = c.widths
+        self.down = nn.ModuleList(
+            nn.Sequential(_conv(cin, cout, 2), _conv(cout, cout)) for cin, cout in zip((3, *w[:-1]), w)
+        )
+        self.up = nn.ModuleList(_conv(w[i + 1] + w[i], w[i]) for i in reversed(range(len(w) - 1)))
+        self.head = nn.Conv2d(w[0], 1, 1)
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+
+    def forward(self, images: Tensor) -> Tensor:
+        x = (images - self.mean) / self.std
+        skips = []
+        for block in self.down:
+            x = block(x)
+            skips.append(x)
+        x = skips.pop()
+        for block in self.up:
+            skip = skips.pop()
+            x = F.interpolate(x, size=skip.shape[-2:], mode="bilinear", align_corners=False)
+            x = block(torch.cat((x, skip), dim=1))
+        return self.head(x)
+
+    @torch.no_grad()
+    def predict(self, rgb: np.ndarray) -> np.ndarray:
+        """uint8 RGB (H, W, 3) or (B, H, W, 3) -> depth in metres (S/2, S/2) or (B, S/2, S/2), float32."""
+        arr = np.asarray(rgb)
+        single = arr.ndim == 3
+        if single:
+            arr = arr[None]
+        if arr.ndim != 4 or arr.shape[-1] != 3 or arr.dtype != np.uint8 or arr.shape[0] == 0:
+            raise InvalidInputError(f"rgb must be uint8 (H, W, 3) or (B, H, W, 3); got {arr.dtype} {np.shape(rgb)}")
+        x = to_input(arr, self.config.image_size)
+        was_training = self.training
+        self.eval()
+        depth = self(x).exp().clamp(self.config.min_depth, self.config.max_depth)[:, 0].numpy()
+        self.train(was_training)
+        return depth[0] if single else depth
+
+
+def to_input(rgb: np.ndarray, size: int) -> Tensor:
+    """uint8 (B, H, W, 3) -> float (B, 3, size, size) in [0, 1]."""
+    x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(0, 3, 1, 2).float().div_(255.0)
+    if x.shape[-2:] != (size, size):
+        x = F.interpolate(x, size=(size, size), mode="area" if x.shape[-1] >= size else "bilinear")
+    return x
+
+
+def save_depth(model: MonoDepth, folder: str | os.PathLike, half: bool = True, extra: dict[str, str] | None = None) -> Path:
+    """`folder/depth.safetensors` (fp16 when `half`), with the config in its metadata; written atomically."""
+    from safetensors.torch import save_file
+
+    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    if half:
+        state = {k: v.half() if v.is_floating_point() else v for k, v in state.items()}
+    metadata = {"format": FORMAT, "config": json.dumps(asdict(model.config)), **(extra or {})}
+    path = Path(folder) / WEIGHTS_NAME
+    atomic_write(path, lambda p: save_file(state, str(p), metadata=metadata))
+    return path
+
+
+def load_depth(path: str | os.PathLike | None = None) -> MonoDepth:
+    """The shipped model (None), or a file / folder written by `save_depth`. Returns it in eval mode."""
+    from safetensors import safe_open
+
+    p = SHIPPED_DIR / WEIGHTS_NAME if path is None else Path(path)
+    if p.is_dir():
+        p = p / WEIGHTS_NAME
+    if not p.is_file():
+        hint = "; train one with `mgnav train depth`" if path is None else ""
+        raise CheckpointError(f"depth checkpoint not found at {str(p)!r}{hint}")
+    try:
+        with safe_open(str(p), framework="pt") as fh:
+            meta = fh.metadata() or {}
+            state = {k: fh.get_tensor(k) for k in fh.keys()}
+    except Exception as exc:  # truncated or foreign file
+        raise CheckpointError(f"cannot read depth checkpoint {str(p)!r}: {exc}") from exc
+    if meta.get("format") != FORMAT:
+        raise CheckpointError(f"{str(p)!r} is not an MG-Nav depth checkpoint (format {meta.get('format')!r}, expected {FORMAT!r})")
+    model = MonoDepth(DepthConfig.from_dict(json.loads(meta["config"])))
+    try:
+        model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state.items()})
+    except RuntimeError as exc:
+        raise CheckpointError(f"depth checkpoint {str(p)!r} does not fit its own config: {exc}") from exc
+    return model.eval()
+
+
+__all__ = ["DepthConfig", "MonoDepth", "load_depth", "save_depth", "to_input", "SHIPPED_DIR"]

@@ -1,0 +1,66 @@
+import numpy as np
+import pytest
+import torch
+
+from mgnav.errors import CheckpointError, InvalidInputError
+from mgnav.perception.depth import DepthConfig, MonoDepth, load_depth, save_depth
+
+TINY = DepthConfig(image_size=32, widths=(4, 6, 8, 8, 8))
+
+
+def _model():
+    torch.manual_seed(0)
+    return MonoDepth(TINY).eval()
+
+
+def test_predict_shapes_and_range():
+    m = _model()
+    rgb = np.random.default_rng(0).integers(0, 255, (2, 48, 48, 3), dtype=np.uint8)
+    d = m.predict(rgb)
+    assert d.shape == (2, 16, 16) and d.dtype == np.float32
+    assert np.all((d >= TINY.min_depth) & (d <= TINY.max_depth))
+    np.testing.assert_allclose(m.predict(rgb[0]), d[0], rtol=1e-5)
+
+
+def test_save_load_round_trip(tmp_path):
+    m = _model()
+    path = save_depth(m, tmp_path / "d", half=False)
+    again = load_depth(path.parent)
+    rgb = np.full((32, 32, 3), 128, np.uint8)
+    np.testing.assert_allclose(again.predict(rgb), m.predict(rgb), rtol=1e-5)
+    assert again.config == TINY
+
+
+def test_bad_input_and_bad_files(tmp_path):
+    m = _model()
+    with pytest.raises(InvalidInputError, match="uint8"):
+        m.predict(np.zeros((32, 32, 3), np.float32))
+    with pytest.raises(InvalidInputError, match="multiple of 32"):
+        DepthConfig(image_size=40)
+    with pytest.raises(CheckpointError, match="not found"):
+        load_depth(tmp_path / "missing")
+    (tmp_path / "junk.safetensors").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="cannot read"):
+        load_depth(tmp_path / "junk.safetensors")
+    from safetensors.torch import save_file
+
+    save_file({"w": torch.zeros(1)}, str(tmp_path / "other.safetensors"), metadata={"format": "x"})
+    with pytest.raises(CheckpointError, match="not an MG-Nav depth checkpoint"):
+        load_depth(tmp_path / "other.safetensors")
+
+
+def test_train_depth_writes_a_model_and_resumes(tmp_path, capsys):
+    """A tiny training run; the same command again resumes from its checkpoint; another one is refused."""
+    from mgnav.cli import main
+
+    args = ["train", "depth", "--out", str(tmp_path / "run"), "--train-seeds", "0", "--eval-seeds", "1000",
+            "--views-per-scene", "6", "--batch-size", "4", "--threads", "1"]
+    assert main([*args, "--steps", "4", "--checkpoint-every", "2"]) == 0
+    metrics = __import__("json").loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["eval_views"] == 6 and set(metrics["model"]) == {"abs_rel", "delta1"}
+    assert load_depth(tmp_path / "run" / "model").config == DepthConfig()
+    capsys.readouterr()
+    assert main([*args, "--steps", "4", "--checkpoint-every", "2"]) == 0
+    assert "resuming from step 4" in capsys.readouterr().out
+    assert main([*args, "--steps", "6"]) != 0
+    assert "belongs to another run" in capsys.readouterr().err
