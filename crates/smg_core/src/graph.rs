@@ -17,6 +17,7 @@ use std::collections::{BTreeMap, HashMap};
 use crate::build::BuildConfig;
 use crate::error::Result;
 use crate::invalid;
+use crate::retrieval::KeyframeCodes;
 
 /// Norm tolerance when a graph is made from already-normalised rows (a loaded file).
 const NORMALISED_TOLERANCE: f32 = 1e-3;
@@ -55,6 +56,8 @@ pub struct SmgGraph {
     adjacency_offsets: Vec<usize>,
     adjacency: Vec<(u32, u32)>,
     edge_index: HashMap<(u32, u32), u32>,
+    /// 8-bit copy of `keyframes` for retrieval's coarse pass; derived here, never stored in a file.
+    keyframe_codes: KeyframeCodes,
     config: BuildConfig,
     metadata: BTreeMap<String, String>,
 }
@@ -91,7 +94,18 @@ impl SmgGraph {
         }
         let edge_index = canonical_edges(&mut arrays, n)?;
         let (adjacency_offsets, adjacency) = build_adjacency(&arrays.edges, n);
-        Ok(Self { arrays, keyframe_offsets, object_offsets, adjacency_offsets, adjacency, edge_index, config, metadata })
+        let keyframe_codes = KeyframeCodes::new(&arrays.keyframes, arrays.dim);
+        Ok(Self {
+            arrays,
+            keyframe_offsets,
+            object_offsets,
+            adjacency_offsets,
+            adjacency,
+            edge_index,
+            keyframe_codes,
+            config,
+            metadata,
+        })
     }
 
     pub fn arrays(&self) -> &GraphArrays {
@@ -124,6 +138,9 @@ impl SmgGraph {
     }
     pub fn object_offsets(&self) -> &[usize] {
         &self.object_offsets
+    }
+    pub(crate) fn keyframe_codes(&self) -> &KeyframeCodes {
+        &self.keyframe_codes
     }
 
     /// `(neighbour, edge index)` pairs of `node`, blocked edges included.

@@ -72,6 +72,7 @@ pub struct Retriever {
     node_keyframe: Vec<f32>,
     node_object: Vec<f32>,
     order: Vec<u32>,
+    coarse: Coarse,
 }
 
 impl Retriever {
@@ -92,7 +93,15 @@ impl Retriever {
         let n = graph.num_nodes();
         self.node_keyframe.clear();
         self.node_keyframe.resize(n, f32::NEG_INFINITY);
-        keyframe_scores(graph, &self.query, &mut self.node_keyframe);
+        // Object mode may need every node's keyframe score (tie-breaks over all nodes): exact scan. The other
+        // modes only read the top_k nodes by keyframe score, which the coarse pass finds without the f32 scan.
+        let pruned = mode != Mode::Object
+            && top_k < n
+            && pruned_keyframe_scores(graph, &self.query, top_k, &mut self.coarse, &mut self.node_keyframe, &mut self.order);
+        if !pruned {
+            keyframe_scores(graph, &self.query, &mut self.node_keyframe);
+            all_nodes(&mut self.order, n);
+        }
         rank(graph, &self.node_keyframe, &q, &self.objects, mode, top_k, &mut self.order, &mut self.node_object, out);
         Ok(())
     }
@@ -136,6 +145,7 @@ pub fn localize_batch(graph: &SmgGraph, queries: &[Query<'_>], mode: Mode, top_k
         batch_keyframe_scores(graph, &units, &mut table);
         for (b, q) in prepared.iter().enumerate() {
             let mut out = Vec::with_capacity(top_k);
+            all_nodes(&mut scratch.order, n);
             rank(
                 graph,
                 &table[b * n..(b + 1) * n],
@@ -206,6 +216,267 @@ fn keyframe_scores(graph: &SmgGraph, unit: &[f32], node_scores: &mut [f32]) {
         }
     }
     max_scores(dot, &a.keyframes, &a.keyframe_node, a.dim, unit, node_scores);
+}
+
+// ------------------------------------------------------------------------------------------ coarse pass
+//
+// Scanning every f32 keyframe is bound by memory (2.4 MB at 200 nodes, beyond L2). The single-query path
+// therefore first scores an 8-bit copy of the keyframes (a quarter of the bytes, exact integer arithmetic) and
+// bounds, for every row, how far that estimate can be from the exact f32 score. Only the nodes whose upper
+// bound can still reach the `top_k` exact set are then scored exactly, with the same `dot` as everywhere else,
+// so every score that reaches a Candidate (and the order) is bit-identical to the full exact scan.
+//
+// The bound. With a row x, its codes c and scale s (x' = s c), the query q, its codes d and scale t (q' = t d):
+//   x.q - x'.q' = (x - x').q + x'.(q - q'),  so  |x.q - x'.q'| <= ||x - x'|| ||q|| + ||x'|| ||q - q'||
+// (Cauchy-Schwarz). The exact kernel's own rounding adds at most gamma ||x|| ||q|| with gamma = m u / (1 - m u),
+// m the longest rounding chain of a dot (< C + 64 for both kernels), u = 2^-24; `CODE_GAMMA` doubles that. The
+// f32 arithmetic of the estimate and of the bound themselves is covered by `BOUND_SLACK`.
+
+/// Absolute slack for the f32 rounding of the estimate `s t (c.d)` and of the bound arithmetic (each well
+/// below 1e-7 for scores of magnitude <= ~1.05).
+const BOUND_SLACK: f32 = 1e-6;
+
+/// The integer kernel of the coarse pass, picked once per query from the CPU's features.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum CodeKernel {
+    /// `vpdpbusd` (AVX-512 VNNI on 256-bit registers): u8 x i8 products summed into i32 in one instruction.
+    #[cfg(target_arch = "x86_64")]
+    Vnni,
+    /// AVX2 `maddubs` + `madd`: the 16-bit pair sums saturate past 2^15, so query codes stay within 63.
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    Portable,
+}
+
+impl CodeKernel {
+    fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::is_x86_feature_detected as has;
+            if has!("avx2") && has!("avx512vnni") && has!("avx512vl") {
+                return Self::Vnni;
+            }
+            if has!("avx2") {
+                return Self::Avx2;
+            }
+        }
+        Self::Portable
+    }
+
+    /// Largest query code. Row codes are stored as `c + 128` in `[1, 255]` (unsigned, as both x86 kernels
+    /// want); for `maddubs` a pair of products must stay below 2^15: `2 * 255 * 63 < 32768`.
+    fn query_code_max(self) -> f32 {
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            Self::Avx2 => 63.0,
+            _ => 127.0,
+        }
+    }
+
+    /// `out[r] = codes row r . query` (exact integers, so every kernel gives the same values).
+    fn dots(self, codes: &[u8], stride: usize, query: &[i8], out: &mut [i32]) {
+        match self {
+            // SAFETY: `detect` saw the features each kernel is compiled for.
+            #[cfg(target_arch = "x86_64")]
+            Self::Vnni => unsafe { x86::code_dots_vnni(codes, stride, query, out) },
+            #[cfg(target_arch = "x86_64")]
+            Self::Avx2 => unsafe { x86::code_dots_avx2(codes, stride, query, out) },
+            Self::Portable => portable::code_dots(codes, stride, query, out),
+        }
+    }
+}
+
+fn code_gamma(dim: usize) -> f64 {
+    (dim as f64 + 64.0) * f32::EPSILON as f64
+}
+
+/// `v` rounded up to f32 with room to spare (f64 -> f32 rounding is off by at most 2^-24 relative).
+fn up(v: f64) -> f32 {
+    (v * (1.0 + 1e-6)) as f32
+}
+
+/// The 8-bit copy of a keyframe matrix, with the per-row terms of the error bound. Derived when a graph is
+/// made (built or loaded), never stored in a file.
+#[derive(Debug, Clone, Default)]
+pub struct KeyframeCodes {
+    /// Bytes per row: `C` rounded up to 32 (padding codes are 128, i.e. 0, and meet query code 0).
+    stride: usize,
+    /// `(K, stride)` codes `round(x / scale) + 128`, the rounded value in `[-127, 127]`.
+    codes: Vec<u8>,
+    /// Per row: `scale = max |x_i| / 127`.
+    scale: Vec<f32>,
+    /// Per row, rounded up: `||x - x'|| + gamma ||x||` (multiplies `||q||` in the bound).
+    residual: Vec<f32>,
+    /// Per row, rounded up: `||x'||` (multiplies `||q - q'||` in the bound).
+    norm: Vec<f32>,
+}
+
+impl KeyframeCodes {
+    /// Quantises unit rows of width `dim > 0`.
+    pub(crate) fn new(keyframes: &[f32], dim: usize) -> Self {
+        let stride = dim.div_ceil(32) * 32;
+        let rows = keyframes.len() / dim;
+        let gamma = code_gamma(dim);
+        let mut out = Self {
+            stride,
+            codes: Vec::with_capacity(rows * stride),
+            scale: Vec::with_capacity(rows),
+            residual: Vec::with_capacity(rows),
+            norm: Vec::with_capacity(rows),
+        };
+        for row in keyframes.chunks_exact(dim) {
+            let max = row.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            // A graph's rows are unit and finite; a zero row (impossible) would get scale 1 and codes 0.
+            let scale = if max > 0.0 { max / 127.0 } else { 1.0 };
+            let (mut residual, mut norm, mut length) = (0.0f64, 0.0f64, 0.0f64);
+            for &v in row {
+                let c = (v / scale).round().clamp(-127.0, 127.0);
+                out.codes.push((c as i32 + 128) as u8);
+                let approx = scale as f64 * c as f64;
+                residual += (v as f64 - approx).powi(2);
+                norm += approx * approx;
+                length += v as f64 * v as f64;
+            }
+            out.codes.resize(out.codes.len() + stride - dim, 128);
+            out.scale.push(scale);
+            out.residual.push(up(residual.sqrt() + gamma * length.sqrt()));
+            out.norm.push(up(norm.sqrt()));
+        }
+        out
+    }
+}
+
+/// Per-query scratch of the coarse pass.
+#[derive(Debug, Default, Clone)]
+struct Coarse {
+    /// Query codes in `[-63, 63]`, zero-padded to the row stride.
+    query: Vec<i8>,
+    /// Per row: the integer dot of the row's stored codes with the query codes.
+    dots: Vec<i32>,
+    /// Per row: estimate of its exact score, and the most the two can differ by.
+    estimate: Vec<f32>,
+    bound: Vec<f32>,
+    /// Per node: lower / upper bound of its exact keyframe score.
+    node_lo: Vec<f32>,
+    node_hi: Vec<f32>,
+    kth: Vec<f32>,
+}
+
+/// Fills the coarse bounds of `unit` on `graph` into `s`: per row an estimate and a bound with
+/// `|exact - estimate| <= bound`, per node the implied lower / upper bounds of its keyframe score. False (and
+/// nothing filled) if the query cannot be quantised.
+fn coarse_bounds(graph: &SmgGraph, unit: &[f32], s: &mut Coarse) -> bool {
+    let kernel = CodeKernel::detect();
+    #[cfg(target_arch = "x86_64")]
+    {
+        if kernel != CodeKernel::Portable && has_avx2_fma() {
+            // SAFETY: the CPU supports the features the copy is compiled for (checked just above).
+            return unsafe { x86::coarse_bounds(graph, unit, s, kernel) };
+        }
+    }
+    coarse_bounds_with(graph, unit, s, kernel)
+}
+
+/// The body of [`coarse_bounds`]; inlined into an AVX2 copy, where its loops vectorise 8 wide.
+#[inline(always)]
+fn coarse_bounds_with(graph: &SmgGraph, unit: &[f32], s: &mut Coarse, kernel: CodeKernel) -> bool {
+    let codes = graph.keyframe_codes();
+    let max = unit.iter().fold(0.0f32, |m, v| fmax(m, v.abs()));
+    if !(max > 0.0) {
+        return false;
+    }
+    // Quantise the query: any rounding will do, the bound uses the codes actually chosen. Half away from zero
+    // by hand, as `f32::round` is a libm call on the x86-64 baseline.
+    let code_max = kernel.query_code_max();
+    let (t, inv) = (max / code_max, code_max / max);
+    s.query.clear();
+    s.query.resize(codes.stride, 0);
+    for (d, &v) in s.query.iter_mut().zip(unit) {
+        *d = ((v * inv + 0.5f32.copysign(v)) as i32).clamp(-(code_max as i32), code_max as i32) as i8;
+    }
+    // The query's bound terms ||q|| and ||q - q'||, in f64 (4 partial sums, for speed), rounded up.
+    let (mut code_sum, mut residual, mut length) = (0i32, [0.0f64; 4], [0.0f64; 4]);
+    for (i, (&d, &v)) in s.query.iter().zip(unit).enumerate() {
+        code_sum += d as i32;
+        residual[i % 4] += (v as f64 - t as f64 * d as f64).powi(2);
+        length[i % 4] += v as f64 * v as f64;
+    }
+    let (q_norm, q_residual) = (up(length.iter().sum::<f64>().sqrt()), up(residual.iter().sum::<f64>().sqrt()));
+    // Stored codes are c + 128, so c.d = stored.d - 128 sum(d).
+    let bias = 128 * code_sum;
+
+    let rows = graph.arrays().keyframe_node.len();
+    s.dots.clear();
+    s.dots.resize(rows, 0);
+    kernel.dots(&codes.codes, codes.stride, &s.query, &mut s.dots);
+    s.estimate.clear();
+    s.estimate.extend(s.dots.iter().zip(&codes.scale).map(|(&d, &scale)| (scale * t) * (d - bias) as f32));
+    s.bound.clear();
+    s.bound.extend(codes.residual.iter().zip(&codes.norm).map(|(&r, &n)| r * q_norm + n * q_residual + BOUND_SLACK));
+
+    let offsets = graph.keyframe_offsets();
+    s.node_lo.clear();
+    s.node_hi.clear();
+    for w in offsets.windows(2) {
+        let (mut lo, mut hi) = (f32::NEG_INFINITY, f32::NEG_INFINITY);
+        for (e, b) in s.estimate[w[0]..w[1]].iter().zip(&s.bound[w[0]..w[1]]) {
+            lo = fmax(lo, e - b);
+            hi = fmax(hi, e + b);
+        }
+        s.node_lo.push(lo);
+        s.node_hi.push(hi);
+    }
+    true
+}
+
+/// Max of two non-NaN floats (a plain compare, without `f32::max`'s NaN handling).
+#[inline(always)]
+fn fmax(a: f32, b: f32) -> f32 {
+    if b > a {
+        b
+    } else {
+        a
+    }
+}
+
+/// Exact keyframe scores of every node that can be among the `top_k` by keyframe score (ties to the lower
+/// id), written into `node_scores` (others stay -inf); those nodes, ascending, into `candidates`. Returns
+/// false (and does nothing) if the query cannot be quantised; the caller then does the exact scan.
+fn pruned_keyframe_scores(
+    graph: &SmgGraph,
+    unit: &[f32],
+    top_k: usize,
+    s: &mut Coarse,
+    node_scores: &mut [f32],
+    candidates: &mut Vec<u32>,
+) -> bool {
+    if !coarse_bounds(graph, unit, s) {
+        return false;
+    }
+    let (a, offsets) = (graph.arrays(), graph.keyframe_offsets());
+    let dim = a.dim;
+    // At least top_k nodes score >= the top_k-th largest lower bound, so a node whose upper bound is below it
+    // scores strictly less than top_k others and cannot be in the result (equal may tie and win on id: kept).
+    s.kth.clear();
+    s.kth.extend_from_slice(&s.node_lo);
+    let (_, &mut threshold, _) = s.kth.select_nth_unstable_by(top_k - 1, |x, y| y.total_cmp(x));
+    candidates.clear();
+    for node in 0..graph.num_nodes() {
+        if s.node_hi[node] < threshold {
+            continue;
+        }
+        candidates.push(node as u32);
+        // Same max, in the same row order, as the exact scan: a row whose upper bound is below the node's lower
+        // bound is strictly below the node's maximum, so leaving it out changes no bit.
+        let mut best = f32::NEG_INFINITY;
+        for r in offsets[node]..offsets[node + 1] {
+            if s.estimate[r] + s.bound[r] >= s.node_lo[node] {
+                best = best.max(dot(&a.keyframes[r * dim..(r + 1) * dim], unit));
+            }
+        }
+        node_scores[node] = best;
+    }
+    true
 }
 
 /// `scores[node[r]] = max(scores[node[r]], rows[r] . unit)` over all rows `r`.
@@ -304,10 +575,15 @@ fn by_scores<'a>(primary: &'a [f32], secondary: Option<&'a [f32]>) -> impl Fn(&u
     }
 }
 
-/// Indices of the best `k` entries of `order` under `cmp`, sorted, left in `order[..k]`.
-fn top_k_in_place(order: &mut Vec<u32>, n: usize, k: usize, cmp: impl Fn(&u32, &u32) -> Ordering) -> usize {
+/// `order = 0..n`.
+fn all_nodes(order: &mut Vec<u32>, n: usize) {
     order.clear();
     order.extend(0..n as u32);
+}
+
+/// The best `k` node ids of `order` under `cmp`, sorted, left in `order[..k]`.
+fn top_k_in_place(order: &mut [u32], k: usize, cmp: impl Fn(&u32, &u32) -> Ordering) -> usize {
+    let n = order.len();
     let k = k.min(n);
     if k < n {
         order.select_nth_unstable_by(k - 1, &cmp);
@@ -316,6 +592,9 @@ fn top_k_in_place(order: &mut Vec<u32>, n: usize, k: usize, cmp: impl Fn(&u32, &
     k
 }
 
+/// Ranks nodes into `out`. For Hybrid / Keyframe, `order` holds the nodes that can be among the `top_k` by
+/// keyframe score (all of them, or the survivors of the coarse pass; `node_keyframe` is exact for those);
+/// Object mode ranks all nodes and needs every keyframe score exact.
 #[allow(clippy::too_many_arguments)]
 fn rank(
     graph: &SmgGraph,
@@ -333,7 +612,7 @@ fn rank(
     let has_objects = !q.categories.is_empty();
     match mode {
         Mode::Hybrid | Mode::Keyframe => {
-            let k = top_k_in_place(order, n, top_k, by_scores(node_keyframe, None));
+            let k = top_k_in_place(order, top_k, by_scores(node_keyframe, None));
             for &node in &order[..k] {
                 let kf = node_keyframe[node as usize];
                 let obj = object_score(graph, node as usize, q.categories, query_objects);
@@ -347,7 +626,8 @@ fn rank(
         Mode::Object => {
             node_object.clear();
             node_object.extend((0..n).map(|node| object_score(graph, node, q.categories, query_objects)));
-            let k = top_k_in_place(order, n, top_k, by_scores(node_object, Some(node_keyframe)));
+            all_nodes(order, n);
+            let k = top_k_in_place(order, top_k, by_scores(node_object, Some(node_keyframe)));
             for &node in &order[..k] {
                 let (kf, obj) = (node_keyframe[node as usize], node_object[node as usize]);
                 out.push(Candidate { node, keyframe: kf, object: obj, score: obj });
@@ -435,6 +715,84 @@ mod x86 {
         horizontal(_mm256_add_ps(_mm256_add_ps(acc[0], acc[1]), _mm256_add_ps(acc[2], acc[3]))) + tail
     }
 
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn coarse_bounds(
+        graph: &super::SmgGraph,
+        unit: &[f32],
+        s: &mut super::Coarse,
+        kernel: super::CodeKernel,
+    ) -> bool {
+        super::coarse_bounds_with(graph, unit, s, kernel)
+    }
+
+    /// Integer dots of `u8` rows with an `i8` query, four rows at a time so each query load serves four rows;
+    /// `mac(acc, rows, query)` adds the 4-byte dot products of each 32-bit lane to `acc`.
+    #[inline(always)]
+    unsafe fn code_dots(
+        codes: &[u8],
+        stride: usize,
+        query: &[i8],
+        out: &mut [i32],
+        mac: impl Fn(__m256i, __m256i, __m256i) -> __m256i,
+    ) {
+        assert!(stride % 32 == 0 && query.len() >= stride && codes.len() >= out.len() * stride);
+        let (pc, pq) = (codes.as_ptr(), query.as_ptr());
+        let rows = out.len();
+        let mut r = 0;
+        while r + 4 <= rows {
+            let base = pc.add(r * stride);
+            let mut acc = [_mm256_setzero_si256(); 4];
+            for i in (0..stride).step_by(32) {
+                let q = _mm256_loadu_si256(pq.add(i) as *const __m256i);
+                for (k, slot) in acc.iter_mut().enumerate() {
+                    *slot = mac(*slot, _mm256_loadu_si256(base.add(k * stride + i) as *const __m256i), q);
+                }
+            }
+            // Per 128-bit half: [sum0, sum1, sum2, sum3] after three horizontal adds; then add the halves.
+            let s = _mm256_hadd_epi32(_mm256_hadd_epi32(acc[0], acc[1]), _mm256_hadd_epi32(acc[2], acc[3]));
+            let v = _mm_add_epi32(_mm256_castsi256_si128(s), _mm256_extracti128_si256::<1>(s));
+            _mm_storeu_si128(out.as_mut_ptr().add(r) as *mut __m128i, v);
+            r += 4;
+        }
+        while r < rows {
+            let base = pc.add(r * stride);
+            let mut acc = _mm256_setzero_si256();
+            for i in (0..stride).step_by(32) {
+                let q = _mm256_loadu_si256(pq.add(i) as *const __m256i);
+                acc = mac(acc, _mm256_loadu_si256(base.add(i) as *const __m256i), q);
+            }
+            let lanes: [i32; 8] = std::mem::transmute(acc);
+            out[r] = lanes.iter().sum();
+            r += 1;
+        }
+    }
+
+    /// `maddubs` makes 16-bit pair sums (no saturation for query codes within 63), `madd` with ones widens them.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn code_dots_avx2(codes: &[u8], stride: usize, query: &[i8], out: &mut [i32]) {
+        let ones = _mm256_set1_epi16(1);
+        code_dots(codes, stride, query, out, |acc, x, q| {
+            _mm256_add_epi32(acc, _mm256_madd_epi16(_mm256_maddubs_epi16(x, q), ones))
+        })
+    }
+
+    /// One `vpdpbusd` per 32 bytes (no intermediate saturation): half the multiply-port work of the AVX2 form.
+    /// Written as inline assembly (EVEX encoding, AVX-512 VNNI + VL) so the crate needs no newer compiler for
+    /// the intrinsic.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn code_dots_vnni(codes: &[u8], stride: usize, query: &[i8], out: &mut [i32]) {
+        code_dots(codes, stride, query, out, |mut acc, x, q| {
+            std::arch::asm!(
+                "vpdpbusd {acc}, {x}, {q}",
+                acc = inout(ymm_reg) acc,
+                x = in(ymm_reg) x,
+                q = in(ymm_reg) q,
+                options(pure, nomem, nostack, preserves_flags)
+            );
+            acc
+        })
+    }
+
     #[target_feature(enable = "avx2")]
     pub unsafe fn sum(a: &[f32]) -> f32 {
         let p = a.as_ptr();
@@ -471,6 +829,12 @@ mod portable {
             }
         }
         acc.iter().sum::<f32>() + tail
+    }
+
+    pub fn code_dots(codes: &[u8], stride: usize, query: &[i8], out: &mut [i32]) {
+        for (row, slot) in codes.chunks_exact(stride).zip(out) {
+            *slot = row.iter().zip(query).map(|(&x, &q)| x as i32 * q as i32).sum();
+        }
     }
 
     pub fn sum(a: &[f32]) -> f32 {
@@ -550,6 +914,142 @@ mod tests {
         assert!(r.localize(&g, &Query::image(&[f32::NAN, 1.0]), Mode::Hybrid, 3).is_err());
         assert!(r.localize(&g, &Query::image(&[1.0, 0.0]), Mode::Hybrid, 0).is_err());
         assert!("bogus".parse::<Mode>().is_err());
+    }
+
+    /// The exact scan for every mode (what `localize_into` did before the coarse pass), the reference of the
+    /// pruned path.
+    fn exact_localize(g: &SmgGraph, query: &Query<'_>, mode: Mode, top_k: usize) -> Vec<Candidate> {
+        let (mut unit, mut objects, mut order, mut node_object, mut out) = Default::default();
+        let q = prepare(g, query, top_k, &mut unit, &mut objects).unwrap();
+        let mut scores = vec![f32::NEG_INFINITY; g.num_nodes()];
+        keyframe_scores(g, &unit, &mut scores);
+        all_nodes(&mut order, g.num_nodes());
+        rank(g, &scores, &q, &objects, mode, top_k, &mut order, &mut node_object, &mut out);
+        out
+    }
+
+    fn bits(c: &[Candidate]) -> Vec<(u32, u32, u32, u32)> {
+        c.iter().map(|c| (c.node, c.keyframe.to_bits(), c.object.to_bits(), c.score.to_bits())).collect()
+    }
+
+    /// `nodes` nodes of `per` keyframes, values drawn from `values` (a small set gives exact ties between rows
+    /// of different nodes and rows that quantise exactly), two objects per node over three categories.
+    fn graph_from(values: &[f32], nodes: usize, per: usize, dim: usize) -> SmgGraph {
+        let value = |i: usize| values[i % values.len()];
+        let mut keyframes: Vec<f32> = (0..nodes * per * dim).map(value).collect();
+        keyframes.iter_mut().step_by(dim).for_each(|v| *v += 3.0); // no zero rows
+        let arrays = GraphArrays {
+            dim,
+            positions: (0..nodes).flat_map(|i| [i as f32, 0.0, 0.0]).collect(),
+            keyframes,
+            keyframe_node: (0..nodes * per).map(|r| (r / per) as u32).collect(),
+            keyframe_frame: (0..(nodes * per) as u32).collect(),
+            objects: (0..nodes * 2 * dim).map(|i| value(i + 7) + if i % dim == 0 { 3.0 } else { 0.0 }).collect(),
+            object_node: (0..nodes * 2).map(|r| (r / 2) as u32).collect(),
+            object_category: (0..nodes * 2).map(|r| (r % 3) as u32).collect(),
+            edges: vec![],
+            edge_lengths: vec![],
+            edge_blocked: vec![],
+        };
+        SmgGraph::from_arrays(arrays, BuildConfig::default(), BTreeMap::new()).unwrap()
+    }
+
+    /// Checks, for one query, that every row's exact score is within its coarse bound and that every mode and
+    /// top_k gives bit-identical candidates on the pruned and the exact path.
+    fn check_query(g: &SmgGraph, embedding: &[f32], objects: &[f32]) -> std::result::Result<(), String> {
+        let dim = g.dim();
+        let categories: Vec<u32> = (0..objects.len() / dim).map(|i| (i % 3) as u32).collect();
+        let query = Query { embedding, object_categories: &categories, object_embeddings: objects };
+        let (mut unit, mut scratch_objects, mut coarse) = (Vec::new(), Vec::new(), Coarse::default());
+        prepare(g, &query, 1, &mut unit, &mut scratch_objects).unwrap();
+        assert!(coarse_bounds(g, &unit, &mut coarse));
+        let a = g.arrays();
+        for (r, row) in a.keyframes.chunks_exact(dim).enumerate() {
+            let (exact, e, b) = (dot(row, &unit), coarse.estimate[r], coarse.bound[r]);
+            if !(e - b <= exact && exact <= e + b) {
+                return Err(format!("row {r}: exact {exact} outside {e} +- {b}"));
+            }
+        }
+        let mut r = Retriever::new();
+        for mode in [Mode::Hybrid, Mode::Keyframe, Mode::Object] {
+            for top_k in 1..=g.num_nodes() + 1 {
+                let ours = r.localize(g, &query, mode, top_k).unwrap();
+                let exact = exact_localize(g, &query, mode, top_k);
+                if bits(&ours) != bits(&exact) {
+                    return Err(format!("{mode:?} top_k {top_k}: {ours:?} != {exact:?}"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn coarse_pass_is_exact_on_ties_and_near_ties() {
+        // Rows repeat across nodes (exact ties go to the lower id); queries equal to, opposite to and a hair off
+        // a keyframe put the bound at its tightest.
+        for (values, nodes, per, dim) in
+            [(&[0.0f32, 1.0, -1.0][..], 12, 3, 5), (&[0.5, -0.25, 0.0, 1.0, 2.0][..], 9, 2, 40), (&[1.0][..], 6, 2, 33)]
+        {
+            let g = graph_from(values, nodes, per, dim);
+            let rows = g.arrays().keyframes.clone();
+            let objects: Vec<f32> = rows.iter().rev().take(2 * dim).copied().collect();
+            let mut queries: Vec<Vec<f32>> = vec![rows[..dim].to_vec(), rows[dim..2 * dim].iter().map(|v| -v).collect()];
+            let mut nudged = rows[3 * dim..4 * dim].to_vec();
+            nudged[1] = f32::from_bits(nudged[1].to_bits() + 1);
+            queries.push(nudged);
+            queries.push((0..dim).map(|i| ((i * 7 % 5) as f32 - 2.0) * 0.3).collect());
+            for q in &queries {
+                check_query(&g, q, &objects).unwrap();
+                check_query(&g, q, &[]).unwrap();
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        #[test]
+        fn coarse_pass_bounds_hold_and_results_equal_the_exact_scan(
+            values in proptest::collection::vec(-1.0f32..1.0, 1..50),
+            coarse_values in proptest::prelude::any::<bool>(),
+            nodes in 1usize..25,
+            per in 1usize..4,
+            dim in 1usize..70,
+            query in proptest::collection::vec(-1.0f32..1.0, 70),
+            objects in 0usize..3,
+        ) {
+            // Coarse values (a few levels) give many exact ties; fine ones the general case.
+            let values: Vec<f32> = if coarse_values { values.iter().map(|v| (v * 2.0).round()).collect() } else { values };
+            let g = graph_from(&values, nodes, per, dim);
+            let mut q = query[..dim].to_vec();
+            q[0] += 1.5;
+            let obj: Vec<f32> = g.arrays().objects.iter().copied().cycle().take(objects * dim).collect();
+            proptest::prop_assert_eq!(check_query(&g, &q, &obj), Ok(()));
+        }
+    }
+
+    #[test]
+    fn code_kernels_agree() {
+        let mut kernels = vec![CodeKernel::Portable, CodeKernel::detect()];
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            kernels.push(CodeKernel::Avx2);
+        }
+        for kernel in kernels {
+            let m = kernel.query_code_max() as i32;
+            for (rows, stride) in [(0usize, 32usize), (1, 32), (5, 64), (9, 416)] {
+                // Extremes included: stored codes 1 and 255 against query codes +-max are the saturation corner.
+                let codes: Vec<u8> = (0..rows * stride).map(|i| [1u8, 255, 128, (i * 37 % 255) as u8 + 1][i % 4]).collect();
+                let query: Vec<i8> =
+                    (0..stride).map(|i| [m, -m, m, (i as i32 * 11) % (2 * m + 1) - m][i % 4] as i8).collect();
+                let naive: Vec<i32> = codes
+                    .chunks_exact(stride)
+                    .map(|r| r.iter().zip(&query).map(|(&x, &q)| x as i32 * q as i32).sum())
+                    .collect();
+                let mut ours = vec![0; rows];
+                kernel.dots(&codes, stride, &query, &mut ours);
+                assert_eq!(ours, naive, "{kernel:?}, rows {rows}, stride {stride}");
+            }
+        }
     }
 
     #[test]
