@@ -11,9 +11,16 @@
 //!
 //! Candidates come back best first with all three scores; ties go to the lower node id. Embeddings are stored
 //! unit-norm, so a cosine is one dot product; the query is normalised into a reused scratch buffer, and the
-//! single-query path does not allocate once its buffers have grown. A batch scores the keyframes in
-//! cache-sized blocks against every query (the graph is read once per block, not once per query) with the same
-//! dot-product kernel, so its results are bit-identical to one-by-one calls.
+//! single-query path does not allocate once its buffers have grown.
+//!
+//! Hybrid and Keyframe only read the keyframe scores of the `top_k` nodes by keyframe score, so they first
+//! score an 8-bit copy of the keyframes (the graph's [`KeyframeCodes`], a quarter of the bytes) with a rigorous
+//! bound on each row's error, and compute exact f32 scores only for the nodes that can still make the `top_k`
+//! (see "coarse pass" below). Every score in a Candidate is the exact f32 value, and candidates, scores and
+//! order are bit-identical to scoring every keyframe exactly, which Object mode (whose keyframe tie-breaks
+//! span all nodes) and `top_k >= N` still do. A batch runs the same passes with the codes (or, for the exact
+//! scan, the keyframes) in cache-sized blocks against every query, so the graph is read once per block, not
+//! once per query, and its results are bit-identical to one-by-one calls.
 
 use std::cmp::Ordering;
 
@@ -114,8 +121,8 @@ impl Retriever {
     }
 }
 
-/// Number of keyframe rows scored against every query of a batch before moving on (~400 KB at C = 384, an L2's
-/// worth).
+/// Number of keyframe rows scored against every query of a batch before moving on (~400 KB of f32 at C = 384,
+/// an L2's worth; 100 KB of codes).
 const BATCH_BLOCK_ROWS: usize = 256;
 /// Bytes of queries scored against one keyframe row while it sits in L1 (half a 48 KB L1).
 const BATCH_GROUP_BYTES: usize = 24 * 1024;
@@ -128,7 +135,7 @@ pub fn localize_batch(graph: &SmgGraph, queries: &[Query<'_>], mode: Mode, top_k
     let dim = graph.dim();
     let mut results = Vec::with_capacity(queries.len());
     let mut scratch = Retriever::new();
-    let (mut unit, mut objects) = (Vec::new(), Vec::new());
+    let (mut unit, mut objects, mut candidates) = (Vec::new(), Vec::new(), Vec::new());
     for chunk in queries.chunks(BATCH_QUERIES) {
         let mut prepared = Vec::with_capacity(chunk.len());
         let mut units = vec![0.0f32; chunk.len() * dim];
@@ -142,10 +149,21 @@ pub fn localize_batch(graph: &SmgGraph, queries: &[Query<'_>], mode: Mode, top_k
             prepared.push(q);
         }
         let mut table = vec![f32::NEG_INFINITY; chunk.len() * n];
-        batch_keyframe_scores(graph, &units, &mut table);
+        // As in `localize_into`: the coarse pass where only the top_k by keyframe score matter.
+        let pruned = mode != Mode::Object
+            && top_k < n
+            && batch_pruned_keyframe_scores(graph, &units, top_k, &mut table, &mut candidates);
+        if !pruned {
+            batch_keyframe_scores(graph, &units, &mut table);
+        }
         for (b, q) in prepared.iter().enumerate() {
             let mut out = Vec::with_capacity(top_k);
-            all_nodes(&mut scratch.order, n);
+            if pruned {
+                scratch.order.clear();
+                scratch.order.extend_from_slice(&candidates[b]);
+            } else {
+                all_nodes(&mut scratch.order, n);
+            }
             rank(
                 graph,
                 &table[b * n..(b + 1) * n],
@@ -193,15 +211,92 @@ fn prepare<'q>(
             query.object_embeddings.len()
         ));
     }
-    let norm = row_norm(query.embedding, "embedding", 0)?;
     unit.clear();
-    unit.extend(query.embedding.iter().map(|v| (*v as f64 / norm) as f32));
     objects.clear();
-    for (i, row) in query.object_embeddings.chunks_exact(dim).enumerate() {
-        let norm = row_norm(row, "object embeddings", i)?;
-        objects.extend(row.iter().map(|v| (*v as f64 / norm) as f32));
+    // Row 0 is the query, rows 1.. its objects; 8 at a time, so their sums of squares run side by side.
+    let total = 1 + q;
+    let row = |j: usize| if j == 0 { query.embedding } else { &query.object_embeddings[(j - 1) * dim..j * dim] };
+    for first in (0..total).step_by(8) {
+        let squares = sums_of_squares(std::array::from_fn(|k| row((first + k).min(total - 1))), dim);
+        for (j, sq) in (first..total.min(first + 8)).zip(squares) {
+            let (row, norm) = (row(j), sq.sqrt());
+            // A NaN or inf makes the f64 sum of squares NaN or inf (finite f32 squares cannot overflow f64).
+            if !(norm > 1e-12 && norm.is_finite()) {
+                // `row_norm` words the error (a non-finite or numerically zero row).
+                match j {
+                    0 => row_norm(row, "embedding", 0)?,
+                    _ => row_norm(row, "object embeddings", j - 1)?,
+                };
+            }
+            scale_row(row, norm, if j == 0 { &mut *unit } else { &mut *objects });
+        }
     }
     Ok(Prepared { categories: query.object_categories })
+}
+
+/// f64 sums of squares of 8 rows of width `dim`, each summed in index order like `row_norm` (same bits); the
+/// 8 sums run side by side instead of one dependency chain after another.
+fn sums_of_squares(rows: [&[f32]; 8], dim: usize) -> [f64; 8] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if has_avx2_fma() {
+            // SAFETY: the CPU supports the features the copy is compiled for (checked just above).
+            return unsafe { x86::sums_of_squares(rows, dim) };
+        }
+    }
+    sums_of_squares_with(rows, dim)
+}
+
+/// The body of [`sums_of_squares`] and of its AVX2 copy (4 rows per instruction; no reordering of any sum,
+/// and Rust never fuses a multiply and an add, so the bits are the same).
+#[inline(always)]
+fn sums_of_squares_with(rows: [&[f32]; 8], dim: usize) -> [f64; 8] {
+    let rows = rows.map(|r| &r[..dim]);
+    let mut acc = [0.0f64; 8];
+    for i in 0..dim {
+        for (a, row) in acc.iter_mut().zip(&rows) {
+            *a += row[i] as f64 * row[i] as f64;
+        }
+    }
+    acc
+}
+
+/// Appends `(v as f64 / norm) as f32` for each `v` of `row`, bit for bit, mostly without dividing.
+///
+/// `p = v * (1 / norm)` is within 3 f64 ulps of the quotient `v / norm` (three roundings), so both round to
+/// the same f32 unless an f32 rounding midpoint lies between them, i.e. unless the 29 bits f32 drops from `p`
+/// are within a few units of half (a chance of ~2^-24 per value); such a row, or one with f32-subnormal
+/// values, is divided instead.
+fn scale_row(row: &[f32], norm: f64, out: &mut Vec<f32>) {
+    let start = out.len();
+    out.resize(start + row.len(), 0.0);
+    #[cfg(target_arch = "x86_64")]
+    {
+        if has_avx2_fma() {
+            // SAFETY: the CPU supports the features the copy is compiled for (checked just above).
+            return unsafe { x86::scale_row(row, norm, &mut out[start..]) };
+        }
+    }
+    scale_row_with(row, norm, &mut out[start..])
+}
+
+/// The body of [`scale_row`] and of its AVX2 copy.
+#[inline(always)]
+fn scale_row_with(row: &[f32], norm: f64, out: &mut [f32]) {
+    const DROPPED: u64 = (1 << 29) - 1;
+    const HALF: u64 = 1 << 28;
+    let inverse = 1.0 / norm;
+    let mut unsure = false;
+    for (o, &v) in out.iter_mut().zip(row) {
+        let p = v as f64 * inverse;
+        unsure |= ((p.to_bits() & DROPPED).wrapping_sub(HALF - 16) <= 32) | (p.abs() < 1e-37);
+        *o = p as f32;
+    }
+    if unsure {
+        for (o, &v) in out.iter_mut().zip(row) {
+            *o = (v as f64 / norm) as f32;
+        }
+    }
 }
 
 /// Highest keyframe cosine per node, into `node_scores` (pre-filled with -inf).
@@ -229,7 +324,7 @@ fn keyframe_scores(graph: &SmgGraph, unit: &[f32], node_scores: &mut [f32]) {
 // The bound. With a row x, its codes c and scale s (x' = s c), the query q, its codes d and scale t (q' = t d):
 //   x.q - x'.q' = (x - x').q + x'.(q - q'),  so  |x.q - x'.q'| <= ||x - x'|| ||q|| + ||x'|| ||q - q'||
 // (Cauchy-Schwarz). The exact kernel's own rounding adds at most gamma ||x|| ||q|| with gamma = m u / (1 - m u),
-// m the longest rounding chain of a dot (< C + 64 for both kernels), u = 2^-24; `CODE_GAMMA` doubles that. The
+// m the longest rounding chain of a dot (< C + 64 for both kernels), u = 2^-24; `code_gamma` doubles that. The
 // f32 arithmetic of the estimate and of the bound themselves is covered by `BOUND_SLACK`.
 
 /// Absolute slack for the f32 rounding of the estimate `s t (c.d)` and of the bound arithmetic (each well
@@ -286,6 +381,7 @@ impl CodeKernel {
     }
 }
 
+/// `2 (C + 64) u`: twice the dot kernels' worst-case relative rounding error (see the bound above).
 fn code_gamma(dim: usize) -> f64 {
     (dim as f64 + 64.0) * f32::EPSILON as f64
 }
@@ -349,22 +445,22 @@ impl KeyframeCodes {
 /// Per-query scratch of the coarse pass.
 #[derive(Debug, Default, Clone)]
 struct Coarse {
-    /// Query codes in `[-63, 63]`, zero-padded to the row stride.
+    /// Query codes within the kernel's `query_code_max`, zero-padded to the row stride.
     query: Vec<i8>,
     /// Per row: the integer dot of the row's stored codes with the query codes.
     dots: Vec<i32>,
-    /// Per row: estimate of its exact score, and the most the two can differ by.
-    estimate: Vec<f32>,
-    bound: Vec<f32>,
+    /// Per row: lower and upper bound of its exact score.
+    row_lo: Vec<f32>,
+    row_hi: Vec<f32>,
     /// Per node: lower / upper bound of its exact keyframe score.
     node_lo: Vec<f32>,
     node_hi: Vec<f32>,
+    /// The `top_k` largest values seen (thresholds).
     kth: Vec<f32>,
 }
 
-/// Fills the coarse bounds of `unit` on `graph` into `s`: per row an estimate and a bound with
-/// `|exact - estimate| <= bound`, per node the implied lower / upper bounds of its keyframe score. False (and
-/// nothing filled) if the query cannot be quantised.
+/// Fills the coarse bounds of `unit` on `graph` into `s`: per row `row_lo <= exact score <= row_hi`, per node
+/// the implied bounds of its keyframe score. False if the query cannot be quantised (a zero vector).
 fn coarse_bounds(graph: &SmgGraph, unit: &[f32], s: &mut Coarse) -> bool {
     let kernel = CodeKernel::detect();
     #[cfg(target_arch = "x86_64")]
@@ -377,56 +473,178 @@ fn coarse_bounds(graph: &SmgGraph, unit: &[f32], s: &mut Coarse) -> bool {
     coarse_bounds_with(graph, unit, s, kernel)
 }
 
+/// A quantised query: codes `d` with `q' = t d`, and its terms of the bound.
+#[derive(Debug, Clone, Copy)]
+struct QueryCode {
+    t: f32,
+    /// `128 sum(d)`: stored row codes are `c + 128`, so `c.d = stored.d - bias`.
+    bias: i32,
+    /// `||q||` and `||q - q'||`, rounded up.
+    norm: f32,
+    residual: f32,
+}
+
+impl QueryCode {
+    /// Quantises `unit` into `codes` (`stride` long, zero-padded); None if `unit` is zero (never for a unit
+    /// query). Any rounding will do, the bound uses the codes actually chosen: half away from zero by hand, as
+    /// `f32::round` is a libm call on the x86-64 baseline.
+    #[inline(always)]
+    fn new(unit: &[f32], kernel: CodeKernel, codes: &mut [i8]) -> Option<Self> {
+        let max = max_abs(unit);
+        if max <= 0.0 {
+            return None;
+        }
+        let code_max = kernel.query_code_max();
+        let (t, inv) = (max / code_max, code_max / max);
+        codes.fill(0);
+        for (d, &v) in codes.iter_mut().zip(unit) {
+            *d = ((v * inv + 0.5f32.copysign(v)) as i32).clamp(-(code_max as i32), code_max as i32) as i8;
+        }
+        // ||q|| and ||q - q'|| in f64 (4 partial sums, for speed), rounded up.
+        // ||q|| and ||q - q'|| in f64, 4 partial sums wide so the loop vectorises.
+        let (mut code_sum, mut residual, mut length) = (0i32, [0.0f64; 4], [0.0f64; 4]);
+        let (whole, rest) = (unit.len() / 4 * 4, unit.len() % 4);
+        for (d, v) in codes[..whole].chunks_exact(4).zip(unit[..whole].chunks_exact(4)) {
+            for k in 0..4 {
+                code_sum += d[k] as i32;
+                residual[k] += (v[k] as f64 - t as f64 * d[k] as f64).powi(2);
+                length[k] += v[k] as f64 * v[k] as f64;
+            }
+        }
+        for (&d, &v) in codes[whole..whole + rest].iter().zip(&unit[whole..]) {
+            code_sum += d as i32;
+            residual[0] += (v as f64 - t as f64 * d as f64).powi(2);
+            length[0] += v as f64 * v as f64;
+        }
+        Some(Self {
+            t,
+            bias: 128 * code_sum,
+            norm: up(length.iter().sum::<f64>().sqrt()),
+            residual: up(residual.iter().sum::<f64>().sqrt()),
+        })
+    }
+
+    /// Estimate of row `r`'s exact score from its integer dot, and the most the two can differ by.
+    #[inline(always)]
+    fn bounds(&self, scale: f32, residual: f32, norm: f32, dot: i32) -> (f32, f32) {
+        let estimate = (scale * self.t) * (dot - self.bias) as f32;
+        (estimate, residual * self.norm + norm * self.residual + BOUND_SLACK)
+    }
+}
+
 /// The body of [`coarse_bounds`]; inlined into an AVX2 copy, where its loops vectorise 8 wide.
 #[inline(always)]
 fn coarse_bounds_with(graph: &SmgGraph, unit: &[f32], s: &mut Coarse, kernel: CodeKernel) -> bool {
     let codes = graph.keyframe_codes();
-    let max = unit.iter().fold(0.0f32, |m, v| fmax(m, v.abs()));
-    if !(max > 0.0) {
-        return false;
-    }
-    // Quantise the query: any rounding will do, the bound uses the codes actually chosen. Half away from zero
-    // by hand, as `f32::round` is a libm call on the x86-64 baseline.
-    let code_max = kernel.query_code_max();
-    let (t, inv) = (max / code_max, code_max / max);
     s.query.clear();
     s.query.resize(codes.stride, 0);
-    for (d, &v) in s.query.iter_mut().zip(unit) {
-        *d = ((v * inv + 0.5f32.copysign(v)) as i32).clamp(-(code_max as i32), code_max as i32) as i8;
-    }
-    // The query's bound terms ||q|| and ||q - q'||, in f64 (4 partial sums, for speed), rounded up.
-    let (mut code_sum, mut residual, mut length) = (0i32, [0.0f64; 4], [0.0f64; 4]);
-    for (i, (&d, &v)) in s.query.iter().zip(unit).enumerate() {
-        code_sum += d as i32;
-        residual[i % 4] += (v as f64 - t as f64 * d as f64).powi(2);
-        length[i % 4] += v as f64 * v as f64;
-    }
-    let (q_norm, q_residual) = (up(length.iter().sum::<f64>().sqrt()), up(residual.iter().sum::<f64>().sqrt()));
-    // Stored codes are c + 128, so c.d = stored.d - 128 sum(d).
-    let bias = 128 * code_sum;
-
+    let Some(q) = QueryCode::new(unit, kernel, &mut s.query) else {
+        return false;
+    };
     let rows = graph.arrays().keyframe_node.len();
     s.dots.clear();
     s.dots.resize(rows, 0);
     kernel.dots(&codes.codes, codes.stride, &s.query, &mut s.dots);
-    s.estimate.clear();
-    s.estimate.extend(s.dots.iter().zip(&codes.scale).map(|(&d, &scale)| (scale * t) * (d - bias) as f32));
-    s.bound.clear();
-    s.bound.extend(codes.residual.iter().zip(&codes.norm).map(|(&r, &n)| r * q_norm + n * q_residual + BOUND_SLACK));
-
+    // Written as zips over equal-length slices so the loop vectorises.
+    s.row_lo.clear();
+    s.row_lo.resize(rows, 0.0);
+    s.row_hi.clear();
+    s.row_hi.resize(rows, 0.0);
+    let per_row = codes.scale.iter().zip(&codes.residual).zip(&codes.norm).zip(&s.dots);
+    for ((lo, hi), (((&scale, &residual), &norm), &dot)) in s.row_lo.iter_mut().zip(s.row_hi.iter_mut()).zip(per_row) {
+        let (estimate, bound) = q.bounds(scale, residual, norm, dot);
+        (*lo, *hi) = (estimate - bound, estimate + bound);
+    }
     let offsets = graph.keyframe_offsets();
     s.node_lo.clear();
     s.node_hi.clear();
     for w in offsets.windows(2) {
-        let (mut lo, mut hi) = (f32::NEG_INFINITY, f32::NEG_INFINITY);
-        for (e, b) in s.estimate[w[0]..w[1]].iter().zip(&s.bound[w[0]..w[1]]) {
-            lo = fmax(lo, e - b);
-            hi = fmax(hi, e + b);
-        }
-        s.node_lo.push(lo);
-        s.node_hi.push(hi);
+        s.node_lo.push(s.row_lo[w[0]..w[1]].iter().fold(f32::NEG_INFINITY, |m, &v| fmax(m, v)));
+        s.node_hi.push(s.row_hi[w[0]..w[1]].iter().fold(f32::NEG_INFINITY, |m, &v| fmax(m, v)));
     }
     true
+}
+
+/// The `top_k`-th largest of `values` (`0 < top_k <= values.len()`), using `scratch`.
+fn kth_largest(values: &[f32], top_k: usize, scratch: &mut Vec<f32>) -> f32 {
+    scratch.clear();
+    if top_k <= 32 {
+        // One comparison for most values.
+        values.iter().for_each(|&v| insert_top(scratch, top_k, v));
+        return scratch[top_k - 1];
+    }
+    scratch.extend_from_slice(values);
+    *scratch.select_nth_unstable_by(top_k - 1, |x, y| y.total_cmp(x)).1
+}
+
+/// [`pruned_keyframe_scores`] for a batch (`units` is `(B, C)`, `table` is `(B, N)` pre-filled with -inf): the
+/// codes go by blocks that stay in L2 against every query, so they are read from memory once per batch. The
+/// candidates of query `b` go to `candidates[b]`. A candidate's score is the max over all its rows (no per-row
+/// filter here), the same value. False (nothing done) if a query cannot be quantised.
+fn batch_pruned_keyframe_scores(
+    graph: &SmgGraph,
+    units: &[f32],
+    top_k: usize,
+    table: &mut [f32],
+    candidates: &mut Vec<Vec<u32>>,
+) -> bool {
+    let (a, codes, kernel) = (graph.arrays(), graph.keyframe_codes(), CodeKernel::detect());
+    let (dim, n, stride) = (a.dim, graph.num_nodes(), codes.stride);
+    let b = units.len() / dim;
+    let mut query = vec![0i8; b * stride];
+    let mut q = Vec::with_capacity(b);
+    for (unit, code) in units.chunks_exact(dim).zip(query.chunks_exact_mut(stride)) {
+        match QueryCode::new(unit, kernel, code) {
+            Some(c) => q.push(c),
+            None => return false,
+        }
+    }
+    let (mut node_lo, mut node_hi) = (vec![f32::NEG_INFINITY; b * n], vec![f32::NEG_INFINITY; b * n]);
+    let rows = a.keyframe_node.len();
+    let mut dots = vec![0i32; BATCH_BLOCK_ROWS];
+    for start in (0..rows).step_by(BATCH_BLOCK_ROWS) {
+        let end = (start + BATCH_BLOCK_ROWS).min(rows);
+        let block = &codes.codes[start * stride..end * stride];
+        for (i, qc) in q.iter().enumerate() {
+            kernel.dots(block, stride, &query[i * stride..(i + 1) * stride], &mut dots[..end - start]);
+            let (lo, hi) = (&mut node_lo[i * n..(i + 1) * n], &mut node_hi[i * n..(i + 1) * n]);
+            for (r, &dot) in (start..end).zip(&dots) {
+                let (estimate, bound) = qc.bounds(codes.scale[r], codes.residual[r], codes.norm[r], dot);
+                let node = a.keyframe_node[r] as usize;
+                lo[node] = fmax(lo[node], estimate - bound);
+                hi[node] = fmax(hi[node], estimate + bound);
+            }
+        }
+    }
+    let offsets = graph.keyframe_offsets();
+    let mut scratch = Vec::new();
+    candidates.clear();
+    for (i, unit) in units.chunks_exact(dim).enumerate() {
+        let (lo, hi) = (&node_lo[i * n..(i + 1) * n], &node_hi[i * n..(i + 1) * n]);
+        let threshold = kth_largest(lo, top_k, &mut scratch);
+        let mut kept = Vec::new();
+        for node in (0..n).filter(|&node| hi[node] >= threshold) {
+            kept.push(node as u32);
+            let rows = &a.keyframes[offsets[node] * dim..offsets[node + 1] * dim];
+            table[i * n + node] = rows.chunks_exact(dim).fold(f32::NEG_INFINITY, |m, row| m.max(dot(row, unit)));
+        }
+        candidates.push(kept);
+    }
+    true
+}
+
+/// Largest magnitude of a finite row, 8 partial maxima wide so it vectorises.
+#[inline(always)]
+fn max_abs(row: &[f32]) -> f32 {
+    let mut lanes = [0.0f32; 8];
+    let chunks = row.chunks_exact(8);
+    let rest = chunks.remainder().iter().fold(0.0f32, |m, v| fmax(m, v.abs()));
+    for c in chunks {
+        for (l, v) in lanes.iter_mut().zip(c) {
+            *l = fmax(*l, v.abs());
+        }
+    }
+    lanes.iter().fold(rest, |m, &v| fmax(m, v))
 }
 
 /// Max of two non-NaN floats (a plain compare, without `f32::max`'s NaN handling).
@@ -457,26 +675,44 @@ fn pruned_keyframe_scores(
     let dim = a.dim;
     // At least top_k nodes score >= the top_k-th largest lower bound, so a node whose upper bound is below it
     // scores strictly less than top_k others and cannot be in the result (equal may tie and win on id: kept).
-    s.kth.clear();
-    s.kth.extend_from_slice(&s.node_lo);
-    let (_, &mut threshold, _) = s.kth.select_nth_unstable_by(top_k - 1, |x, y| y.total_cmp(x));
+    let threshold = kth_largest(&s.node_lo, top_k, &mut s.kth);
     candidates.clear();
-    for node in 0..graph.num_nodes() {
-        if s.node_hi[node] < threshold {
-            continue;
+    candidates.extend((0..graph.num_nodes() as u32).filter(|&node| s.node_hi[node as usize] >= threshold));
+    // Best upper bound first: once top_k nodes are scored exactly, a node whose upper bound is below the
+    // top_k-th exact score so far is out too (strictly below top_k others), and so is every node after it.
+    candidates.sort_unstable_by(|&x, &y| s.node_hi[y as usize].total_cmp(&s.node_hi[x as usize]));
+    s.kth.clear();
+    let mut kept = 0;
+    for i in 0..candidates.len() {
+        let node = candidates[i] as usize;
+        if s.kth.len() == top_k && s.node_hi[node] < s.kth[top_k - 1] {
+            break;
         }
-        candidates.push(node as u32);
         // Same max, in the same row order, as the exact scan: a row whose upper bound is below the node's lower
         // bound is strictly below the node's maximum, so leaving it out changes no bit.
         let mut best = f32::NEG_INFINITY;
         for r in offsets[node]..offsets[node + 1] {
-            if s.estimate[r] + s.bound[r] >= s.node_lo[node] {
+            if s.row_hi[r] >= s.node_lo[node] {
                 best = best.max(dot(&a.keyframes[r * dim..(r + 1) * dim], unit));
             }
         }
         node_scores[node] = best;
+        candidates[kept] = node as u32;
+        kept += 1;
+        insert_top(&mut s.kth, top_k, best);
     }
+    candidates.truncate(kept);
     true
+}
+
+/// Keeps `top` the (at most) `k` largest values seen, descending.
+fn insert_top(top: &mut Vec<f32>, k: usize, v: f32) {
+    if top.len() == k && v <= top[k - 1] {
+        return;
+    }
+    let at = top.partition_point(|&x| x >= v);
+    top.insert(at, v);
+    top.truncate(k);
 }
 
 /// `scores[node[r]] = max(scores[node[r]], rows[r] . unit)` over all rows `r`.
@@ -713,6 +949,16 @@ mod x86 {
             i += 1;
         }
         horizontal(_mm256_add_ps(_mm256_add_ps(acc[0], acc[1]), _mm256_add_ps(acc[2], acc[3]))) + tail
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn sums_of_squares(rows: [&[f32]; 8], dim: usize) -> [f64; 8] {
+        super::sums_of_squares_with(rows, dim)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn scale_row(row: &[f32], norm: f64, out: &mut [f32]) {
+        super::scale_row_with(row, norm, out)
     }
 
     #[target_feature(enable = "avx2,fma")]
@@ -955,19 +1201,21 @@ mod tests {
     }
 
     /// Checks, for one query, that every row's exact score is within its coarse bound and that every mode and
-    /// top_k gives bit-identical candidates on the pruned and the exact path.
+    /// top_k gives bit-identical candidates on the pruned (single and batch) and the exact path.
     fn check_query(g: &SmgGraph, embedding: &[f32], objects: &[f32]) -> std::result::Result<(), String> {
         let dim = g.dim();
         let categories: Vec<u32> = (0..objects.len() / dim).map(|i| (i % 3) as u32).collect();
         let query = Query { embedding, object_categories: &categories, object_embeddings: objects };
         let (mut unit, mut scratch_objects, mut coarse) = (Vec::new(), Vec::new(), Coarse::default());
         prepare(g, &query, 1, &mut unit, &mut scratch_objects).unwrap();
-        assert!(coarse_bounds(g, &unit, &mut coarse));
         let a = g.arrays();
-        for (r, row) in a.keyframes.chunks_exact(dim).enumerate() {
-            let (exact, e, b) = (dot(row, &unit), coarse.estimate[r], coarse.bound[r]);
-            if !(e - b <= exact && exact <= e + b) {
-                return Err(format!("row {r}: exact {exact} outside {e} +- {b}"));
+        for kernel in kernels() {
+            assert!(coarse_bounds_with(g, &unit, &mut coarse, kernel));
+            for (r, row) in a.keyframes.chunks_exact(dim).enumerate() {
+                let (exact, lo, hi) = (dot(row, &unit), coarse.row_lo[r], coarse.row_hi[r]);
+                if !(lo <= exact && exact <= hi) {
+                    return Err(format!("{kernel:?}, row {r}: exact {exact} outside [{lo}, {hi}]"));
+                }
             }
         }
         let mut r = Retriever::new();
@@ -977,6 +1225,11 @@ mod tests {
                 let exact = exact_localize(g, &query, mode, top_k);
                 if bits(&ours) != bits(&exact) {
                     return Err(format!("{mode:?} top_k {top_k}: {ours:?} != {exact:?}"));
+                }
+                for batch in localize_batch(g, &[query, Query::image(&unit), query], mode, top_k).unwrap().iter().step_by(2) {
+                    if bits(batch) != bits(&exact) {
+                        return Err(format!("batch, {mode:?} top_k {top_k}: {batch:?} != {exact:?}"));
+                    }
                 }
             }
         }
@@ -1027,14 +1280,19 @@ mod tests {
         }
     }
 
-    #[test]
-    fn code_kernels_agree() {
+    /// Every integer kernel this CPU can run.
+    fn kernels() -> Vec<CodeKernel> {
         let mut kernels = vec![CodeKernel::Portable, CodeKernel::detect()];
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             kernels.push(CodeKernel::Avx2);
         }
-        for kernel in kernels {
+        kernels
+    }
+
+    #[test]
+    fn code_kernels_agree() {
+        for kernel in kernels() {
             let m = kernel.query_code_max() as i32;
             for (rows, stride) in [(0usize, 32usize), (1, 32), (5, 64), (9, 416)] {
                 // Extremes included: stored codes 1 and 255 against query codes +-max are the saturation corner.
@@ -1050,6 +1308,34 @@ mod tests {
                 assert_eq!(ours, naive, "{kernel:?}, rows {rows}, stride {stride}");
             }
         }
+    }
+
+    #[test]
+    fn scaling_equals_division_bit_for_bit() {
+        let mut x = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let mut out = Vec::new();
+        for _ in 0..2000 {
+            // Random values and norms, plus norms that put v / norm on or next to an f32 rounding midpoint.
+            let row: Vec<f32> = (0..37).map(|_| f32::from_bits((next() as u32 & 0x807f_ffff) | 0x3f00_0000)).collect();
+            let mid = f64::from_bits((1.0f64.to_bits() & !((1 << 29) - 1)) | (1 << 28)) * 0.75;
+            for norm in [1.0 + (next() % 1000) as f64 / 7.0, row[0] as f64 / mid, row[1] as f64 / f64::from_bits(mid.to_bits() + 1), 3e-30] {
+                out.clear();
+                scale_row(&row, norm.abs(), &mut out);
+                let exact: Vec<u32> = row.iter().map(|v| ((*v as f64 / norm.abs()) as f32).to_bits()).collect();
+                assert_eq!(out.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), exact, "norm {norm}");
+            }
+        }
+        // Subnormal results and zeros too.
+        out.clear();
+        let row = [1e-30f32, -0.0, 0.0, f32::MIN_POSITIVE];
+        scale_row(&row, 1e10, &mut out);
+        assert_eq!(out.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), row.map(|v| ((v as f64 / 1e10) as f32).to_bits()));
     }
 
     #[test]
