@@ -93,17 +93,30 @@ def _shape_text(shape: Sequence[int | None]) -> str:
     return "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
 
 
+# dtype objects made once: comparing an array's dtype with `np.float32` converts the type on every call.
+_F32, _F64, _U32 = np.dtype(np.float32), np.dtype(np.float64), np.dtype(np.uint32)
+
+
 def _floats(value: Any, name: str, shape: Sequence[int | None], check_finite: bool = True) -> np.ndarray:
     """float32/float64 array-like of the given shape (None = any length) -> C-contiguous float32. Query paths skip
     the finiteness scan (`check_finite=False`) because the core checks every value it reads anyway."""
     arr = np.asarray(value)
-    if arr.dtype not in (np.float32, np.float64):
+    if arr.dtype != _F32 and arr.dtype != _F64:
         raise InvalidInputError(f"{name} must be a float32 or float64 array, got dtype {arr.dtype}")
-    if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
+    # (A plain loop: a generator expression here costs more than a small retrieval's core work.)
+    bad = arr.ndim != len(shape)
+    if not bad:
+        for s, a in zip(shape, arr.shape):
+            if s is not None and s != a:
+                bad = True
+    if bad:
         raise InvalidInputError(f"{name} must have shape {_shape_text(shape)}, got {arr.shape}")
     if check_finite and not np.isfinite(arr).all():
         raise InvalidInputError(f"{name} holds NaN or inf; expected finite values")
-    return np.ascontiguousarray(arr, dtype=np.float32)
+    return np.ascontiguousarray(arr, dtype=_F32)
+
+
+_U32_MAX = int(np.iinfo(np.uint32).max)
 
 
 def _ids(value: Any, name: str, length: int | None = None) -> np.ndarray:
@@ -113,9 +126,17 @@ def _ids(value: Any, name: str, length: int | None = None) -> np.ndarray:
         raise InvalidInputError(f"{name} must be a 1-D integer array, got dtype {arr.dtype} and shape {arr.shape}")
     if length is not None and len(arr) != length:
         raise InvalidInputError(f"{name} must have {length} entries, got {len(arr)}")
-    if arr.size and (arr.min() < 0 or arr.max() > np.iinfo(np.uint32).max):
-        raise InvalidInputError(f"{name} must hold ids in [0, 2**32), got values in [{arr.min()}, {arr.max()}]")
-    return np.ascontiguousarray(arr, dtype=np.uint32)
+    if arr.size and arr.dtype != _U32:
+        # A query's few ids are range-checked as Python ints: two numpy reductions would cost more than the
+        # retrieval itself on a small graph.
+        if arr.size <= 64:
+            ids = arr.tolist()
+            lo, hi = min(ids), max(ids)
+        else:
+            lo, hi = arr.min(), arr.max()
+        if lo < 0 or hi > _U32_MAX:
+            raise InvalidInputError(f"{name} must hold ids in [0, 2**32), got values in [{lo}, {hi}]")
+    return np.ascontiguousarray(arr, dtype=_U32)
 
 
 def _node(value: Any, name: str) -> int:
