@@ -421,13 +421,14 @@ impl KeyframeCodes {
             norm: Vec::with_capacity(rows),
         };
         for row in keyframes.chunks_exact(dim) {
-            let max = row.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            let max = max_abs(row);
             // A graph's rows are unit and finite; a zero row (impossible) would get scale 1 and codes 0.
-            let scale = if max > 0.0 { max / 127.0 } else { 1.0 };
+            let (scale, inv) = if max > 0.0 { (max / 127.0, 127.0 / max) } else { (1.0, 0.0) };
             let (mut residual, mut norm, mut length) = (0.0f64, 0.0f64, 0.0f64);
             for &v in row {
-                let c = (v / scale).round().clamp(-127.0, 127.0);
-                out.codes.push((c as i32 + 128) as u8);
+                // Any rounding will do (the bound uses the codes chosen); half away from zero without libm.
+                let c = ((v * inv + 0.5f32.copysign(v)) as i32).clamp(-127, 127);
+                out.codes.push((c + 128) as u8);
                 let approx = scale as f64 * c as f64;
                 residual += (v as f64 - approx).powi(2);
                 norm += approx * approx;
