@@ -213,12 +213,21 @@ fn prepare<'q>(
     }
     unit.clear();
     objects.clear();
-    // Row 0 is the query, rows 1.. its objects; 8 at a time, so their sums of squares run side by side.
+    // Row 0 is the query, rows 1.. its objects; 8, 4, 2 or 1 at a time (no padding rows), so their sums of
+    // squares run side by side.
     let total = 1 + q;
     let row = |j: usize| if j == 0 { query.embedding } else { &query.object_embeddings[(j - 1) * dim..j * dim] };
-    for first in (0..total).step_by(8) {
-        let squares = sums_of_squares(std::array::from_fn(|k| row((first + k).min(total - 1))), dim);
-        for (j, sq) in (first..total.min(first + 8)).zip(squares) {
+    let mut first = 0;
+    while first < total {
+        let (size, squares) = match total - first {
+            8.. => (8, sums_of_squares::<8>(std::array::from_fn(|k| row(first + k)), dim)),
+            4..=7 => (4, widen(sums_of_squares::<4>(std::array::from_fn(|k| row(first + k)), dim))),
+            2 | 3 => (2, widen(sums_of_squares::<2>(std::array::from_fn(|k| row(first + k)), dim))),
+            _ => (1, widen(sums_of_squares::<1>([row(first)], dim))),
+        };
+        let group = first..first + size;
+        first += size;
+        for (j, sq) in group.zip(squares) {
             let (row, norm) = (row(j), sq.sqrt());
             // A NaN or inf makes the f64 sum of squares NaN or inf (finite f32 squares cannot overflow f64).
             if !(norm > 1e-12 && norm.is_finite()) {
@@ -234,9 +243,14 @@ fn prepare<'q>(
     Ok(Prepared { categories: query.object_categories })
 }
 
-/// f64 sums of squares of 8 rows of width `dim`, each summed in index order like `row_norm` (same bits); the
-/// 8 sums run side by side instead of one dependency chain after another.
-fn sums_of_squares(rows: [&[f32]; 8], dim: usize) -> [f64; 8] {
+/// `a` in the first entries of an 8-array.
+fn widen<const N: usize>(a: [f64; N]) -> [f64; 8] {
+    std::array::from_fn(|i| if i < N { a[i] } else { 0.0 })
+}
+
+/// f64 sums of squares of `N` rows of width `dim`, each summed in index order like `row_norm` (same bits);
+/// the `N` sums run side by side instead of one dependency chain after another.
+fn sums_of_squares<const N: usize>(rows: [&[f32]; N], dim: usize) -> [f64; N] {
     #[cfg(target_arch = "x86_64")]
     {
         if has_avx2_fma() {
@@ -247,12 +261,12 @@ fn sums_of_squares(rows: [&[f32]; 8], dim: usize) -> [f64; 8] {
     sums_of_squares_with(rows, dim)
 }
 
-/// The body of [`sums_of_squares`] and of its AVX2 copy (4 rows per instruction; no reordering of any sum,
-/// and Rust never fuses a multiply and an add, so the bits are the same).
+/// The body of [`sums_of_squares`] and of its AVX2 copy (rows side by side in a vector; no reordering of
+/// any sum, and Rust never fuses a multiply and an add, so the bits are the same).
 #[inline(always)]
-fn sums_of_squares_with(rows: [&[f32]; 8], dim: usize) -> [f64; 8] {
+fn sums_of_squares_with<const N: usize>(rows: [&[f32]; N], dim: usize) -> [f64; N] {
     let rows = rows.map(|r| &r[..dim]);
-    let mut acc = [0.0f64; 8];
+    let mut acc = [0.0f64; N];
     for i in 0..dim {
         for (a, row) in acc.iter_mut().zip(&rows) {
             *a += row[i] as f64 * row[i] as f64;
@@ -953,7 +967,7 @@ mod x86 {
     }
 
     #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn sums_of_squares(rows: [&[f32]; 8], dim: usize) -> [f64; 8] {
+    pub(super) unsafe fn sums_of_squares<const N: usize>(rows: [&[f32]; N], dim: usize) -> [f64; N] {
         super::sums_of_squares_with(rows, dim)
     }
 
@@ -1161,6 +1175,17 @@ mod tests {
         assert!(r.localize(&g, &Query::image(&[f32::NAN, 1.0]), Mode::Hybrid, 3).is_err());
         assert!(r.localize(&g, &Query::image(&[1.0, 0.0]), Mode::Hybrid, 0).is_err());
         assert!("bogus".parse::<Mode>().is_err());
+        // A bad object row is named by its index, whichever group of rows it is normalised in.
+        for bad in [0usize, 3, 8, 9] {
+            let mut objects = vec![1.0f32; 2 * 10];
+            objects[2 * bad + 1] = if bad % 2 == 0 { f32::NAN } else { 0.0 };
+            if bad % 2 == 1 {
+                objects[2 * bad] = 0.0;
+            }
+            let q = Query { embedding: &[1.0, 0.0], object_categories: &[1; 10], object_embeddings: &objects };
+            let err = r.localize(&g, &q, Mode::Hybrid, 3).unwrap_err().to_string();
+            assert!(err.contains(&format!("object embeddings row {bad} ")), "{err}");
+        }
     }
 
     /// The exact scan for every mode (what `localize_into` did before the coarse pass), the reference of the
