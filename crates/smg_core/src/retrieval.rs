@@ -11,9 +11,16 @@
 //!
 //! Candidates come back best first with all three scores; ties go to the lower node id. Embeddings are stored
 //! unit-norm, so a cosine is one dot product; the query is normalised into a reused scratch buffer, and the
-//! single-query path does not allocate once its buffers have grown. A batch scores the keyframes in
-//! cache-sized blocks against every query (the graph is read once per block, not once per query) with the same
-//! dot-product kernel, so its results are bit-identical to one-by-one calls.
+//! single-query path does not allocate once its buffers have grown.
+//!
+//! Hybrid and Keyframe only read the keyframe scores of the `top_k` nodes by keyframe score, so they first
+//! score an 8-bit copy of the keyframes (the graph's [`KeyframeCodes`], a quarter of the bytes) with a rigorous
+//! bound on each row's error, and compute exact f32 scores only for the nodes that can still make the `top_k`
+//! (see "coarse pass" below). Every score in a Candidate is the exact f32 value, and candidates, scores and
+//! order are bit-identical to scoring every keyframe exactly, which Object mode (whose keyframe tie-breaks
+//! span all nodes) and `top_k >= N` still do. A batch runs the same passes with the codes (or, for the exact
+//! scan, the keyframes) in cache-sized blocks against every query, so the graph is read once per block, not
+//! once per query, and its results are bit-identical to one-by-one calls.
 
 use std::cmp::Ordering;
 
@@ -72,6 +79,7 @@ pub struct Retriever {
     node_keyframe: Vec<f32>,
     node_object: Vec<f32>,
     order: Vec<u32>,
+    coarse: Coarse,
 }
 
 impl Retriever {
@@ -92,7 +100,15 @@ impl Retriever {
         let n = graph.num_nodes();
         self.node_keyframe.clear();
         self.node_keyframe.resize(n, f32::NEG_INFINITY);
-        keyframe_scores(graph, &self.query, &mut self.node_keyframe);
+        // Object mode may need every node's keyframe score (tie-breaks over all nodes): exact scan. The other
+        // modes only read the top_k nodes by keyframe score, which the coarse pass finds without the f32 scan.
+        let pruned = mode != Mode::Object
+            && top_k < n
+            && pruned_keyframe_scores(graph, &self.query, top_k, &mut self.coarse, &mut self.node_keyframe, &mut self.order);
+        if !pruned {
+            keyframe_scores(graph, &self.query, &mut self.node_keyframe);
+            all_nodes(&mut self.order, n);
+        }
         rank(graph, &self.node_keyframe, &q, &self.objects, mode, top_k, &mut self.order, &mut self.node_object, out);
         Ok(())
     }
@@ -105,8 +121,8 @@ impl Retriever {
     }
 }
 
-/// Number of keyframe rows scored against every query of a batch before moving on (~400 KB at C = 384, an L2's
-/// worth).
+/// Number of keyframe rows scored against every query of a batch before moving on (~400 KB of f32 at C = 384,
+/// an L2's worth; 100 KB of codes).
 const BATCH_BLOCK_ROWS: usize = 256;
 /// Bytes of queries scored against one keyframe row while it sits in L1 (half a 48 KB L1).
 const BATCH_GROUP_BYTES: usize = 24 * 1024;
@@ -119,7 +135,7 @@ pub fn localize_batch(graph: &SmgGraph, queries: &[Query<'_>], mode: Mode, top_k
     let dim = graph.dim();
     let mut results = Vec::with_capacity(queries.len());
     let mut scratch = Retriever::new();
-    let (mut unit, mut objects) = (Vec::new(), Vec::new());
+    let (mut unit, mut objects, mut candidates) = (Vec::new(), Vec::new(), Vec::new());
     for chunk in queries.chunks(BATCH_QUERIES) {
         let mut prepared = Vec::with_capacity(chunk.len());
         let mut units = vec![0.0f32; chunk.len() * dim];
@@ -133,9 +149,21 @@ pub fn localize_batch(graph: &SmgGraph, queries: &[Query<'_>], mode: Mode, top_k
             prepared.push(q);
         }
         let mut table = vec![f32::NEG_INFINITY; chunk.len() * n];
-        batch_keyframe_scores(graph, &units, &mut table);
+        // As in `localize_into`: the coarse pass where only the top_k by keyframe score matter.
+        let pruned = mode != Mode::Object
+            && top_k < n
+            && batch_pruned_keyframe_scores(graph, &units, top_k, &mut table, &mut candidates);
+        if !pruned {
+            batch_keyframe_scores(graph, &units, &mut table);
+        }
         for (b, q) in prepared.iter().enumerate() {
             let mut out = Vec::with_capacity(top_k);
+            if pruned {
+                scratch.order.clear();
+                scratch.order.extend_from_slice(&candidates[b]);
+            } else {
+                all_nodes(&mut scratch.order, n);
+            }
             rank(
                 graph,
                 &table[b * n..(b + 1) * n],
@@ -183,15 +211,106 @@ fn prepare<'q>(
             query.object_embeddings.len()
         ));
     }
-    let norm = row_norm(query.embedding, "embedding", 0)?;
     unit.clear();
-    unit.extend(query.embedding.iter().map(|v| (*v as f64 / norm) as f32));
     objects.clear();
-    for (i, row) in query.object_embeddings.chunks_exact(dim).enumerate() {
-        let norm = row_norm(row, "object embeddings", i)?;
-        objects.extend(row.iter().map(|v| (*v as f64 / norm) as f32));
+    // Row 0 is the query, rows 1.. its objects; 8, 4, 2 or 1 at a time (no padding rows), so their sums of
+    // squares run side by side.
+    let total = 1 + q;
+    let row = |j: usize| if j == 0 { query.embedding } else { &query.object_embeddings[(j - 1) * dim..j * dim] };
+    let mut first = 0;
+    while first < total {
+        let (size, squares) = match total - first {
+            8.. => (8, sums_of_squares::<8>(std::array::from_fn(|k| row(first + k)), dim)),
+            4..=7 => (4, widen(sums_of_squares::<4>(std::array::from_fn(|k| row(first + k)), dim))),
+            2 | 3 => (2, widen(sums_of_squares::<2>(std::array::from_fn(|k| row(first + k)), dim))),
+            _ => (1, widen(sums_of_squares::<1>([row(first)], dim))),
+        };
+        let group = first..first + size;
+        first += size;
+        for (j, sq) in group.zip(squares) {
+            let (row, norm) = (row(j), sq.sqrt());
+            // A NaN or inf makes the f64 sum of squares NaN or inf (finite f32 squares cannot overflow f64).
+            if !(norm > 1e-12 && norm.is_finite()) {
+                // `row_norm` words the error (a non-finite or numerically zero row).
+                match j {
+                    0 => row_norm(row, "embedding", 0)?,
+                    _ => row_norm(row, "object embeddings", j - 1)?,
+                };
+            }
+            scale_row(row, norm, if j == 0 { &mut *unit } else { &mut *objects });
+        }
     }
     Ok(Prepared { categories: query.object_categories })
+}
+
+/// `a` in the first entries of an 8-array.
+fn widen<const N: usize>(a: [f64; N]) -> [f64; 8] {
+    std::array::from_fn(|i| if i < N { a[i] } else { 0.0 })
+}
+
+/// f64 sums of squares of `N` rows of width `dim`, each summed in index order like `row_norm` (same bits);
+/// the `N` sums run side by side instead of one dependency chain after another.
+fn sums_of_squares<const N: usize>(rows: [&[f32]; N], dim: usize) -> [f64; N] {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if has_avx2_fma() {
+            // SAFETY: the CPU supports the features the copy is compiled for (checked just above).
+            return unsafe { x86::sums_of_squares(rows, dim) };
+        }
+    }
+    sums_of_squares_with(rows, dim)
+}
+
+/// The body of [`sums_of_squares`] and of its AVX2 copy (rows side by side in a vector; no reordering of
+/// any sum, and Rust never fuses a multiply and an add, so the bits are the same).
+#[inline(always)]
+fn sums_of_squares_with<const N: usize>(rows: [&[f32]; N], dim: usize) -> [f64; N] {
+    let rows = rows.map(|r| &r[..dim]);
+    let mut acc = [0.0f64; N];
+    for i in 0..dim {
+        for (a, row) in acc.iter_mut().zip(&rows) {
+            *a += row[i] as f64 * row[i] as f64;
+        }
+    }
+    acc
+}
+
+/// Appends `(v as f64 / norm) as f32` for each `v` of `row`, bit for bit, mostly without dividing.
+///
+/// `p = v * (1 / norm)` is within 3 f64 ulps of the quotient `v / norm` (three roundings), so both round to
+/// the same f32 unless an f32 rounding midpoint lies between them, i.e. unless the 29 bits f32 drops from `p`
+/// are within a few units of half (a chance of ~2^-24 per value); such a row, or one with f32-subnormal
+/// values, is divided instead.
+fn scale_row(row: &[f32], norm: f64, out: &mut Vec<f32>) {
+    let start = out.len();
+    out.resize(start + row.len(), 0.0);
+    #[cfg(target_arch = "x86_64")]
+    {
+        if has_avx2_fma() {
+            // SAFETY: the CPU supports the features the copy is compiled for (checked just above).
+            return unsafe { x86::scale_row(row, norm, &mut out[start..]) };
+        }
+    }
+    scale_row_with(row, norm, &mut out[start..])
+}
+
+/// The body of [`scale_row`] and of its AVX2 copy.
+#[inline(always)]
+fn scale_row_with(row: &[f32], norm: f64, out: &mut [f32]) {
+    const DROPPED: u64 = (1 << 29) - 1;
+    const HALF: u64 = 1 << 28;
+    let inverse = 1.0 / norm;
+    let mut unsure = false;
+    for (o, &v) in out.iter_mut().zip(row) {
+        let p = v as f64 * inverse;
+        unsure |= ((p.to_bits() & DROPPED).wrapping_sub(HALF - 16) <= 32) | (p.abs() < 1e-37);
+        *o = p as f32;
+    }
+    if unsure {
+        for (o, &v) in out.iter_mut().zip(row) {
+            *o = (v as f64 / norm) as f32;
+        }
+    }
 }
 
 /// Highest keyframe cosine per node, into `node_scores` (pre-filled with -inf).
@@ -206,6 +325,409 @@ fn keyframe_scores(graph: &SmgGraph, unit: &[f32], node_scores: &mut [f32]) {
         }
     }
     max_scores(dot, &a.keyframes, &a.keyframe_node, a.dim, unit, node_scores);
+}
+
+// ------------------------------------------------------------------------------------------ coarse pass
+//
+// Scanning every f32 keyframe is bound by memory (2.4 MB at 200 nodes, beyond L2). The single-query path
+// therefore first scores an 8-bit copy of the keyframes (a quarter of the bytes, exact integer arithmetic) and
+// bounds, for every row, how far that estimate can be from the exact f32 score. Only the nodes whose upper
+// bound can still reach the `top_k` exact set are then scored exactly, with the same `dot` as everywhere else,
+// so every score that reaches a Candidate (and the order) is bit-identical to the full exact scan.
+//
+// The bound. With a row x, its codes c and scale s (x' = s c), the query q, its codes d and scale t (q' = t d):
+//   x.q - x'.q' = (x - x').q + x'.(q - q'),  so  |x.q - x'.q'| <= ||x - x'|| ||q|| + ||x'|| ||q - q'||
+// (Cauchy-Schwarz). The exact kernel's own rounding adds at most gamma ||x|| ||q|| with gamma = m u / (1 - m u),
+// m the longest rounding chain of a dot (< C + 64 for both kernels), u = 2^-24; `code_gamma` doubles that. The
+// f32 arithmetic of the estimate and of the bound themselves is covered by `BOUND_SLACK`.
+
+/// Absolute slack for the f32 rounding of the estimate `s t (c.d)` and of the bound arithmetic (each well
+/// below 1e-7 for scores of magnitude <= ~1.05).
+const BOUND_SLACK: f32 = 1e-6;
+
+/// The integer kernel of the coarse pass, picked once per query from the CPU's features.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum CodeKernel {
+    /// `vpdpbusd` (AVX-512 VNNI on 256-bit registers): u8 x i8 products summed into i32 in one instruction.
+    #[cfg(target_arch = "x86_64")]
+    Vnni,
+    /// AVX2 `maddubs` + `madd`: the 16-bit pair sums saturate past 2^15, so query codes stay within 63.
+    #[cfg(target_arch = "x86_64")]
+    Avx2,
+    Portable,
+}
+
+impl CodeKernel {
+    fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::is_x86_feature_detected as has;
+            if has!("avx2") && has!("avx512vnni") && has!("avx512vl") {
+                return Self::Vnni;
+            }
+            if has!("avx2") {
+                return Self::Avx2;
+            }
+        }
+        Self::Portable
+    }
+
+    /// Largest query code. Row codes are stored as `c + 128` in `[1, 255]` (unsigned, as both x86 kernels
+    /// want); for `maddubs` a pair of products must stay below 2^15: `2 * 255 * 63 < 32768`.
+    fn query_code_max(self) -> f32 {
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            Self::Avx2 => 63.0,
+            _ => 127.0,
+        }
+    }
+
+    /// `out[r] = codes row r . query` (exact integers, so every kernel gives the same values).
+    fn dots(self, codes: &[u8], stride: usize, query: &[i8], out: &mut [i32]) {
+        match self {
+            // SAFETY: `detect` saw the features each kernel is compiled for.
+            #[cfg(target_arch = "x86_64")]
+            Self::Vnni => unsafe { x86::code_dots_vnni(codes, stride, query, out) },
+            #[cfg(target_arch = "x86_64")]
+            Self::Avx2 => unsafe { x86::code_dots_avx2(codes, stride, query, out) },
+            Self::Portable => portable::code_dots(codes, stride, query, out),
+        }
+    }
+}
+
+/// `2 (C + 64) u`: twice the dot kernels' worst-case relative rounding error (see the bound above).
+fn code_gamma(dim: usize) -> f64 {
+    (dim as f64 + 64.0) * f32::EPSILON as f64
+}
+
+/// `v` rounded up to f32 with room to spare (f64 -> f32 rounding is off by at most 2^-24 relative).
+fn up(v: f64) -> f32 {
+    (v * (1.0 + 1e-6)) as f32
+}
+
+/// The 8-bit copy of a keyframe matrix, with the per-row terms of the error bound. Derived when a graph is
+/// made (built or loaded), never stored in a file.
+#[derive(Debug, Clone, Default)]
+pub struct KeyframeCodes {
+    /// Bytes per row: `C` rounded up to 32 (padding codes are 128, i.e. 0, and meet query code 0).
+    stride: usize,
+    /// `(K, stride)` codes `round(x / scale) + 128`, the rounded value in `[-127, 127]`.
+    codes: Vec<u8>,
+    /// Per row: `scale = max |x_i| / 127`.
+    scale: Vec<f32>,
+    /// Per row, rounded up: `||x - x'|| + gamma ||x||` (multiplies `||q||` in the bound).
+    residual: Vec<f32>,
+    /// Per row, rounded up: `||x'||` (multiplies `||q - q'||` in the bound).
+    norm: Vec<f32>,
+}
+
+impl KeyframeCodes {
+    /// Quantises unit rows of width `dim > 0`.
+    pub(crate) fn new(keyframes: &[f32], dim: usize) -> Self {
+        let stride = dim.div_ceil(32) * 32;
+        let rows = keyframes.len() / dim;
+        let gamma = code_gamma(dim);
+        let mut out = Self {
+            stride,
+            codes: Vec::with_capacity(rows * stride),
+            scale: Vec::with_capacity(rows),
+            residual: Vec::with_capacity(rows),
+            norm: Vec::with_capacity(rows),
+        };
+        for row in keyframes.chunks_exact(dim) {
+            let max = max_abs(row);
+            // A graph's rows are unit and finite; a zero row (impossible) would get scale 1 and codes 0.
+            let (scale, inv) = if max > 0.0 { (max / 127.0, 127.0 / max) } else { (1.0, 0.0) };
+            let (mut residual, mut norm, mut length) = (0.0f64, 0.0f64, 0.0f64);
+            for &v in row {
+                // Any rounding will do (the bound uses the codes chosen); half away from zero without libm.
+                let c = ((v * inv + 0.5f32.copysign(v)) as i32).clamp(-127, 127);
+                out.codes.push((c + 128) as u8);
+                let approx = scale as f64 * c as f64;
+                residual += (v as f64 - approx).powi(2);
+                norm += approx * approx;
+                length += v as f64 * v as f64;
+            }
+            out.codes.resize(out.codes.len() + stride - dim, 128);
+            out.scale.push(scale);
+            out.residual.push(up(residual.sqrt() + gamma * length.sqrt()));
+            out.norm.push(up(norm.sqrt()));
+        }
+        out
+    }
+}
+
+/// Per-query scratch of the coarse pass.
+#[derive(Debug, Default, Clone)]
+struct Coarse {
+    /// Query codes within the kernel's `query_code_max`, zero-padded to the row stride.
+    query: Vec<i8>,
+    /// Per row: the integer dot of the row's stored codes with the query codes.
+    dots: Vec<i32>,
+    /// Per row: lower and upper bound of its exact score.
+    row_lo: Vec<f32>,
+    row_hi: Vec<f32>,
+    /// Per node: lower / upper bound of its exact keyframe score.
+    node_lo: Vec<f32>,
+    node_hi: Vec<f32>,
+    /// The `top_k` largest values seen (thresholds).
+    kth: Vec<f32>,
+}
+
+/// Fills the coarse bounds of `unit` on `graph` into `s`: per row `row_lo <= exact score <= row_hi`, per node
+/// the implied bounds of its keyframe score. False if the query cannot be quantised (a zero vector).
+fn coarse_bounds(graph: &SmgGraph, unit: &[f32], s: &mut Coarse) -> bool {
+    let kernel = CodeKernel::detect();
+    #[cfg(target_arch = "x86_64")]
+    {
+        if kernel != CodeKernel::Portable && has_avx2_fma() {
+            // SAFETY: the CPU supports the features the copy is compiled for (checked just above).
+            return unsafe { x86::coarse_bounds(graph, unit, s, kernel) };
+        }
+    }
+    coarse_bounds_with(graph, unit, s, kernel)
+}
+
+/// A quantised query: codes `d` with `q' = t d`, and its terms of the bound.
+#[derive(Debug, Clone, Copy)]
+struct QueryCode {
+    t: f32,
+    /// `128 sum(d)`: stored row codes are `c + 128`, so `c.d = stored.d - bias`.
+    bias: i32,
+    /// `||q||` and `||q - q'||`, rounded up.
+    norm: f32,
+    residual: f32,
+}
+
+impl QueryCode {
+    /// Quantises `unit` into `codes` (`stride` long, zero-padded); None if `unit` is zero (never for a unit
+    /// query). Any rounding will do, the bound uses the codes actually chosen: half away from zero by hand, as
+    /// `f32::round` is a libm call on the x86-64 baseline.
+    #[inline(always)]
+    fn new(unit: &[f32], kernel: CodeKernel, codes: &mut [i8]) -> Option<Self> {
+        let max = max_abs(unit);
+        if max <= 0.0 {
+            return None;
+        }
+        let code_max = kernel.query_code_max();
+        let (t, inv) = (max / code_max, code_max / max);
+        codes.fill(0);
+        for (d, &v) in codes.iter_mut().zip(unit) {
+            *d = ((v * inv + 0.5f32.copysign(v)) as i32).clamp(-(code_max as i32), code_max as i32) as i8;
+        }
+        // ||q|| and ||q - q'|| in f64 (4 partial sums, for speed), rounded up.
+        // ||q|| and ||q - q'|| in f64, 4 partial sums wide so the loop vectorises.
+        let (mut code_sum, mut residual, mut length) = (0i32, [0.0f64; 4], [0.0f64; 4]);
+        let (whole, rest) = (unit.len() / 4 * 4, unit.len() % 4);
+        for (d, v) in codes[..whole].chunks_exact(4).zip(unit[..whole].chunks_exact(4)) {
+            for k in 0..4 {
+                code_sum += d[k] as i32;
+                residual[k] += (v[k] as f64 - t as f64 * d[k] as f64).powi(2);
+                length[k] += v[k] as f64 * v[k] as f64;
+            }
+        }
+        for (&d, &v) in codes[whole..whole + rest].iter().zip(&unit[whole..]) {
+            code_sum += d as i32;
+            residual[0] += (v as f64 - t as f64 * d as f64).powi(2);
+            length[0] += v as f64 * v as f64;
+        }
+        Some(Self {
+            t,
+            bias: 128 * code_sum,
+            norm: up(length.iter().sum::<f64>().sqrt()),
+            residual: up(residual.iter().sum::<f64>().sqrt()),
+        })
+    }
+
+    /// Estimate of row `r`'s exact score from its integer dot, and the most the two can differ by.
+    #[inline(always)]
+    fn bounds(&self, scale: f32, residual: f32, norm: f32, dot: i32) -> (f32, f32) {
+        let estimate = (scale * self.t) * (dot - self.bias) as f32;
+        (estimate, residual * self.norm + norm * self.residual + BOUND_SLACK)
+    }
+}
+
+/// The body of [`coarse_bounds`]; inlined into an AVX2 copy, where its loops vectorise 8 wide.
+#[inline(always)]
+fn coarse_bounds_with(graph: &SmgGraph, unit: &[f32], s: &mut Coarse, kernel: CodeKernel) -> bool {
+    let codes = graph.keyframe_codes();
+    s.query.clear();
+    s.query.resize(codes.stride, 0);
+    let Some(q) = QueryCode::new(unit, kernel, &mut s.query) else {
+        return false;
+    };
+    let rows = graph.arrays().keyframe_node.len();
+    s.dots.clear();
+    s.dots.resize(rows, 0);
+    kernel.dots(&codes.codes, codes.stride, &s.query, &mut s.dots);
+    // Written as zips over equal-length slices so the loop vectorises.
+    s.row_lo.clear();
+    s.row_lo.resize(rows, 0.0);
+    s.row_hi.clear();
+    s.row_hi.resize(rows, 0.0);
+    let per_row = codes.scale.iter().zip(&codes.residual).zip(&codes.norm).zip(&s.dots);
+    for ((lo, hi), (((&scale, &residual), &norm), &dot)) in s.row_lo.iter_mut().zip(s.row_hi.iter_mut()).zip(per_row) {
+        let (estimate, bound) = q.bounds(scale, residual, norm, dot);
+        (*lo, *hi) = (estimate - bound, estimate + bound);
+    }
+    let offsets = graph.keyframe_offsets();
+    s.node_lo.clear();
+    s.node_hi.clear();
+    for w in offsets.windows(2) {
+        s.node_lo.push(s.row_lo[w[0]..w[1]].iter().fold(f32::NEG_INFINITY, |m, &v| fmax(m, v)));
+        s.node_hi.push(s.row_hi[w[0]..w[1]].iter().fold(f32::NEG_INFINITY, |m, &v| fmax(m, v)));
+    }
+    true
+}
+
+/// The `top_k`-th largest of `values` (`0 < top_k <= values.len()`), using `scratch`.
+fn kth_largest(values: &[f32], top_k: usize, scratch: &mut Vec<f32>) -> f32 {
+    scratch.clear();
+    if top_k <= 32 {
+        // One comparison for most values.
+        values.iter().for_each(|&v| insert_top(scratch, top_k, v));
+        return scratch[top_k - 1];
+    }
+    scratch.extend_from_slice(values);
+    *scratch.select_nth_unstable_by(top_k - 1, |x, y| y.total_cmp(x)).1
+}
+
+/// [`pruned_keyframe_scores`] for a batch (`units` is `(B, C)`, `table` is `(B, N)` pre-filled with -inf): the
+/// codes go by blocks that stay in L2 against every query, so they are read from memory once per batch. The
+/// candidates of query `b` go to `candidates[b]`. A candidate's score is the max over all its rows (no per-row
+/// filter here), the same value. False (nothing done) if a query cannot be quantised.
+fn batch_pruned_keyframe_scores(
+    graph: &SmgGraph,
+    units: &[f32],
+    top_k: usize,
+    table: &mut [f32],
+    candidates: &mut Vec<Vec<u32>>,
+) -> bool {
+    let (a, codes, kernel) = (graph.arrays(), graph.keyframe_codes(), CodeKernel::detect());
+    let (dim, n, stride) = (a.dim, graph.num_nodes(), codes.stride);
+    let b = units.len() / dim;
+    let mut query = vec![0i8; b * stride];
+    let mut q = Vec::with_capacity(b);
+    for (unit, code) in units.chunks_exact(dim).zip(query.chunks_exact_mut(stride)) {
+        match QueryCode::new(unit, kernel, code) {
+            Some(c) => q.push(c),
+            None => return false,
+        }
+    }
+    let (mut node_lo, mut node_hi) = (vec![f32::NEG_INFINITY; b * n], vec![f32::NEG_INFINITY; b * n]);
+    let rows = a.keyframe_node.len();
+    let mut dots = vec![0i32; BATCH_BLOCK_ROWS];
+    for start in (0..rows).step_by(BATCH_BLOCK_ROWS) {
+        let end = (start + BATCH_BLOCK_ROWS).min(rows);
+        let block = &codes.codes[start * stride..end * stride];
+        for (i, qc) in q.iter().enumerate() {
+            kernel.dots(block, stride, &query[i * stride..(i + 1) * stride], &mut dots[..end - start]);
+            let (lo, hi) = (&mut node_lo[i * n..(i + 1) * n], &mut node_hi[i * n..(i + 1) * n]);
+            for (r, &dot) in (start..end).zip(&dots) {
+                let (estimate, bound) = qc.bounds(codes.scale[r], codes.residual[r], codes.norm[r], dot);
+                let node = a.keyframe_node[r] as usize;
+                lo[node] = fmax(lo[node], estimate - bound);
+                hi[node] = fmax(hi[node], estimate + bound);
+            }
+        }
+    }
+    let offsets = graph.keyframe_offsets();
+    let mut scratch = Vec::new();
+    candidates.clear();
+    for (i, unit) in units.chunks_exact(dim).enumerate() {
+        let (lo, hi) = (&node_lo[i * n..(i + 1) * n], &node_hi[i * n..(i + 1) * n]);
+        let threshold = kth_largest(lo, top_k, &mut scratch);
+        let mut kept = Vec::new();
+        for node in (0..n).filter(|&node| hi[node] >= threshold) {
+            kept.push(node as u32);
+            let rows = &a.keyframes[offsets[node] * dim..offsets[node + 1] * dim];
+            table[i * n + node] = rows.chunks_exact(dim).fold(f32::NEG_INFINITY, |m, row| m.max(dot(row, unit)));
+        }
+        candidates.push(kept);
+    }
+    true
+}
+
+/// Largest magnitude of a finite row, 8 partial maxima wide so it vectorises.
+#[inline(always)]
+fn max_abs(row: &[f32]) -> f32 {
+    let mut lanes = [0.0f32; 8];
+    let chunks = row.chunks_exact(8);
+    let rest = chunks.remainder().iter().fold(0.0f32, |m, v| fmax(m, v.abs()));
+    for c in chunks {
+        for (l, v) in lanes.iter_mut().zip(c) {
+            *l = fmax(*l, v.abs());
+        }
+    }
+    lanes.iter().fold(rest, |m, &v| fmax(m, v))
+}
+
+/// Max of two non-NaN floats (a plain compare, without `f32::max`'s NaN handling).
+#[inline(always)]
+fn fmax(a: f32, b: f32) -> f32 {
+    if b > a {
+        b
+    } else {
+        a
+    }
+}
+
+/// Exact keyframe scores of every node that can be among the `top_k` by keyframe score (ties to the lower
+/// id), written into `node_scores` (others stay -inf); those nodes, ascending, into `candidates`. Returns
+/// false (and does nothing) if the query cannot be quantised; the caller then does the exact scan.
+fn pruned_keyframe_scores(
+    graph: &SmgGraph,
+    unit: &[f32],
+    top_k: usize,
+    s: &mut Coarse,
+    node_scores: &mut [f32],
+    candidates: &mut Vec<u32>,
+) -> bool {
+    if !coarse_bounds(graph, unit, s) {
+        return false;
+    }
+    let (a, offsets) = (graph.arrays(), graph.keyframe_offsets());
+    let dim = a.dim;
+    // At least top_k nodes score >= the top_k-th largest lower bound, so a node whose upper bound is below it
+    // scores strictly less than top_k others and cannot be in the result (equal may tie and win on id: kept).
+    let threshold = kth_largest(&s.node_lo, top_k, &mut s.kth);
+    candidates.clear();
+    candidates.extend((0..graph.num_nodes() as u32).filter(|&node| s.node_hi[node as usize] >= threshold));
+    // Best upper bound first: once top_k nodes are scored exactly, a node whose upper bound is below the
+    // top_k-th exact score so far is out too (strictly below top_k others), and so is every node after it.
+    candidates.sort_unstable_by(|&x, &y| s.node_hi[y as usize].total_cmp(&s.node_hi[x as usize]));
+    s.kth.clear();
+    let mut kept = 0;
+    for i in 0..candidates.len() {
+        let node = candidates[i] as usize;
+        if s.kth.len() == top_k && s.node_hi[node] < s.kth[top_k - 1] {
+            break;
+        }
+        // Same max, in the same row order, as the exact scan: a row whose upper bound is below the node's lower
+        // bound is strictly below the node's maximum, so leaving it out changes no bit.
+        let mut best = f32::NEG_INFINITY;
+        for r in offsets[node]..offsets[node + 1] {
+            if s.row_hi[r] >= s.node_lo[node] {
+                best = best.max(dot(&a.keyframes[r * dim..(r + 1) * dim], unit));
+            }
+        }
+        node_scores[node] = best;
+        candidates[kept] = node as u32;
+        kept += 1;
+        insert_top(&mut s.kth, top_k, best);
+    }
+    candidates.truncate(kept);
+    true
+}
+
+/// Keeps `top` the (at most) `k` largest values seen, descending.
+fn insert_top(top: &mut Vec<f32>, k: usize, v: f32) {
+    if top.len() == k && v <= top[k - 1] {
+        return;
+    }
+    let at = top.partition_point(|&x| x >= v);
+    top.insert(at, v);
+    top.truncate(k);
 }
 
 /// `scores[node[r]] = max(scores[node[r]], rows[r] . unit)` over all rows `r`.
@@ -304,10 +826,15 @@ fn by_scores<'a>(primary: &'a [f32], secondary: Option<&'a [f32]>) -> impl Fn(&u
     }
 }
 
-/// Indices of the best `k` entries of `order` under `cmp`, sorted, left in `order[..k]`.
-fn top_k_in_place(order: &mut Vec<u32>, n: usize, k: usize, cmp: impl Fn(&u32, &u32) -> Ordering) -> usize {
+/// `order = 0..n`.
+fn all_nodes(order: &mut Vec<u32>, n: usize) {
     order.clear();
     order.extend(0..n as u32);
+}
+
+/// The best `k` node ids of `order` under `cmp`, sorted, left in `order[..k]`.
+fn top_k_in_place(order: &mut [u32], k: usize, cmp: impl Fn(&u32, &u32) -> Ordering) -> usize {
+    let n = order.len();
     let k = k.min(n);
     if k < n {
         order.select_nth_unstable_by(k - 1, &cmp);
@@ -316,6 +843,9 @@ fn top_k_in_place(order: &mut Vec<u32>, n: usize, k: usize, cmp: impl Fn(&u32, &
     k
 }
 
+/// Ranks nodes into `out`. For Hybrid / Keyframe, `order` holds the nodes that can be among the `top_k` by
+/// keyframe score (all of them, or the survivors of the coarse pass; `node_keyframe` is exact for those);
+/// Object mode ranks all nodes and needs every keyframe score exact.
 #[allow(clippy::too_many_arguments)]
 fn rank(
     graph: &SmgGraph,
@@ -333,7 +863,7 @@ fn rank(
     let has_objects = !q.categories.is_empty();
     match mode {
         Mode::Hybrid | Mode::Keyframe => {
-            let k = top_k_in_place(order, n, top_k, by_scores(node_keyframe, None));
+            let k = top_k_in_place(order, top_k, by_scores(node_keyframe, None));
             for &node in &order[..k] {
                 let kf = node_keyframe[node as usize];
                 let obj = object_score(graph, node as usize, q.categories, query_objects);
@@ -347,7 +877,8 @@ fn rank(
         Mode::Object => {
             node_object.clear();
             node_object.extend((0..n).map(|node| object_score(graph, node, q.categories, query_objects)));
-            let k = top_k_in_place(order, n, top_k, by_scores(node_object, Some(node_keyframe)));
+            all_nodes(order, n);
+            let k = top_k_in_place(order, top_k, by_scores(node_object, Some(node_keyframe)));
             for &node in &order[..k] {
                 let (kf, obj) = (node_keyframe[node as usize], node_object[node as usize]);
                 out.push(Candidate { node, keyframe: kf, object: obj, score: obj });
@@ -435,6 +966,94 @@ mod x86 {
         horizontal(_mm256_add_ps(_mm256_add_ps(acc[0], acc[1]), _mm256_add_ps(acc[2], acc[3]))) + tail
     }
 
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn sums_of_squares<const N: usize>(rows: [&[f32]; N], dim: usize) -> [f64; N] {
+        super::sums_of_squares_with(rows, dim)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn scale_row(row: &[f32], norm: f64, out: &mut [f32]) {
+        super::scale_row_with(row, norm, out)
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn coarse_bounds(
+        graph: &super::SmgGraph,
+        unit: &[f32],
+        s: &mut super::Coarse,
+        kernel: super::CodeKernel,
+    ) -> bool {
+        super::coarse_bounds_with(graph, unit, s, kernel)
+    }
+
+    /// Integer dots of `u8` rows with an `i8` query, four rows at a time so each query load serves four rows;
+    /// `mac(acc, rows, query)` adds the 4-byte dot products of each 32-bit lane to `acc`.
+    #[inline(always)]
+    unsafe fn code_dots(
+        codes: &[u8],
+        stride: usize,
+        query: &[i8],
+        out: &mut [i32],
+        mac: impl Fn(__m256i, __m256i, __m256i) -> __m256i,
+    ) {
+        assert!(stride % 32 == 0 && query.len() >= stride && codes.len() >= out.len() * stride);
+        let (pc, pq) = (codes.as_ptr(), query.as_ptr());
+        let rows = out.len();
+        let mut r = 0;
+        while r + 4 <= rows {
+            let base = pc.add(r * stride);
+            let mut acc = [_mm256_setzero_si256(); 4];
+            for i in (0..stride).step_by(32) {
+                let q = _mm256_loadu_si256(pq.add(i) as *const __m256i);
+                for (k, slot) in acc.iter_mut().enumerate() {
+                    *slot = mac(*slot, _mm256_loadu_si256(base.add(k * stride + i) as *const __m256i), q);
+                }
+            }
+            // Per 128-bit half: [sum0, sum1, sum2, sum3] after three horizontal adds; then add the halves.
+            let s = _mm256_hadd_epi32(_mm256_hadd_epi32(acc[0], acc[1]), _mm256_hadd_epi32(acc[2], acc[3]));
+            let v = _mm_add_epi32(_mm256_castsi256_si128(s), _mm256_extracti128_si256::<1>(s));
+            _mm_storeu_si128(out.as_mut_ptr().add(r) as *mut __m128i, v);
+            r += 4;
+        }
+        while r < rows {
+            let base = pc.add(r * stride);
+            let mut acc = _mm256_setzero_si256();
+            for i in (0..stride).step_by(32) {
+                let q = _mm256_loadu_si256(pq.add(i) as *const __m256i);
+                acc = mac(acc, _mm256_loadu_si256(base.add(i) as *const __m256i), q);
+            }
+            let lanes: [i32; 8] = std::mem::transmute(acc);
+            out[r] = lanes.iter().sum();
+            r += 1;
+        }
+    }
+
+    /// `maddubs` makes 16-bit pair sums (no saturation for query codes within 63), `madd` with ones widens them.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn code_dots_avx2(codes: &[u8], stride: usize, query: &[i8], out: &mut [i32]) {
+        let ones = _mm256_set1_epi16(1);
+        code_dots(codes, stride, query, out, |acc, x, q| {
+            _mm256_add_epi32(acc, _mm256_madd_epi16(_mm256_maddubs_epi16(x, q), ones))
+        })
+    }
+
+    /// One `vpdpbusd` per 32 bytes (no intermediate saturation): half the multiply-port work of the AVX2 form.
+    /// Written as inline assembly (EVEX encoding, AVX-512 VNNI + VL) so the crate needs no newer compiler for
+    /// the intrinsic.
+    #[target_feature(enable = "avx2")]
+    pub unsafe fn code_dots_vnni(codes: &[u8], stride: usize, query: &[i8], out: &mut [i32]) {
+        code_dots(codes, stride, query, out, |mut acc, x, q| {
+            std::arch::asm!(
+                "vpdpbusd {acc}, {x}, {q}",
+                acc = inout(ymm_reg) acc,
+                x = in(ymm_reg) x,
+                q = in(ymm_reg) q,
+                options(pure, nomem, nostack, preserves_flags)
+            );
+            acc
+        })
+    }
+
     #[target_feature(enable = "avx2")]
     pub unsafe fn sum(a: &[f32]) -> f32 {
         let p = a.as_ptr();
@@ -471,6 +1090,12 @@ mod portable {
             }
         }
         acc.iter().sum::<f32>() + tail
+    }
+
+    pub fn code_dots(codes: &[u8], stride: usize, query: &[i8], out: &mut [i32]) {
+        for (row, slot) in codes.chunks_exact(stride).zip(out) {
+            *slot = row.iter().zip(query).map(|(&x, &q)| x as i32 * q as i32).sum();
+        }
     }
 
     pub fn sum(a: &[f32]) -> f32 {
@@ -550,6 +1175,193 @@ mod tests {
         assert!(r.localize(&g, &Query::image(&[f32::NAN, 1.0]), Mode::Hybrid, 3).is_err());
         assert!(r.localize(&g, &Query::image(&[1.0, 0.0]), Mode::Hybrid, 0).is_err());
         assert!("bogus".parse::<Mode>().is_err());
+        // A bad object row is named by its index, whichever group of rows it is normalised in.
+        for bad in [0usize, 3, 8, 9] {
+            let mut objects = vec![1.0f32; 2 * 10];
+            objects[2 * bad + 1] = if bad % 2 == 0 { f32::NAN } else { 0.0 };
+            if bad % 2 == 1 {
+                objects[2 * bad] = 0.0;
+            }
+            let q = Query { embedding: &[1.0, 0.0], object_categories: &[1; 10], object_embeddings: &objects };
+            let err = r.localize(&g, &q, Mode::Hybrid, 3).unwrap_err().to_string();
+            assert!(err.contains(&format!("object embeddings row {bad} ")), "{err}");
+        }
+    }
+
+    /// The exact scan for every mode (what `localize_into` did before the coarse pass), the reference of the
+    /// pruned path.
+    fn exact_localize(g: &SmgGraph, query: &Query<'_>, mode: Mode, top_k: usize) -> Vec<Candidate> {
+        let (mut unit, mut objects, mut order, mut node_object, mut out) = Default::default();
+        let q = prepare(g, query, top_k, &mut unit, &mut objects).unwrap();
+        let mut scores = vec![f32::NEG_INFINITY; g.num_nodes()];
+        keyframe_scores(g, &unit, &mut scores);
+        all_nodes(&mut order, g.num_nodes());
+        rank(g, &scores, &q, &objects, mode, top_k, &mut order, &mut node_object, &mut out);
+        out
+    }
+
+    fn bits(c: &[Candidate]) -> Vec<(u32, u32, u32, u32)> {
+        c.iter().map(|c| (c.node, c.keyframe.to_bits(), c.object.to_bits(), c.score.to_bits())).collect()
+    }
+
+    /// `nodes` nodes of `per` keyframes, values drawn from `values` (a small set gives exact ties between rows
+    /// of different nodes and rows that quantise exactly), two objects per node over three categories.
+    fn graph_from(values: &[f32], nodes: usize, per: usize, dim: usize) -> SmgGraph {
+        let value = |i: usize| values[i % values.len()];
+        let mut keyframes: Vec<f32> = (0..nodes * per * dim).map(value).collect();
+        keyframes.iter_mut().step_by(dim).for_each(|v| *v += 3.0); // no zero rows
+        let arrays = GraphArrays {
+            dim,
+            positions: (0..nodes).flat_map(|i| [i as f32, 0.0, 0.0]).collect(),
+            keyframes,
+            keyframe_node: (0..nodes * per).map(|r| (r / per) as u32).collect(),
+            keyframe_frame: (0..(nodes * per) as u32).collect(),
+            objects: (0..nodes * 2 * dim).map(|i| value(i + 7) + if i % dim == 0 { 3.0 } else { 0.0 }).collect(),
+            object_node: (0..nodes * 2).map(|r| (r / 2) as u32).collect(),
+            object_category: (0..nodes * 2).map(|r| (r % 3) as u32).collect(),
+            edges: vec![],
+            edge_lengths: vec![],
+            edge_blocked: vec![],
+        };
+        SmgGraph::from_arrays(arrays, BuildConfig::default(), BTreeMap::new()).unwrap()
+    }
+
+    /// Checks, for one query, that every row's exact score is within its coarse bound and that every mode and
+    /// top_k gives bit-identical candidates on the pruned (single and batch) and the exact path.
+    fn check_query(g: &SmgGraph, embedding: &[f32], objects: &[f32]) -> std::result::Result<(), String> {
+        let dim = g.dim();
+        let categories: Vec<u32> = (0..objects.len() / dim).map(|i| (i % 3) as u32).collect();
+        let query = Query { embedding, object_categories: &categories, object_embeddings: objects };
+        let (mut unit, mut scratch_objects, mut coarse) = (Vec::new(), Vec::new(), Coarse::default());
+        prepare(g, &query, 1, &mut unit, &mut scratch_objects).unwrap();
+        let a = g.arrays();
+        for kernel in kernels() {
+            assert!(coarse_bounds_with(g, &unit, &mut coarse, kernel));
+            for (r, row) in a.keyframes.chunks_exact(dim).enumerate() {
+                let (exact, lo, hi) = (dot(row, &unit), coarse.row_lo[r], coarse.row_hi[r]);
+                if !(lo <= exact && exact <= hi) {
+                    return Err(format!("{kernel:?}, row {r}: exact {exact} outside [{lo}, {hi}]"));
+                }
+            }
+        }
+        let mut r = Retriever::new();
+        for mode in [Mode::Hybrid, Mode::Keyframe, Mode::Object] {
+            for top_k in 1..=g.num_nodes() + 1 {
+                let ours = r.localize(g, &query, mode, top_k).unwrap();
+                let exact = exact_localize(g, &query, mode, top_k);
+                if bits(&ours) != bits(&exact) {
+                    return Err(format!("{mode:?} top_k {top_k}: {ours:?} != {exact:?}"));
+                }
+                for batch in localize_batch(g, &[query, Query::image(&unit), query], mode, top_k).unwrap().iter().step_by(2) {
+                    if bits(batch) != bits(&exact) {
+                        return Err(format!("batch, {mode:?} top_k {top_k}: {batch:?} != {exact:?}"));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    #[test]
+    fn coarse_pass_is_exact_on_ties_and_near_ties() {
+        // Rows repeat across nodes (exact ties go to the lower id); queries equal to, opposite to and a hair off
+        // a keyframe put the bound at its tightest.
+        for (values, nodes, per, dim) in
+            [(&[0.0f32, 1.0, -1.0][..], 12, 3, 5), (&[0.5, -0.25, 0.0, 1.0, 2.0][..], 9, 2, 40), (&[1.0][..], 6, 2, 33)]
+        {
+            let g = graph_from(values, nodes, per, dim);
+            let rows = g.arrays().keyframes.clone();
+            let objects: Vec<f32> = rows.iter().rev().take(2 * dim).copied().collect();
+            let mut queries: Vec<Vec<f32>> = vec![rows[..dim].to_vec(), rows[dim..2 * dim].iter().map(|v| -v).collect()];
+            let mut nudged = rows[3 * dim..4 * dim].to_vec();
+            nudged[1] = f32::from_bits(nudged[1].to_bits() + 1);
+            queries.push(nudged);
+            queries.push((0..dim).map(|i| ((i * 7 % 5) as f32 - 2.0) * 0.3).collect());
+            for q in &queries {
+                check_query(&g, q, &objects).unwrap();
+                check_query(&g, q, &[]).unwrap();
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        #[test]
+        fn coarse_pass_bounds_hold_and_results_equal_the_exact_scan(
+            values in proptest::collection::vec(-1.0f32..1.0, 1..50),
+            coarse_values in proptest::prelude::any::<bool>(),
+            nodes in 1usize..25,
+            per in 1usize..4,
+            dim in 1usize..70,
+            query in proptest::collection::vec(-1.0f32..1.0, 70),
+            objects in 0usize..3,
+        ) {
+            // Coarse values (a few levels) give many exact ties; fine ones the general case.
+            let values: Vec<f32> = if coarse_values { values.iter().map(|v| (v * 2.0).round()).collect() } else { values };
+            let g = graph_from(&values, nodes, per, dim);
+            let mut q = query[..dim].to_vec();
+            q[0] += 1.5;
+            let obj: Vec<f32> = g.arrays().objects.iter().copied().cycle().take(objects * dim).collect();
+            proptest::prop_assert_eq!(check_query(&g, &q, &obj), Ok(()));
+        }
+    }
+
+    /// Every integer kernel this CPU can run.
+    fn kernels() -> Vec<CodeKernel> {
+        let mut kernels = vec![CodeKernel::Portable, CodeKernel::detect()];
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            kernels.push(CodeKernel::Avx2);
+        }
+        kernels
+    }
+
+    #[test]
+    fn code_kernels_agree() {
+        for kernel in kernels() {
+            let m = kernel.query_code_max() as i32;
+            for (rows, stride) in [(0usize, 32usize), (1, 32), (5, 64), (9, 416)] {
+                // Extremes included: stored codes 1 and 255 against query codes +-max are the saturation corner.
+                let codes: Vec<u8> = (0..rows * stride).map(|i| [1u8, 255, 128, (i * 37 % 255) as u8 + 1][i % 4]).collect();
+                let query: Vec<i8> =
+                    (0..stride).map(|i| [m, -m, m, (i as i32 * 11) % (2 * m + 1) - m][i % 4] as i8).collect();
+                let naive: Vec<i32> = codes
+                    .chunks_exact(stride)
+                    .map(|r| r.iter().zip(&query).map(|(&x, &q)| x as i32 * q as i32).sum())
+                    .collect();
+                let mut ours = vec![0; rows];
+                kernel.dots(&codes, stride, &query, &mut ours);
+                assert_eq!(ours, naive, "{kernel:?}, rows {rows}, stride {stride}");
+            }
+        }
+    }
+
+    #[test]
+    fn scaling_equals_division_bit_for_bit() {
+        let mut x = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let mut out = Vec::new();
+        for _ in 0..2000 {
+            // Random values and norms, plus norms that put v / norm on or next to an f32 rounding midpoint.
+            let row: Vec<f32> = (0..37).map(|_| f32::from_bits((next() as u32 & 0x807f_ffff) | 0x3f00_0000)).collect();
+            let mid = f64::from_bits((1.0f64.to_bits() & !((1 << 29) - 1)) | (1 << 28)) * 0.75;
+            for norm in [1.0 + (next() % 1000) as f64 / 7.0, row[0] as f64 / mid, row[1] as f64 / f64::from_bits(mid.to_bits() + 1), 3e-30] {
+                out.clear();
+                scale_row(&row, norm.abs(), &mut out);
+                let exact: Vec<u32> = row.iter().map(|v| ((*v as f64 / norm.abs()) as f32).to_bits()).collect();
+                assert_eq!(out.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), exact, "norm {norm}");
+            }
+        }
+        // Subnormal results and zeros too.
+        out.clear();
+        let row = [1e-30f32, -0.0, 0.0, f32::MIN_POSITIVE];
+        scale_row(&row, 1e10, &mut out);
+        assert_eq!(out.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), row.map(|v| ((v as f64 / 1e10) as f32).to_bits()));
     }
 
     #[test]
