@@ -79,3 +79,17 @@ def test_ablation_rows_are_compared_on_common_episodes(tmp_path):
     # the full row is summarised on episode 0 only, the one both runs finished
     assert "| Retrieval | Global + instance | yes | Global+Object | yes | 1.0 | 0.5 | 100.0 / 100.0 | 1 |" in text
     assert "| Retrieval | Global match only | yes | Global | yes | 1.0 | 0.5 | 0.0 / 0.0 | 1 |" in text
+
+
+def test_placement_table_compares_the_two_last_legs(tmp_path):
+    base = EvalConfig(task="imagenav", scene_seeds=(1000,)).to_json()
+    for placement, successes in (("none", (0.0, 1.0)), ("depth", (1.0, 1.0, 1.0))):
+        folder = ResultsFolder.open(tmp_path / placement, {**base, "goal_placement": placement})
+        for i, s in enumerate(successes):
+            folder.append(record(i, success=s, spl=s))
+    text = render(discover([tmp_path]), ["placement"])
+    assert "| ImageNav | image-goal policy (paper) | 50.0 / 50.0 | 2 |" in text
+    assert "| ImageNav | goal placement, else policy (ours) | 100.0 / 100.0 | 2 |" in text
+    assert "| InstanceImageNav | image-goal policy (paper) | - / - | 0 |" in text
+    with pytest.raises(ConfigError, match="unknown goal placement"):
+        EvalConfig(goal_placement="magic")

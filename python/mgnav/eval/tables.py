@@ -88,7 +88,7 @@ def _common(runs: list[Run | None]) -> set[tuple[str, str]] | None:
     return keys
 
 
-BASE = {"obstacles": 0, "spacing": 1.0, "radius": 0.5}
+BASE = {"obstacles": 0, "spacing": 1.0, "radius": 0.5, "goal_placement": "depth"}
 TASK_NAMES = {"instance-imagenav": "InstanceImageNav", "imagenav": "ImageNav"}
 
 
@@ -133,19 +133,32 @@ def ablation_table(runs: list[Run], task: str = "instance-imagenav") -> str:
 
 
 def obstacles_table(runs: list[Run], task: str = "instance-imagenav") -> str:
-    found = [_find(runs, task=task, variant="full", obstacles=k, spacing=1.0, radius=0.5) for k in (0, 5, 10)]
+    found = [_find(runs, task=task, variant="full", **{**BASE, "obstacles": k}) for k in (0, 5, 10)]
     keys = _common(found)
     head = "| Obstacles | 0 SR / SPL | 5 SR / SPL | 10 SR / SPL |"
     return "\n".join([head, "|---|---|---|---|", "| MG-Nav | " + " | ".join(_cell(r, keys) for r in found) + " |",
                       "| episodes | " + " | ".join(_n(r, keys) for r in found) + " |"])
 
 
-TABLES = {"main": main_table, "ablation": ablation_table, "obstacles": obstacles_table}
+def placement_table(runs: list[Run]) -> str:
+    """This project's addition: the last leg by goal placement (predicted depth on the scan map) or by the
+    image-goal policy alone, as in the paper; per task, on the episodes both rows finished."""
+    lines = ["| Task | Last leg | SR / SPL | episodes |", "|---|---|---|---|"]
+    for task, name in TASK_NAMES.items():
+        found = [_find(runs, task=task, variant="full", **{**BASE, "goal_placement": g}) for g in ("none", "depth")]
+        keys = _common(found)
+        for label, run in zip(("image-goal policy (paper)", "goal placement, else policy (ours)"), found):
+            lines.append(f"| {name} | {label} | {_cell(run, keys)} | {_n(run, keys)} |")
+    return "\n".join(lines)
+
+
+TABLES = {"main": main_table, "ablation": ablation_table, "obstacles": obstacles_table, "placement": placement_table}
 
 
 def render(runs: list[Run], which: list[str] | None = None) -> str:
     parts = []
-    titles = {"main": "Main results", "ablation": "Ablations", "obstacles": "Dynamic obstacles"}
+    titles = {"main": "Main results", "ablation": "Ablations", "obstacles": "Dynamic obstacles",
+              "placement": "Goal placement"}
     for name in which or list(TABLES):
         parts.append(f"### {titles[name]}\n\n{TABLES[name](runs)}\n")
     return "\n".join(parts)
