@@ -1,4 +1,5 @@
-"""`mgnav table`: the paper's tables (main, ablations, dynamic obstacles) as markdown from results folders."""
+"""`mgnav table`: the paper's tables (main, ablations, dynamic obstacles) and the goal-placement comparison as
+markdown from results folders."""
 
 from __future__ import annotations
 
@@ -9,8 +10,8 @@ HELP = "print the paper's tables as markdown from results folders of `mgnav eval
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("results", nargs="+", help="results folders, or folders that contain them")
-    parser.add_argument("--tables", default="main,ablation,obstacles",
-                        help="comma-separated subset of main, ablation, obstacles (default: all)")
+    parser.add_argument("--tables", default="main,ablation,obstacles,placement",
+                        help="comma-separated subset of main, ablation, obstacles, placement (default: all)")
     parser.add_argument("--out", help="also write the markdown to this file")
 
 
