@@ -79,6 +79,7 @@ class AgentState:
     goal_score: float = 0.0
     goal_pose: tuple[float, float, float] | None = None  # map pose of the goal camera, when placed
     goal_inliers: float = 0.0  # quality of that placement
+    goal_placed: bool = False  # the placement was good enough to use (goal_pose may be dropped later on a stall)
     map_from_odom: tuple[float, float, float] | None = None  # map pose of the odometry origin
     map_pose: tuple[float, float, float] | None = None
     relocalizations: int = 0
@@ -125,10 +126,10 @@ class MGNavAgent:
         self.segmenter = segmenter
         self.object_embedder = object_embedder
         self.depth_model = depth_model
-        if localizer is None and memory is not None and len(memory.scan_map) >= 50:
+        if localizer is None:
             from mgnav.scan_match import ScanLocalizer
 
-            localizer = ScanLocalizer(memory.scan_map, memory.scan_seeds)
+            localizer = ScanLocalizer.for_memory(memory)
         self.localizer = localizer
         c = self.config
         self.scheduler = DualFrequencyScheduler(c.t_global, c.t_local, c.confidence_threshold, c.hysteresis)
@@ -232,7 +233,7 @@ class MGNavAgent:
         self.state.goal_inliers = float(found[1])
         if found[1] < c.goal_min_inliers:
             return
-        self.state.goal_pose = found[0]
+        self.state.goal_pose, self.state.goal_placed = found[0], True
         offsets = self.graph.positions[:, [0, 2]] - np.asarray(found[0][:2])
         self.state.goal_node = int(np.argmin(np.einsum("ij,ij->i", offsets, offsets)))
 

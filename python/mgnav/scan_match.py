@@ -76,14 +76,24 @@ def build_scan_map(depths, poses, config: ScanConfig = ScanConfig()) -> np.ndarr
     return pts[np.sort(keep)].astype(np.float32)
 
 
+MIN_MAP_POINTS = 50  # fewer points than this (e.g. a tour without depth) cannot localize anything
+
+
 class ScanLocalizer:
     """Global localization and tracking of the agent on one scene's scan map."""
+
+    @classmethod
+    def for_memory(cls, memory) -> ScanLocalizer | None:
+        """The localizer of a `SceneMemory`, or None when its scan map is too small to match against."""
+        if memory is None or len(memory.scan_map) < MIN_MAP_POINTS:
+            return None
+        return cls(memory.scan_map, memory.scan_seeds)
 
     def __init__(self, scan_map: np.ndarray, seed_positions: np.ndarray, config: ScanConfig = ScanConfig()) -> None:
         self.config = c = config
         self.points = np.asarray(scan_map, dtype=np.float64).reshape(-1, 2)
-        if len(self.points) < 50:
-            raise InvalidInputError(f"scan map has {len(self.points)} points; at least 50 are needed")
+        if len(self.points) < MIN_MAP_POINTS:
+            raise InvalidInputError(f"scan map has {len(self.points)} points; at least {MIN_MAP_POINTS} are needed")
         self.tree = cKDTree(self.points)
         # Likelihood field: distance to the nearest map point on a raster, for fast seed scoring.
         from scipy.ndimage import distance_transform_edt

@@ -99,11 +99,9 @@ class EpisodeWorker:
                                       cache_dir=self.cache / "embeddings",
                                       metadata={"scene_id": world.scene.scene_id})
                 memory.save(mdir)
-        localizer = None
-        if memory is not None and len(memory.scan_map) >= 50:
-            from mgnav.scan_match import ScanLocalizer
+        from mgnav.scan_match import ScanLocalizer
 
-            localizer = ScanLocalizer(memory.scan_map, memory.scan_seeds)  # once per scene, not per episode
+        localizer = ScanLocalizer.for_memory(memory)  # once per scene, not per episode
         self._scene = {"seed": seed, "world": world, "memory": memory, "segmenter": segmenter,
                        "localizer": localizer, "episodes": self._episodes(world, seed)}
         return self._scene
@@ -180,7 +178,7 @@ class EpisodeWorker:
             "called_stop": bool(info["called_stop"]),
             "goal_node": agent.state.goal_node,
             "goal_score": round(agent.state.goal_score, 4),
-            "goal_placed": agent.state.goal_inliers >= agent.config.goal_min_inliers,
+            "goal_placed": agent.state.goal_placed,
             "goal_inliers": round(agent.state.goal_inliers, 4),
             "relocalizations": agent.state.relocalizations,
             "replans": agent.state.replans,

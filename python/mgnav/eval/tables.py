@@ -111,8 +111,8 @@ def ablation_table(runs: list[Run], task: str = "instance-imagenav") -> str:
         ("Retrieval", "Instance match only", "v", "Object", "v", dict(variant="object-only", **BASE)),
         ("Retrieval", "Global match only", "v", "Global", "v", dict(variant="keyframe-only", **BASE)),
         ("Retrieval", "Global + instance", "v", "Global+Object", "v", dict(variant="full", **BASE)),
-        ("Graph sparsity", "Graph 1", "v", "Global+Object", "v", dict(variant="full", obstacles=0, spacing=2.0, radius=1.0)),
-        ("Graph sparsity", "Graph 2", "v", "Global+Object", "v", dict(variant="full", obstacles=0, spacing=1.5, radius=0.8)),
+        ("Graph sparsity", "Graph 1", "v", "Global+Object", "v", dict(variant="full", **{**BASE, "spacing": 2.0, "radius": 1.0})),
+        ("Graph sparsity", "Graph 2", "v", "Global+Object", "v", dict(variant="full", **{**BASE, "spacing": 1.5, "radius": 0.8})),
         ("Graph sparsity", "Graph 3", "v", "Global+Object", "v", dict(variant="full", **BASE)),
     ]
     found = [_find(runs, task=task, **want) for *_, want in rows]
