@@ -39,3 +39,14 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
 
 def atomic_write_json(path: str | os.PathLike, data: Any) -> Path:
     return atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def atomic_write_npz(path: str | os.PathLike, data: dict[str, Any]) -> Path:
+    """A compressed `.npz` of named arrays, written atomically (data shards)."""
+    import numpy as np
+
+    def write(p: Path) -> None:
+        with open(p, "wb") as fh:
+            np.savez_compressed(fh, **data)
+
+    return atomic_write(path, write)

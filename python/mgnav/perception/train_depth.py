@@ -23,13 +23,13 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from mgnav.errors import CheckpointError, ConfigError
-from mgnav.io_utils import atomic_write, atomic_write_json, atomic_write_text
+from mgnav.errors import ConfigError
+from mgnav.io_utils import atomic_write, atomic_write_json, atomic_write_npz, atomic_write_text
 from mgnav.perception.depth import SHIPPED_DIR, WEIGHTS_NAME, DepthConfig, MonoDepth, save_depth, to_input
 from mgnav.sim.seeds import parse_seeds
+from mgnav.training import check_seed_split, load_checkpoint
 
 HELP = "train the monocular depth network that places goal images on the scan map"
-TRAIN_SEEDS_MAX = 999  # docs/interfaces.md: training scenes 0..999, evaluation scenes from 1000
 SEEDS_PER_SHARD = 10
 
 
@@ -95,17 +95,12 @@ def ensure_views(folder: Path, seeds: list[int], count: int, config: DepthConfig
                 parts.append(scene_views(seed, count, config))
                 bar.update(1)
             data = {k: np.concatenate([p[k] for p in parts]) for k in ("rgb", "depth")}
-            atomic_write(path(block), lambda p, data=data: _save_npz(p, data))
+            atomic_write_npz(path(block), data)
     loaded = []
     for b in blocks:
         with np.load(path(b)) as fh:
             loaded.append({k: fh[k] for k in ("rgb", "depth")})
     return {k: np.concatenate([p[k] for p in loaded]) for k in ("rgb", "depth")}
-
-
-def _save_npz(path: Path, data: dict[str, np.ndarray]) -> None:
-    with open(path, "wb") as fh:
-        np.savez_compressed(fh, **data)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -151,10 +146,7 @@ def evaluate(model: MonoDepth, data: dict[str, np.ndarray], mean_depth: np.ndarr
 
 
 def _check(args: argparse.Namespace, train: list[int], held_out: list[int]) -> None:
-    if not train or max(train) > TRAIN_SEEDS_MAX:
-        raise ConfigError(f"--train-seeds must lie within 0-{TRAIN_SEEDS_MAX}; got up to {max(train, default=None)}")
-    if not held_out or min(held_out) <= TRAIN_SEEDS_MAX:
-        raise ConfigError(f"--eval-seeds must be >= {TRAIN_SEEDS_MAX + 1}; got from {min(held_out, default=None)}")
+    check_seed_split(train, held_out)
     for name in ("steps", "batch_size", "views_per_scene"):
         if getattr(args, name) < 1:
             raise ConfigError(f"--{name.replace('_', '-')} must be positive, got {getattr(args, name)}")
@@ -181,13 +173,7 @@ def run(args: argparse.Namespace) -> int:
     step, elapsed_before = 0, 0.0
     ckpt = out / "checkpoint.pt"
     if ckpt.is_file() and not args.restart:
-        try:
-            state = torch.load(ckpt, map_location="cpu", weights_only=False)
-        except Exception as exc:
-            raise CheckpointError(f"cannot read training checkpoint {str(ckpt)!r}: {exc}; use --restart") from exc
-        if state.get("signature") != signature:
-            raise CheckpointError(f"training checkpoint {str(ckpt)!r} belongs to another run ({state.get('signature')}); "
-                                  f"this run is {signature}; use another --out or --restart")
+        state = load_checkpoint(ckpt, signature)
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
         step, elapsed_before = int(state["step"]), float(state["elapsed_s"])

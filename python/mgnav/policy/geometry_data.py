@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from mgnav.errors import ConfigError, InvalidInputError
 from mgnav.frames import relative
-from mgnav.io_utils import atomic_write
+from mgnav.io_utils import atomic_write_npz
 from mgnav.sim.seeds import parse_seeds  # noqa: F401  (the one parser of seed ranges)
 
 FIELDS = ("obs_rgb", "goal_rgb", "obs_depth", "goal_depth", "pose", "overlap", "seed")
@@ -236,18 +236,13 @@ class PairShards:
                             close()
                     bar.update(1)
                 data = concat_pairs(parts)
-                atomic_write(self._path(block), lambda p, data=data: _save_npz(p, data))
+                atomic_write_npz(self._path(block), data)
         return concat_pairs(self._load(self._path(b)) for b in blocks)
 
     @staticmethod
     def _load(path: Path) -> dict[str, np.ndarray]:
         with np.load(path) as fh:
             return {k: fh[k] for k in FIELDS}
-
-
-def _save_npz(path: Path, data: dict[str, np.ndarray]) -> None:
-    with open(path, "wb") as fh:
-        np.savez_compressed(fh, **data)
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -23,14 +23,14 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from mgnav.errors import CheckpointError, ConfigError
+from mgnav.errors import ConfigError
 from mgnav.io_utils import atomic_write, atomic_write_json, atomic_write_text
 from mgnav.policy.geometry import GeometryConfig, GeometryModel
 from mgnav.policy.geometry_data import PairConfig, PairShards, parse_seeds, swap_pose, world_source
 from mgnav.policy.vggt_loading import SHIPPED_DIR, save_geometry
+from mgnav.training import check_seed_split, load_checkpoint
 
 HELP = "pre-train the compact VGGT-style geometry model on simulator view pairs (pose + depth)"
-TRAIN_SEEDS_MAX = 999  # docs/interfaces.md: training scenes 0..999, evaluation scenes from 1000
 
 
 @dataclass(frozen=True)
@@ -199,19 +199,6 @@ def _save_checkpoint(path: Path, model: GeometryModel, opt: torch.optim.Optimize
     atomic_write(path, lambda p: torch.save(state, p))
 
 
-def _load_checkpoint(path: Path, signature: dict) -> dict:
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:  # a foreign or damaged file
-        raise CheckpointError(f"cannot read training checkpoint {str(path)!r}: {exc}; use --restart") from exc
-    if state.get("signature") != signature:
-        raise CheckpointError(
-            f"training checkpoint {str(path)!r} belongs to another run ({state.get('signature')}); "
-            f"this run is {signature}; use another --out or --restart"
-        )
-    return state
-
-
 def _trim_log(path: Path, step: int) -> None:
     """Keeps the log lines of steps up to `step` (all of them gone on a fresh start), so the log of a resumed
     or restarted run describes that run only."""
@@ -225,18 +212,11 @@ def _trim_log(path: Path, step: int) -> None:
 # The command
 
 
-def _check_seeds(train: list[int], held_out: list[int]) -> None:
-    if not train or max(train) > TRAIN_SEEDS_MAX:
-        raise ConfigError(f"--train-seeds must lie within 0-{TRAIN_SEEDS_MAX} (training scenes); got up to {max(train, default=None)}")
-    if not held_out or min(held_out) <= TRAIN_SEEDS_MAX:
-        raise ConfigError(f"--eval-seeds must be >= {TRAIN_SEEDS_MAX + 1} (evaluation scenes); got from {min(held_out, default=None)}")
-
-
 def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     torch.set_num_threads(max(1, args.threads))
     train_seeds, eval_seeds = parse_seeds(args.train_seeds), parse_seeds(args.eval_seeds)
-    _check_seeds(train_seeds, eval_seeds)
+    check_seed_split(train_seeds, eval_seeds)
     if args.steps < 1 or args.batch_size < 1:
         raise ConfigError(f"--steps ({args.steps}) and --batch-size ({args.batch_size}) must be positive")
     settings = TrainSettings(steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
@@ -265,7 +245,7 @@ def run(args: argparse.Namespace) -> int:
     step, elapsed_before = 0, 0.0
     ckpt_path = out / "checkpoint.pt"
     if ckpt_path.is_file() and not args.restart:
-        state = _load_checkpoint(ckpt_path, signature)
+        state = load_checkpoint(ckpt_path, signature)
         model.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
         step, elapsed_before = int(state["step"]), float(state["elapsed_s"])
