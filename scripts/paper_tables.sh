@@ -12,7 +12,7 @@ w=${WORKERS:-2}
 run() { mgnav eval --scene-seeds "$seeds" --workers "$w" --no-progress "$@"; }
 run --task instance-imagenav --episodes "$n" --out "$out/iin-full"
 run --task imagenav --episodes "$n" --out "$out/in-full"
-run --task instance-imagenav --episodes "$m" --goal-placement none --out "$out/iin-no-placement"
+run --task instance-imagenav --episodes "$m" --goal-placement depth --out "$out/iin-depth-placement"
 run --task imagenav --episodes "$m" --goal-placement none --out "$out/in-no-placement"
 run --task instance-imagenav --episodes "$m" --variant no-adapter --out "$out/iin-no-adapter"
 run --task instance-imagenav --episodes "$m" --variant keyframe-only --out "$out/iin-keyframe-only"

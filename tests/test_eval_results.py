@@ -93,3 +93,12 @@ def test_placement_table_compares_the_two_last_legs(tmp_path):
     assert "| InstanceImageNav | image-goal policy (paper) | - / - | 0 |" in text
     with pytest.raises(ConfigError, match="unknown goal placement"):
         EvalConfig(goal_placement="magic")
+
+
+def test_auto_goal_placement_resolves_per_task_and_is_stored_resolved():
+    assert EvalConfig(task="imagenav").goal_placement == "depth"
+    assert EvalConfig(task="instance-imagenav").goal_placement == "none"
+    assert EvalConfig(task="instance-imagenav", goal_placement="depth").to_json()["goal_placement"] == "depth"
+    # A folder's stored config reads back to the same, resolved value.
+    again = EvalConfig.from_json(EvalConfig(task="imagenav").to_json())
+    assert again.goal_placement == "depth"

@@ -31,10 +31,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--localization", choices=LOCALIZATION, default="visual",
                         help="visual: the agent localizes itself (retrieval + depth scan matching); start-pose: it is "
                              "told its start pose on the map, as map-based methods are")
-    parser.add_argument("--goal-placement", choices=GOAL_PLACEMENT, default="depth",
+    parser.add_argument("--goal-placement", choices=GOAL_PLACEMENT, default="auto",
                         help="depth: the goal image is placed on the scan map from its predicted depth and the last "
                              "leg is a point-goal hop when that succeeds; none: the image-goal policy drives the last "
-                             "leg, as in the paper")
+                             "leg, as in the paper; auto (default): depth for imagenav, none for instance-imagenav")
     parser.add_argument("--max-steps", type=int, default=500, help="episode step limit (Habitat: 500)")
     parser.add_argument("--no-progress", action="store_true")
 

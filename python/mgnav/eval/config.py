@@ -12,7 +12,11 @@ from mgnav.sim.seeds import EVAL_SEED_START, parse_seeds  # noqa: F401  (re-expo
 TASKS = ("imagenav", "instance-imagenav")
 BACKENDS = ("local", "ray")
 LOCALIZATION = ("visual", "start-pose")
-GOAL_PLACEMENT = ("depth", "none")
+GOAL_PLACEMENT = ("auto", "depth", "none")
+# What "auto" means per task. InstanceImageNav goal images are close views of one object (0.4-1.3 m from it):
+# their floor scans are short and show mostly the object, so placing them on the map misleads more often than
+# the image-goal policy fails (200-episode comparison in docs/results.md); ImageNav goal views see the room.
+AUTO_GOAL_PLACEMENT = {"imagenav": "depth", "instance-imagenav": "none"}
 
 
 @dataclass(frozen=True)
@@ -30,7 +34,8 @@ class EvalConfig:
     resolution: int = 128
     max_steps: int = 500
     localization: str = "visual"  # "visual": retrieval + scan matching; "start-pose": the start pose on the map is given
-    goal_placement: str = "depth"  # "depth": the goal image placed on the scan map by its predicted depth; "none"
+    goal_placement: str = "auto"  # "depth": the goal image placed on the scan map by its predicted depth; "none";
+    # "auto": the task's choice in AUTO_GOAL_PLACEMENT (config.json stores the resolved value)
     seed: int = 0
     episodes_file: str | None = None
     extra: dict = field(default_factory=dict)
@@ -46,6 +51,8 @@ class EvalConfig:
             raise ConfigError(f"unknown localization {self.localization!r}; expected one of {', '.join(LOCALIZATION)}")
         if self.goal_placement not in GOAL_PLACEMENT:
             raise ConfigError(f"unknown goal placement {self.goal_placement!r}; expected one of {', '.join(GOAL_PLACEMENT)}")
+        if self.goal_placement == "auto":
+            object.__setattr__(self, "goal_placement", AUTO_GOAL_PLACEMENT[self.task])
         if not 1 <= self.max_steps <= 10_000:
             raise ConfigError(f"--max-steps must be within [1, 10000], got {self.max_steps}")
         if self.obstacles < 0:

@@ -88,7 +88,16 @@ def _common(runs: list[Run | None]) -> set[tuple[str, str]] | None:
     return keys
 
 
-BASE = {"obstacles": 0, "spacing": 1.0, "radius": 0.5, "goal_placement": "depth"}
+BASE = {"obstacles": 0, "spacing": 1.0, "radius": 0.5}
+
+
+def _base(task: str) -> dict[str, Any]:
+    """The settings a table row shares unless it varies one: the paper's graph, no obstacles, and the task's
+    default goal placement."""
+    from mgnav.eval.config import AUTO_GOAL_PLACEMENT
+
+    return {**BASE, "goal_placement": AUTO_GOAL_PLACEMENT[task]}
+
 TASK_NAMES = {"instance-imagenav": "InstanceImageNav", "imagenav": "ImageNav"}
 
 
@@ -97,23 +106,24 @@ def main_table(runs: list[Run]) -> str:
     for task, name in TASK_NAMES.items():
         for variant, label, memory in (("policy-only", "Foundation policy (ours, NavDP-style)", "--"),
                                        ("full", "MG-Nav", "SMG (RGB)")):
-            run = _find(runs, task=task, variant=variant, **BASE)
+            run = _find(runs, task=task, variant=variant, **_base(task))
             soft = f"{run.summary['soft_spl']:.1f}" if run and run.summary.get("episodes") else "-"
             lines.append(f"| {name} | {label} | {memory} | {_cell(run)} | {soft} | {_n(run)} |")
     return "\n".join(lines)
 
 
 def ablation_table(runs: list[Run], task: str = "instance-imagenav") -> str:
+    base = _base(task)
     rows = [
-        ("Component", "Foundation policy", "x", "--", "x", dict(variant="policy-only", **BASE)),
-        ("Component", "+ SMG", "v", "Global+Object", "x", dict(variant="no-adapter", **BASE)),
-        ("Component", "+ VGGT-style adapter", "v", "Global+Object", "v", dict(variant="full", **BASE)),
-        ("Retrieval", "Instance match only", "v", "Object", "v", dict(variant="object-only", **BASE)),
-        ("Retrieval", "Global match only", "v", "Global", "v", dict(variant="keyframe-only", **BASE)),
-        ("Retrieval", "Global + instance", "v", "Global+Object", "v", dict(variant="full", **BASE)),
-        ("Graph sparsity", "Graph 1", "v", "Global+Object", "v", dict(variant="full", **{**BASE, "spacing": 2.0, "radius": 1.0})),
-        ("Graph sparsity", "Graph 2", "v", "Global+Object", "v", dict(variant="full", **{**BASE, "spacing": 1.5, "radius": 0.8})),
-        ("Graph sparsity", "Graph 3", "v", "Global+Object", "v", dict(variant="full", **BASE)),
+        ("Component", "Foundation policy", "x", "--", "x", dict(variant="policy-only", **base)),
+        ("Component", "+ SMG", "v", "Global+Object", "x", dict(variant="no-adapter", **base)),
+        ("Component", "+ VGGT-style adapter", "v", "Global+Object", "v", dict(variant="full", **base)),
+        ("Retrieval", "Instance match only", "v", "Object", "v", dict(variant="object-only", **base)),
+        ("Retrieval", "Global match only", "v", "Global", "v", dict(variant="keyframe-only", **base)),
+        ("Retrieval", "Global + instance", "v", "Global+Object", "v", dict(variant="full", **base)),
+        ("Graph sparsity", "Graph 1", "v", "Global+Object", "v", dict(variant="full", **{**base, "spacing": 2.0, "radius": 1.0})),
+        ("Graph sparsity", "Graph 2", "v", "Global+Object", "v", dict(variant="full", **{**base, "spacing": 1.5, "radius": 0.8})),
+        ("Graph sparsity", "Graph 3", "v", "Global+Object", "v", dict(variant="full", **base)),
     ]
     found = [_find(runs, task=task, **want) for *_, want in rows]
     keys = _common(found)
@@ -133,7 +143,7 @@ def ablation_table(runs: list[Run], task: str = "instance-imagenav") -> str:
 
 
 def obstacles_table(runs: list[Run], task: str = "instance-imagenav") -> str:
-    found = [_find(runs, task=task, variant="full", **{**BASE, "obstacles": k}) for k in (0, 5, 10)]
+    found = [_find(runs, task=task, variant="full", **{**_base(task), "obstacles": k}) for k in (0, 5, 10)]
     keys = _common(found)
     head = "| Obstacles | 0 SR / SPL | 5 SR / SPL | 10 SR / SPL |"
     return "\n".join([head, "|---|---|---|---|", "| MG-Nav | " + " | ".join(_cell(r, keys) for r in found) + " |",
@@ -145,7 +155,7 @@ def placement_table(runs: list[Run]) -> str:
     image-goal policy alone, as in the paper; per task, on the episodes both rows finished."""
     lines = ["| Task | Last leg | SR / SPL | episodes |", "|---|---|---|---|"]
     for task, name in TASK_NAMES.items():
-        found = [_find(runs, task=task, variant="full", **{**BASE, "goal_placement": g}) for g in ("none", "depth")]
+        found = [_find(runs, task=task, variant="full", **{**_base(task), "goal_placement": g}) for g in ("none", "depth")]
         keys = _common(found)
         for label, run in zip(("image-goal policy (paper)", "goal placement, else policy (ours)"), found):
             lines.append(f"| {name} | {label} | {_cell(run, keys)} | {_n(run, keys)} |")
