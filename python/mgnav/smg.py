@@ -94,23 +94,26 @@ def _shape_text(shape: Sequence[int | None]) -> str:
 
 
 # dtype objects made once: comparing an array's dtype with `np.float32` converts the type on every call.
-_F32, _F64, _U32 = np.dtype(np.float32), np.dtype(np.float64), np.dtype(np.uint32)
+_F32, _F64, _U32, _I64 = np.dtype(np.float32), np.dtype(np.float64), np.dtype(np.uint32), np.dtype(np.int64)
 
 
 def _floats(value: Any, name: str, shape: Sequence[int | None], check_finite: bool = True) -> np.ndarray:
     """float32/float64 array-like of the given shape (None = any length) -> C-contiguous float32. Query paths skip
     the finiteness scan (`check_finite=False`) because the core checks every value it reads anyway."""
-    arr = np.asarray(value)
-    if arr.dtype != _F32 and arr.dtype != _F64:
+    arr = value if type(value) is np.ndarray else np.asarray(value)
+    dtype = arr.dtype
+    if dtype is not _F32 and dtype != _F64 and dtype != _F32:  # `is` first: float32 arrays share one dtype object
         raise InvalidInputError(f"{name} must be a float32 or float64 array, got dtype {arr.dtype}")
-    # (A plain loop: a generator expression here costs more than a small retrieval's core work.)
-    bad = arr.ndim != len(shape)
-    if not bad:
-        for s, a in zip(shape, arr.shape):
-            if s is not None and s != a:
-                bad = True
-    if bad:
-        raise InvalidInputError(f"{name} must have shape {_shape_text(shape)}, got {arr.shape}")
+    # An exact match needs one tuple comparison; otherwise a plain loop (a generator expression here costs more
+    # than a small retrieval's core work).
+    if arr.shape != shape:
+        bad = arr.ndim != len(shape)
+        if not bad:
+            for s, a in zip(shape, arr.shape):
+                if s is not None and s != a:
+                    bad = True
+        if bad:
+            raise InvalidInputError(f"{name} must have shape {_shape_text(shape)}, got {arr.shape}")
     if check_finite and not np.isfinite(arr).all():
         raise InvalidInputError(f"{name} holds NaN or inf; expected finite values")
     return np.ascontiguousarray(arr, dtype=_F32)
@@ -161,13 +164,18 @@ def _top_k(top_k: int | None) -> int | None:
     return int(top_k)
 
 
-def _query_objects(objects: Any, dim: int, name: str = "objects") -> tuple[np.ndarray, np.ndarray]:
+def _query_objects(objects: Any, dim: int, name: str = "objects", int64: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """A query's `(categories, embeddings)` -> uint32 ids and float32 rows. With `int64`, a 1-D int64 categories
+    array (numpy's default integer) is passed on as is: the core's `localize` range-checks it while it copies it,
+    with `_ids`'s message, which saves a conversion pass here."""
     if objects is None:
         return np.zeros(0, np.uint32), np.zeros((0, dim), np.float32)
     if not isinstance(objects, (tuple, list)) or len(objects) != 2:
         raise InvalidInputError(f"{name} must be a (categories (K,), embeddings (K, C)) pair or None, got {type(objects).__name__}")
-    categories = _ids(objects[0], f"{name} categories")
-    embeddings = _floats(objects[1], f"{name} embeddings", (len(categories), dim), check_finite=False)
+    categories = objects[0]
+    if not (int64 and type(categories) is np.ndarray and categories.dtype is _I64 and categories.ndim == 1):
+        categories = _ids(categories, name + " categories")
+    embeddings = _floats(objects[1], name + " embeddings", (len(categories), dim), check_finite=False)
     return categories, embeddings
 
 
@@ -290,10 +298,11 @@ class SparseMemoryGraph:
         mode "hybrid" (paper): top_k nodes by keyframe score, then mean of keyframe and object scores (the
         keyframe score alone when the query has no objects); "keyframe": keyframe score only; "object": object
         score over all nodes, ties by keyframe score. `top_k` defaults to the config's."""
-        q = _floats(embedding, "embedding", (self.dim,), check_finite=False)
-        categories, emb = (None, None) if objects is None else _query_objects(objects, self.dim)
-        nodes, kf, ob, sc = self._core.localize(q, categories, emb, _mode(mode), _top_k(top_k))
-        return Localization(int(nodes[0]), float(sc[0]), nodes, sc, kf, ob, mode)
+        dim = self.dim
+        q = _floats(embedding, "embedding", (dim,), check_finite=False)
+        categories, emb = (None, None) if objects is None else _query_objects(objects, dim, int64=True)
+        node, score, nodes, kf, ob, sc = self._core.localize(q, categories, emb, _mode(mode), _top_k(top_k))
+        return Localization(node, score, nodes, sc, kf, ob, mode)
 
     def localize_batch(
         self,

@@ -45,6 +45,14 @@ pub struct GraphArrays {
     pub edge_blocked: Vec<bool>,
 }
 
+/// One adjacency entry as the planner reads it: the neighbour and the edge's length, `+inf` while the edge is
+/// blocked (kept in step by [`SmgGraph::set_blocked`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Link {
+    pub node: u32,
+    pub length: f32,
+}
+
 /// The graph: validated arrays plus the indexes derived from them (per-node offsets, adjacency, edge lookup).
 #[derive(Debug, Clone)]
 pub struct SmgGraph {
@@ -55,6 +63,8 @@ pub struct SmgGraph {
     /// each as `(neighbour, edge index)`.
     adjacency_offsets: Vec<usize>,
     adjacency: Vec<(u32, u32)>,
+    /// The same entries as the planner reads them (`Link`), so a relaxation touches one array.
+    links: Vec<Link>,
     edge_index: HashMap<(u32, u32), u32>,
     /// 8-bit copy of `keyframes` for retrieval's coarse pass; derived here, never stored in a file.
     keyframe_codes: KeyframeCodes,
@@ -94,6 +104,7 @@ impl SmgGraph {
         }
         let edge_index = canonical_edges(&mut arrays, n)?;
         let (adjacency_offsets, adjacency) = build_adjacency(&arrays.edges, n);
+        let links = adjacency.iter().map(|&(node, e)| Link { node, length: link_length(&arrays, e as usize) }).collect();
         let keyframe_codes = KeyframeCodes::new(&arrays.keyframes, arrays.dim);
         Ok(Self {
             arrays,
@@ -101,6 +112,7 @@ impl SmgGraph {
             object_offsets,
             adjacency_offsets,
             adjacency,
+            links,
             edge_index,
             keyframe_codes,
             config,
@@ -148,6 +160,12 @@ impl SmgGraph {
         &self.adjacency[self.adjacency_offsets[node]..self.adjacency_offsets[node + 1]]
     }
 
+    /// Neighbours of `node` with their edge lengths (`+inf` for a blocked edge), in the order of
+    /// [`SmgGraph::adjacent`].
+    pub fn links(&self, node: usize) -> &[Link] {
+        &self.links[self.adjacency_offsets[node]..self.adjacency_offsets[node + 1]]
+    }
+
     pub fn edge_length(&self, edge: usize) -> f32 {
         self.arrays.edge_lengths[edge]
     }
@@ -179,6 +197,14 @@ impl SmgGraph {
     pub fn set_blocked(&mut self, a: usize, b: usize, blocked: bool) -> Result<()> {
         let e = self.find_edge(a, b)?;
         self.arrays.edge_blocked[e] = blocked;
+        let length = link_length(&self.arrays, e);
+        for node in [a, b] {
+            for i in self.adjacency_offsets[node]..self.adjacency_offsets[node + 1] {
+                if self.adjacency[i].1 as usize == e {
+                    self.links[i].length = length;
+                }
+            }
+        }
         Ok(())
     }
 
@@ -363,6 +389,15 @@ fn pos(positions: &[f32], node: u32) -> [f32; 3] {
     [p[0], p[1], p[2]]
 }
 
+/// What a [`Link`] of edge `e` holds as its length: `+inf` while blocked, so the planner needs no flag lookup.
+fn link_length(a: &GraphArrays, e: usize) -> f32 {
+    if a.edge_blocked[e] {
+        f32::INFINITY
+    } else {
+        a.edge_lengths[e]
+    }
+}
+
 fn build_adjacency(edges: &[[u32; 2]], n: usize) -> (Vec<usize>, Vec<(u32, u32)>) {
     let mut offsets = vec![0usize; n + 1];
     for [a, b] in edges {
@@ -419,6 +454,11 @@ mod tests {
         assert_eq!(g.neighbors(1).unwrap(), vec![0]);
         assert_eq!(g.blocked_edges(), vec![[1, 2]]);
         assert!(g.set_blocked(0, 2, true).is_err());
+        // The planner's links follow the flag, from both ends.
+        let length = |g: &SmgGraph, a: usize, b: u32| g.links(a).iter().find(|l| l.node == b).unwrap().length;
+        assert_eq!((length(&g, 1, 2), length(&g, 2, 1), length(&g, 1, 0)), (f32::INFINITY, f32::INFINITY, 1.0));
+        g.set_blocked(1, 2, false).unwrap();
+        assert_eq!((length(&g, 1, 2), length(&g, 2, 1)), (1.0, 1.0));
     }
 
     #[test]

@@ -6,9 +6,6 @@
 //! buffers between calls and resets them lazily with a generation stamp, so a plan on a big graph touches only
 //! the nodes it visits.
 
-use std::cmp::Ordering;
-use std::collections::BinaryHeap;
-
 use crate::error::{CoreError, Result};
 use crate::graph::SmgGraph;
 
@@ -16,39 +13,20 @@ use crate::graph::SmgGraph;
 #[derive(Debug, Default, Clone)]
 pub struct Planner {
     nodes: Vec<NodeState>,
+    /// This search's stamps are `2 * generation` (seen) and `2 * generation + 1` (settled).
     generation: u32,
-    heap: BinaryHeap<Entry>,
+    heap: MinHeap,
 }
 
-/// Search state of one node, kept together so a relaxation touches one cache line. `cost` and `parent` are valid
-/// when `seen == generation`; the node is settled when `closed == generation`.
+/// Search state of one node, kept together (24 bytes) so a relaxation touches one cache line. `cost`,
+/// `heuristic` and `parent` are valid when `stamp` is this search's seen or settled stamp. The heuristic is
+/// computed once per node, not once per push.
 #[derive(Debug, Default, Clone, Copy)]
 struct NodeState {
     cost: f64,
+    heuristic: f64,
     parent: u32,
-    seen: u32,
-    closed: u32,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Entry {
-    priority: f64,
-    node: u32,
-}
-
-impl Eq for Entry {}
-
-impl Ord for Entry {
-    // BinaryHeap is a max-heap: the smallest priority must compare greatest. Ties pop the lower node id first.
-    fn cmp(&self, other: &Self) -> Ordering {
-        other.priority.total_cmp(&self.priority).then_with(|| other.node.cmp(&self.node))
-    }
-}
-
-impl PartialOrd for Entry {
-    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
-        Some(self.cmp(other))
-    }
+    stamp: u32,
 }
 
 impl Planner {
@@ -75,13 +53,13 @@ impl Planner {
             self.nodes = vec![NodeState::default(); n];
             self.generation = 0;
         }
-        self.generation = self.generation.wrapping_add(1);
-        if self.generation == 0 {
-            // The stamp wrapped around: old stamps could look current, so clear them once.
+        self.generation += 1;
+        if self.generation >= 1 << 31 {
+            // The stamps would wrap around and old ones could look current, so clear them once.
             self.nodes.iter_mut().for_each(|s| *s = NodeState::default());
             self.generation = 1;
         }
-        self.heap.clear();
+        self.heap.keys.clear();
     }
 
     fn search(
@@ -94,29 +72,34 @@ impl Planner {
         graph.check_node(start, "start")?;
         graph.check_node(goal, "goal")?;
         self.reset(graph.num_nodes());
-        let generation = self.generation;
-        self.nodes[start] = NodeState { cost: 0.0, parent: start as u32, seen: generation, closed: 0 };
-        self.heap.push(Entry { priority: heuristic(graph.position(start)), node: start as u32 });
-        while let Some(Entry { node, .. }) = self.heap.pop() {
+        let (seen, settled) = (2 * self.generation, 2 * self.generation + 1);
+        let h = heuristic(graph.position(start));
+        self.nodes[start] = NodeState { cost: 0.0, heuristic: h, parent: start as u32, stamp: seen };
+        self.heap.push(h, start as u32);
+        while let Some(node) = self.heap.pop() {
             let node = node as usize;
-            if self.nodes[node].closed == generation {
+            if self.nodes[node].stamp == settled {
                 continue; // a stale heap entry
             }
             if node == goal {
                 return Ok(self.unwind(start, goal));
             }
-            self.nodes[node].closed = generation;
+            self.nodes[node].stamp = settled;
             let base = self.nodes[node].cost;
-            for &(next, edge) in graph.adjacent(node) {
-                let (next, edge) = (next as usize, edge as usize);
-                let state = &mut self.nodes[next];
-                if state.closed == generation || graph.is_blocked(edge) {
+            for link in graph.links(node) {
+                let state = &mut self.nodes[link.node as usize];
+                // A blocked edge's link length is +inf: skipped without a lookup of its flag.
+                if state.stamp == settled || link.length == f32::INFINITY {
                     continue;
                 }
-                let cost = base + graph.edge_length(edge) as f64;
-                if state.seen != generation || cost < state.cost {
-                    *state = NodeState { cost, parent: node as u32, seen: generation, closed: state.closed };
-                    self.heap.push(Entry { priority: cost + heuristic(graph.position(next)), node: next as u32 });
+                let cost = base + link.length as f64;
+                if state.stamp != seen {
+                    let h = heuristic(graph.position(link.node as usize));
+                    *state = NodeState { cost, heuristic: h, parent: node as u32, stamp: seen };
+                    self.heap.push(cost + h, link.node);
+                } else if cost < state.cost {
+                    (state.cost, state.parent) = (cost, node as u32);
+                    self.heap.push(cost + state.heuristic, link.node);
                 }
             }
         }
@@ -132,6 +115,66 @@ impl Planner {
         }
         path.reverse();
         path
+    }
+}
+
+/// A 4-ary min-heap of `(priority, node)` packed into one `u128` key, so a comparison is one integer compare
+/// and a pop picks the least of four children without branches (`std`'s binary heap, with its unpredictable
+/// branch per level, took half of a plan's time). Any exact priority queue pops the same sequence: by
+/// priority (`f64::total_cmp` order), ties to the lower node id.
+#[derive(Debug, Default, Clone)]
+struct MinHeap {
+    keys: Vec<u128>,
+}
+
+impl MinHeap {
+    fn push(&mut self, priority: f64, node: u32) {
+        let bits = priority.to_bits();
+        // `total_cmp` order as unsigned order: flip every bit of a negative value, the sign bit of the others.
+        let ordered = bits ^ ((((bits as i64) >> 63) as u64) | 1 << 63);
+        let key = (ordered as u128) << 32 | node as u128;
+        let mut i = self.keys.len();
+        self.keys.push(key);
+        while i > 0 {
+            let parent = (i - 1) / 4;
+            if key >= self.keys[parent] {
+                break;
+            }
+            self.keys[i] = self.keys[parent];
+            i = parent;
+        }
+        self.keys[i] = key;
+    }
+
+    fn pop(&mut self) -> Option<u32> {
+        let top = *self.keys.first()?;
+        let last = self.keys.pop()?;
+        let keys = &mut self.keys[..];
+        let n = keys.len();
+        if n > 0 {
+            // Move the hole at the root down along the least child until `last` fits in it. The least of four
+            // is picked with index arithmetic the compiler turns into conditional moves.
+            let mut i = 0;
+            loop {
+                let c = 4 * i + 1;
+                let child = if c + 4 <= n {
+                    let a = c + (keys[c + 1] < keys[c]) as usize;
+                    let b = c + 2 + (keys[c + 3] < keys[c + 2]) as usize;
+                    if keys[b] < keys[a] { b } else { a }
+                } else if c < n {
+                    (c + 1..n).fold(c, |m, j| if keys[j] < keys[m] { j } else { m })
+                } else {
+                    break;
+                };
+                if keys[child] >= last {
+                    break;
+                }
+                keys[i] = keys[child];
+                i = child;
+            }
+            keys[i] = last;
+        }
+        Some(top as u32)
     }
 }
 
@@ -177,6 +220,40 @@ mod tests {
         assert_eq!(path.len(), 3);
         assert!((g.path_length(&path).unwrap() - 2.0).abs() < 1e-9);
         assert_eq!(astar(&g, 3, 3).unwrap(), vec![3]);
+    }
+
+    #[test]
+    fn heap_pops_by_total_order_then_node() {
+        // Interleaved pushes and pops against a sorted reference; negative values, both zeros and exact ties.
+        let mut x = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        let (mut heap, mut reference) = (MinHeap::default(), Vec::<(f64, u32)>::new());
+        for round in 0..4000 {
+            if next() % 3 != 0 || reference.is_empty() {
+                let priority = match next() % 6 {
+                    0 => -0.0,
+                    1 => 0.0,
+                    2 => -((next() % 7) as f64),
+                    _ => (next() % 50) as f64 * 0.25 + 1e-9 * (round % 2) as f64,
+                };
+                let node = (next() % 9) as u32;
+                heap.push(priority, node);
+                reference.push((priority, node));
+            } else {
+                reference.sort_by(|a, b| b.0.total_cmp(&a.0).then(b.1.cmp(&a.1)));
+                assert_eq!(heap.pop(), reference.pop().map(|(_, node)| node), "round {round}");
+            }
+        }
+        reference.sort_by(|a, b| b.0.total_cmp(&a.0).then(b.1.cmp(&a.1)));
+        while let Some((_, node)) = reference.pop() {
+            assert_eq!(heap.pop(), Some(node));
+        }
+        assert_eq!(heap.pop(), None);
     }
 
     #[test]

@@ -1,12 +1,13 @@
 //! `mgnav._core.SmgGraph`: the graph, its retrieval and its planner behind one Python object. Thin: arrays come
-//! in as C-contiguous float32 / uint32 (`mgnav.smg` converts and checks shapes), every check of values happens in
-//! `smg_core`, and heavy calls release the GIL.
+//! in as C-contiguous float32 / uint32 (`mgnav.smg` converts and checks shapes; a single query's categories may
+//! also be int64, range-checked here), every other check of values happens in `smg_core`, and heavy calls
+//! release the GIL.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use numpy::ndarray::{Array1, Array2};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -53,17 +54,40 @@ fn columns(c: &[Candidate]) -> Columns {
     )
 }
 
+/// Copies a query's object categories (a 1-D uint32 or int64 array) into `out`; int64 values must be valid
+/// ids, with the message `mgnav.smg._ids` gives.
+fn query_categories(categories: Option<&Bound<'_, PyAny>>, out: &mut Vec<u32>) -> PyResult<()> {
+    out.clear();
+    let Some(categories) = categories else { return Ok(()) };
+    if let Ok(a) = categories.cast::<PyArray1<u32>>() {
+        out.extend(a.readonly().as_array().iter());
+    } else if let Ok(a) = categories.cast::<PyArray1<i64>>() {
+        let a = a.readonly();
+        let values = a.as_array();
+        if values.iter().any(|&v| u32::try_from(v).is_err()) {
+            let (lo, hi) = values.iter().fold((i64::MAX, i64::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+            return Err(invalid(format!("objects categories must hold ids in [0, 2**32), got values in [{lo}, {hi}]")));
+        }
+        out.extend(values.iter().map(|&v| v as u32));
+    } else {
+        return Err(invalid("object categories must be a 1-D uint32 or int64 array"));
+    }
+    Ok(())
+}
+
 #[pyclass(name = "SmgGraph", module = "mgnav._core")]
 pub struct PyGraph {
     graph: SmgGraph,
     retriever: Retriever,
     planner: Planner,
     candidates: Vec<Candidate>,
+    /// A query's object categories as uint32 (reused buffer).
+    categories: Vec<u32>,
 }
 
 impl PyGraph {
     fn wrap(graph: SmgGraph) -> Self {
-        Self { graph, retriever: Retriever::new(), planner: Planner::new(), candidates: Vec::new() }
+        Self { graph, retriever: Retriever::new(), planner: Planner::new(), candidates: Vec::new(), categories: Vec::new() }
     }
 
     fn top_k(&self, top_k: Option<usize>) -> usize {
@@ -167,31 +191,42 @@ impl PyGraph {
         py.detach(|| smg_core::retrieval::sum(keyframes))
     }
 
-    /// Scores one query; returns (nodes, keyframe scores, object scores, final scores), best first.
+    /// Scores one query; returns (best node, its score, nodes, keyframe scores, object scores, final scores), best
+    /// first, the first two as Python numbers so the caller indexes no array. `object_category` may be uint32 or
+    /// int64 (numpy's default integer, range-checked here while it is copied, so `mgnav.smg` needs no conversion
+    /// pass of its own).
     #[pyo3(signature = (embedding, object_category=None, object_embedding=None, mode="hybrid", top_k=None))]
     fn localize<'py>(
         &mut self,
         py: Python<'py>,
         embedding: PyReadonlyArray1<'_, f32>,
-        object_category: Option<PyReadonlyArray1<'_, u32>>,
+        object_category: Option<Bound<'py, PyAny>>,
         object_embedding: Option<PyReadonlyArray2<'_, f32>>,
         mode: &str,
         top_k: Option<usize>,
     ) -> PyResult<Bound<'py, pyo3::types::PyTuple>> {
         let mode: Mode = mode.parse().py()?;
-        let categories: &[u32] = match &object_category {
-            Some(c) => slice(c, "object categories")?,
-            None => &[],
-        };
+        query_categories(object_category.as_ref(), &mut self.categories)?;
         let objects: &[f32] = match &object_embedding {
             Some(e) => slice(e, "object embeddings")?,
             None => &[],
         };
-        let query = Query { embedding: slice(&embedding, "embedding")?, object_categories: categories, object_embeddings: objects };
+        let query =
+            Query { embedding: slice(&embedding, "embedding")?, object_categories: &self.categories, object_embeddings: objects };
         let k = self.top_k(top_k);
         self.retriever.localize_into(&self.graph, &query, mode, k, &mut self.candidates).py()?;
-        let (n, kf, ob, sc) = columns(&self.candidates);
-        (n.into_pyarray(py), kf.into_pyarray(py), ob.into_pyarray(py), sc.into_pyarray(py)).into_pyobject(py)
+        let c = &self.candidates;
+        let best = c.first().ok_or_else(|| invalid("internal error: retrieval returned no candidate"))?;
+        // Copied straight into new arrays (`from_iter`), not through an owned Vec per column.
+        (
+            best.node,
+            best.score as f64,
+            PyArray1::from_iter(py, c.iter().map(|c| c.node as i64)),
+            PyArray1::from_iter(py, c.iter().map(|c| c.keyframe)),
+            PyArray1::from_iter(py, c.iter().map(|c| c.object)),
+            PyArray1::from_iter(py, c.iter().map(|c| c.score)),
+        )
+            .into_pyobject(py)
     }
 
     /// Scores B queries at once. `object_count[b]` object rows of query b follow those of query b - 1 in
