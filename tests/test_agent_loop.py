@@ -178,3 +178,44 @@ def test_a_placed_goal_ends_with_a_point_goal_hop_and_a_stop_there(scene):
     assert action == STOP and agent.state.mode == "point-goal" and policy.calls["imagegoal"] == 0
     assert np.linalg.norm(env.state.position[[0, 2]] - goal_xz) < 0.5
     assert "goal placement" in agent.timings
+
+
+def test_a_policy_stop_short_of_the_goal_becomes_a_hop_to_the_locally_matched_goal(scene):
+    import dataclasses
+
+    from mgnav.frames import forward_vector, quaternion_from_yaw
+
+    world, memory, encoder, segmenter, episodes, _ = scene
+    env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
+    for ep in episodes:  # start 1.2 m behind the goal camera, looking the same way
+        yaw = yaw_from_quaternion(ep.image_goal.rotation)
+        goal_xz = np.asarray(ep.image_goal.position)[[0, 2]]
+        start_xz = goal_xz - 1.2 * forward_vector(yaw)
+        start = np.array([start_xz[0], ep.start_position[1], start_xz[1]])
+        if world.is_navigable(start) and not world.collides(start):
+            break
+    else:
+        pytest.skip("no episode of this scene leaves room behind its goal camera")
+    ep = dataclasses.replace(ep, start_position=start.tolist(), start_rotation=list(quaternion_from_yaw(yaw)))
+    # goal_min_score above any score: the goal is not placed on the graph, so the image-goal policy (which
+    # stops at once) drives from the start, and only the local match can move the agent.
+    for depth_model, moves in ((TrueGoalDepth(world, ep), True), (None, False)):
+        policy = StraightPolicy()
+        agent = MGNavAgent(memory, encoder, policy, segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
+                           config=AgentConfig(goal_min_score=2.0), depth_model=depth_model)
+        obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
+        agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+        assert agent.state.mode == "image-goal"
+        for steps in range(60):
+            action = agent.act(obs)
+            if action == STOP:
+                break
+            obs, *_ = env.step(action)
+        assert action == STOP
+        if moves:
+            inliers = agent.state.local_goals[0][3]
+            assert inliers >= agent.config.local_goal_min_inliers, agent.state.local_goals
+            assert policy.calls["pointgoal"] > 0 and steps > 0
+            assert np.linalg.norm(env.state.position[[0, 2]] - goal_xz) < 0.5
+        else:
+            assert steps == 0 and not agent.state.local_goals  # without a depth model the stop stands

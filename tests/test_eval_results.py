@@ -102,3 +102,6 @@ def test_auto_goal_placement_resolves_per_task_and_is_stored_resolved():
     # A folder's stored config reads back to the same, resolved value.
     again = EvalConfig.from_json(EvalConfig(task="imagenav").to_json())
     assert again.goal_placement == "depth"
+    assert EvalConfig(goal_placement="local").uses_depth and EvalConfig(task="imagenav").uses_depth
+    assert not EvalConfig(task="instance-imagenav").uses_depth
+    assert not EvalConfig(task="imagenav", variant="policy-only").uses_depth

@@ -9,6 +9,10 @@ Goal placement (an addition to the paper, on when a depth model is given): the g
 flattened to a floor scan, is matched against the tour's scan map around the best goal candidates. A
 confident match is the goal camera's map pose: the node nearest to it becomes the goal node and the last leg
 is a point-goal hop to it, ending with a stop on arrival; otherwise the image-goal policy takes the last leg.
+When the image-goal policy calls stop, the same match is tried once more against a small scan map of the agent's
+own last views: the policy tends to stop as soon as the goal view fills its image, often 1-2 m short of the goal
+camera, and what the agent has just seen overlaps the goal view far better than the tour's map does. A confident
+match turns the stop into a short point-goal hop; otherwise the stop stands.
 
 The agent reads only what a robot has: RGB, depth, GPS and compass (odometry from the episode start). Node
 positions live in the map frame of the tour, so the agent keeps an estimate of the map pose of its odometry
@@ -21,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections import defaultdict
+from collections import defaultdict, deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -58,8 +62,16 @@ class AgentConfig:
     spin_min_inliers: float = 0.5  # panorama match quality below which the keyframe guess is used instead
     goal_candidates: int = 3  # retrieved goal nodes around which the goal image is placed
     goal_search_radius: float = 2.0  # metres around each candidate node searched for the goal camera
+    map_goal_placement: bool = True  # with a depth model, place the goal image on the tour's scan map at reset
     goal_min_inliers: float = 0.6  # placement quality below which the image-goal policy takes the last leg
     goal_stop_radius: float = 0.3  # metres to the placed goal at which the agent stops
+    local_goal_views: int = 30  # recent views whose scans make the map a stop is checked against
+    local_goal_radius: float = 1.5  # metres around the agent searched for the goal camera at a policy stop
+    local_goal_max_turn: float = 60.0  # degrees: the policy stops facing the goal view, a match must agree
+    local_goal_min_range: float = 0.6  # nearer views are not matched (a small local map is far less ambiguous
+    # than the tour's, so this is below the scan matcher's default for the whole map)
+    local_goal_min_inliers: float = 0.7  # match quality that turns a policy stop into a hop to the matched pose
+    local_goal_tries: int = 3  # policy stops per episode checked this way (later ones stand as they are)
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -80,6 +92,8 @@ class AgentState:
     goal_pose: tuple[float, float, float] | None = None  # map pose of the goal camera, when placed
     goal_inliers: float = 0.0  # quality of that placement
     goal_placed: bool = False  # the placement was good enough to use (goal_pose may be dropped later on a stall)
+    local_goals: list[tuple[float, float, float, float]] = field(default_factory=list)  # (x, z, yaw, inliers) of
+    # every match tried at a policy stop, accepted or not
     map_from_odom: tuple[float, float, float] | None = None  # map pose of the odometry origin
     map_pose: tuple[float, float, float] | None = None
     relocalizations: int = 0
@@ -135,6 +149,7 @@ class MGNavAgent:
         self.scheduler = DualFrequencyScheduler(c.t_global, c.t_local, c.confidence_threshold, c.hysteresis)
         self.timings: dict[str, float] = defaultdict(float)
         self._goal_rgb: np.ndarray | None = None
+        self._goal_depth: np.ndarray | None = None
         self.state = AgentState()
 
     # ----------------------------------------------------------------------------------------- episode
@@ -157,12 +172,18 @@ class MGNavAgent:
         self._oracle_pose = start_pose is not None
         self._pose_measured = False
         self._spin: list | None = None
+        self._goal_depth = None
+        self._recent: deque = deque(maxlen=max(1, self.config.local_goal_views))  # (depth, odometry pose)
         if start_pose is not None:
             self.state.map_from_odom = tuple(float(v) for v in start_pose)
         if self.config.variant == "policy-only":
             self.state.mode = "image-goal"
             return
         cls, objects = self._describe(goal_image, goal_instances)
+        if self.depth_model is not None:
+            t0 = time.perf_counter()
+            self._goal_depth = self.depth_model.predict(goal_image)
+            self.timings["goal placement"] += time.perf_counter() - t0
         loc = self._localize(cls, objects)
         self.state.goal_score = float(loc.score)
         if loc.score < self.config.goal_min_score:
@@ -170,7 +191,7 @@ class MGNavAgent:
             self.state.mode = "image-goal"
             return
         self.state.goal_node = int(loc.node)
-        self._place_goal(goal_image, loc)
+        self._place_goal(loc)
         if not self._oracle_pose and self.config.initial_spin > 1 and self.localizer is not None:
             self._spin = []
 
@@ -178,6 +199,8 @@ class MGNavAgent:
         rgb = _check_rgb(observation["rgb"], "observation['rgb']")
         odom = odometry_pose(observation)
         self._steps += 1
+        if self.depth_model is not None:
+            self._recent.append((observation["depth"], odom))
         if self._spin is not None:
             self._spin.append((rgb, observation["depth"], odom))
             if len(self._spin) < self.config.initial_spin:
@@ -218,15 +241,15 @@ class MGNavAgent:
         if found is not None and found[1] >= self.config.spin_min_inliers:
             self.state.map_from_odom, self._pose_measured = found[0], True
 
-    def _place_goal(self, goal_image: np.ndarray, loc) -> None:
+    def _place_goal(self, loc) -> None:
         """The goal camera's map pose from the goal image's predicted depth (see the module docstring)."""
         c = self.config
-        if self.depth_model is None or self.localizer is None:
+        if self._goal_depth is None or self.localizer is None or not c.map_goal_placement:
             return
         t0 = time.perf_counter()
         nodes = np.asarray(loc.candidates[: c.goal_candidates], dtype=np.int64)
         centres = self.graph.positions[nodes][:, [0, 2]]
-        found = self.localizer.place_view(self.depth_model.predict(goal_image), centres, c.goal_search_radius)
+        found = self.localizer.place_view(self._goal_depth, centres, c.goal_search_radius)
         self.timings["goal placement"] += time.perf_counter() - t0
         if found is None:
             return
@@ -378,8 +401,38 @@ class MGNavAgent:
         self.timings["policy"] += time.perf_counter() - t0
         self._waypoints = step.waypoints
         if s.mode == "image-goal" and step.stop:
+            if self._place_goal_locally():
+                return self._local_step(rgb, depth, True)  # drive the hop (or stop if already there)
             return STOP
         return waypoints_to_action(step.waypoints)
+
+    def _place_goal_locally(self) -> bool:
+        """At a policy stop, matches the goal image's predicted depth against the scans of the agent's last
+        views (see the module docstring); a confident match becomes the placed goal. True when it did."""
+        from mgnav.scan_match import MIN_MAP_POINTS, ScanLocalizer, build_scan_map
+
+        s, c = self.state, self.config
+        if self._goal_depth is None or s.map_pose is None or len(s.local_goals) >= c.local_goal_tries:
+            return False
+        t0 = time.perf_counter()
+        # One map-from-odometry transform for every view keeps their relative geometry exact (odometry).
+        poses = [frames.compose(s.map_from_odom, odom) for _, odom in self._recent]
+        points = build_scan_map([d for d, _ in self._recent], poses)
+        found = None
+        if len(points) >= MIN_MAP_POINTS:
+            here = np.asarray(s.map_pose[:2])
+            found = ScanLocalizer(points, here[None]).place_view(self._goal_depth, here[None], c.local_goal_radius,
+                                                                 c.local_goal_min_range)
+        self.timings["goal placement"] += time.perf_counter() - t0
+        if found is None:
+            s.local_goals.append((*s.map_pose, 0.0))
+            return False
+        s.local_goals.append((*found[0], float(found[1])))
+        turn = abs(frames.wrap_angle(found[0][2] - s.map_pose[2]))
+        if found[1] < c.local_goal_min_inliers or turn > math.radians(c.local_goal_max_turn):
+            return False
+        s.goal_pose, s.mode, self._progress_ref = found[0], "point-goal", None
+        return True
 
     def _point_target(self) -> np.ndarray | None:
         """Map (x, z) of the next point goal: the next node, then the placed goal; None in image-goal mode."""

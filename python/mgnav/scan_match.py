@@ -156,15 +156,17 @@ class ScanLocalizer:
             return None
         return self._search(panorama, self.seeds)
 
-    def place_view(self, depth: np.ndarray, centres, radius: float) -> tuple[tuple[float, float, float], float] | None:
+    def place_view(self, depth: np.ndarray, centres, radius: float, min_range: float | None = None) -> tuple[tuple[float, float, float], float] | None:
         """Map pose of the camera of one depth image (measured or predicted) found within `radius` metres of
         any of `centres` (M, 2), at any heading; (pose, inlier fraction), or None when the view has too few
-        points, sees too little of the place (median return nearer than `place_min_range`: a close-up of one
-        object fits many places) or no seed lies in the search area."""
+        points, sees too little of the place (median return nearer than `min_range`, default
+        `place_min_range`: a close-up of one object fits many places of a big map) or no seed lies in the
+        search area."""
         scan = floor_scan(depth, self.config)
         centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
         near = np.min(np.linalg.norm(self.seeds[:, None, :] - centres[None], axis=2), axis=1) <= radius
-        if len(scan) < 30 or not near.any() or np.median(np.hypot(scan[:, 0], scan[:, 1])) < self.config.place_min_range:
+        min_range = self.config.place_min_range if min_range is None else min_range
+        if len(scan) < 30 or not near.any() or np.median(np.hypot(scan[:, 0], scan[:, 1])) < min_range:
             return None
         return self._search(scan, self.seeds[near], free_space=True)
 

@@ -33,8 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "told its start pose on the map, as map-based methods are")
     parser.add_argument("--goal-placement", choices=GOAL_PLACEMENT, default="auto",
                         help="depth: the goal image is placed on the scan map from its predicted depth and the last "
-                             "leg is a point-goal hop when that succeeds; none: the image-goal policy drives the last "
-                             "leg, as in the paper; auto (default): depth for imagenav, none for instance-imagenav")
+                             "leg is a point-goal hop when that succeeds, and a policy stop is checked against the "
+                             "agent's own recent depth scans; local: only that check; none: the image-goal policy "
+                             "drives the last leg, as in the paper; auto (default): see AUTO_GOAL_PLACEMENT")
     parser.add_argument("--max-steps", type=int, default=500, help="episode step limit (Habitat: 500)")
     parser.add_argument("--no-progress", action="store_true")
 

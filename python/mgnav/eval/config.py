@@ -12,7 +12,7 @@ from mgnav.sim.seeds import EVAL_SEED_START, parse_seeds  # noqa: F401  (re-expo
 TASKS = ("imagenav", "instance-imagenav")
 BACKENDS = ("local", "ray")
 LOCALIZATION = ("visual", "start-pose")
-GOAL_PLACEMENT = ("auto", "depth", "none")
+GOAL_PLACEMENT = ("auto", "depth", "local", "none")
 # What "auto" means per task. InstanceImageNav goal images are close views of one object (0.4-1.3 m from it):
 # their floor scans are short and show mostly the object, so placing them on the map misleads more often than
 # the image-goal policy fails (200-episode comparison in docs/results.md); ImageNav goal views see the room.
@@ -34,7 +34,8 @@ class EvalConfig:
     resolution: int = 128
     max_steps: int = 500
     localization: str = "visual"  # "visual": retrieval + scan matching; "start-pose": the start pose on the map is given
-    goal_placement: str = "auto"  # "depth": the goal image placed on the scan map by its predicted depth; "none";
+    goal_placement: str = "auto"  # "depth": the goal image placed on the tour's scan map by its predicted depth,
+    # and on the agent's own recent scans at a policy stop; "local": only the latter; "none": neither;
     # "auto": the task's choice in AUTO_GOAL_PLACEMENT (config.json stores the resolved value)
     seed: int = 0
     episodes_file: str | None = None
@@ -67,6 +68,11 @@ class EvalConfig:
                 raise ConfigError(
                     f"scene seeds {bad} are training scenes; evaluation scenes start at {EVAL_SEED_START}"
                 )
+
+    @property
+    def uses_depth(self) -> bool:
+        """Whether the agent gets the goal-depth model (never for the foundation-policy row)."""
+        return self.goal_placement in ("depth", "local") and self.variant != "policy-only"
 
     @classmethod
     def from_json(cls, data: dict) -> EvalConfig:

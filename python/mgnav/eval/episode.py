@@ -40,10 +40,10 @@ class EpisodeWorker:
         self.cache = Path(cache)
         self.encoder = load_encoder(config.encoder)
         self.object_embedder = ObjectEmbedder(self.encoder)
-        self.agent_config = AgentConfig(variant=config.variant)
+        self.agent_config = AgentConfig(variant=config.variant, map_goal_placement=config.goal_placement == "depth")
         self._policy = None
         self.depth_model = None
-        if config.goal_placement == "depth" and config.variant != "policy-only":
+        if config.uses_depth:
             from mgnav.perception.depth import load_depth
 
             self.depth_model = load_depth()
@@ -180,6 +180,7 @@ class EpisodeWorker:
             "goal_score": round(agent.state.goal_score, 4),
             "goal_placed": agent.state.goal_placed,
             "goal_inliers": round(agent.state.goal_inliers, 4),
+            "local_goals": [[round(float(v), 3) for v in g] for g in agent.state.local_goals],
             "relocalizations": agent.state.relocalizations,
             "replans": agent.state.replans,
             "blocked_edges": [list(e) for e in agent.state.blocked],

@@ -61,7 +61,7 @@ def model_fingerprint(config: EvalConfig) -> dict[str, str]:
         from mgnav.perception import SHIPPED_WEIGHTS
 
         out["encoder"] = digest(SHIPPED_WEIGHTS)
-    if config.goal_placement == "depth" and config.variant != "policy-only":
+    if config.uses_depth:
         from mgnav.perception.depth import SHIPPED_DIR as DEPTH_DIR
 
         out["depth"] = digest(DEPTH_DIR)

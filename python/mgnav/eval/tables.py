@@ -54,6 +54,8 @@ def discover(roots: list[str | Path]) -> list[Run]:
 
 def _find(runs: list[Run], **want: Any) -> Run | None:
     """The run with the most episodes among those matching `want` (floats compared with tolerance)."""
+    if want.get("variant") == "policy-only":
+        want.pop("goal_placement", None)  # the foundation policy never places the goal: any setting is the same run
     def matches(run: Run) -> bool:
         for key, value in want.items():
             have = run.config.get(key)
@@ -150,15 +152,20 @@ def obstacles_table(runs: list[Run], task: str = "instance-imagenav") -> str:
                       "| episodes | " + " | ".join(_n(r, keys) for r in found) + " |"])
 
 
+PLACEMENT_LABELS = {"none": "image-goal policy (paper)", "local": "policy, stops checked on own scans (ours)",
+                    "depth": "goal placement, else policy (ours)"}
+
+
 def placement_table(runs: list[Run]) -> str:
-    """This project's addition: the last leg by goal placement (predicted depth on the scan map) or by the
-    image-goal policy alone, as in the paper; per task, on the episodes both rows finished."""
+    """This project's addition: how the last leg ends (see `mgnav eval --goal-placement`), per task, on the
+    episodes every row found finished; settings without a run are left out."""
     lines = ["| Task | Last leg | SR / SPL | episodes |", "|---|---|---|---|"]
     for task, name in TASK_NAMES.items():
-        found = [_find(runs, task=task, variant="full", **{**_base(task), "goal_placement": g}) for g in ("none", "depth")]
-        keys = _common(found)
-        for label, run in zip(("image-goal policy (paper)", "goal placement, else policy (ours)"), found):
-            lines.append(f"| {name} | {label} | {_cell(run, keys)} | {_n(run, keys)} |")
+        found = {g: _find(runs, task=task, variant="full", **{**_base(task), "goal_placement": g}) for g in PLACEMENT_LABELS}
+        found = {g: r for g, r in found.items() if r is not None} or {"none": None}
+        keys = _common(list(found.values()))
+        for g, run in found.items():
+            lines.append(f"| {name} | {PLACEMENT_LABELS[g]} | {_cell(run, keys)} | {_n(run, keys)} |")
     return "\n".join(lines)
 
 
