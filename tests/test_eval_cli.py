@@ -8,15 +8,17 @@ import pytest
 from mgnav.cli import main
 
 
-@pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
-    root = tmp_path_factory.mktemp("eval")
-    return root
-
-
 def _eval(root, *extra):
     return main(["eval", "--task", "imagenav", "--scene-seeds", "1000", "--max-steps", "16", "--encoder", "classical",
                  "--out", str(root / "res"), "--cache", str(root / "cache"), "--no-progress", *extra])
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    """A results folder with 2 finished episodes, made once: each test below also runs on its own (-k)."""
+    root = tmp_path_factory.mktemp("eval")
+    assert _eval(root, "--episodes", "2") == 0
+    return root
 
 
 def _lines(root):
@@ -24,12 +26,11 @@ def _lines(root):
 
 
 def test_eval_resumes_and_never_repeats(run_dir, capsys):
-    assert _eval(run_dir, "--episodes", "2") == 0
-    first = _lines(run_dir)
-    assert len(first) == 2 and {r["episode_id"] for r in first} == {"0", "1"}
+    first = _lines(run_dir)[:2]
+    assert {r["episode_id"] for r in first} == {"0", "1"}
     assert all(r["steps"] <= 16 and set(r["time_s"]) >= {"encoder", "pose", "world"} for r in first)
     summary = json.loads((run_dir / "res" / "summary.json").read_text())
-    assert summary["episodes"] == 2 and 0.0 <= summary["sr"] <= 100.0
+    assert summary["episodes"] >= 2 and 0.0 <= summary["sr"] <= 100.0
     assert _eval(run_dir, "--episodes", "3") == 0
     again = _lines(run_dir)
     assert len(again) == 3 and again[:2] == first  # the finished episodes were kept, not re-run
@@ -37,10 +38,11 @@ def test_eval_resumes_and_never_repeats(run_dir, capsys):
 
 
 def test_eval_refuses_another_configuration(run_dir, capsys):
+    before = _lines(run_dir)
     assert _eval(run_dir, "--episodes", "3", "--variant", "keyframe-only") == 2
     err = capsys.readouterr().err
     assert "another configuration" in err and "variant" in err
-    assert len(_lines(run_dir)) == 3
+    assert _lines(run_dir) == before
 
 
 def test_table_and_pictures_from_the_folder(run_dir, capsys):
