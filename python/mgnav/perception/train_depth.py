@@ -27,7 +27,7 @@ from mgnav.errors import ConfigError
 from mgnav.io_utils import atomic_write, atomic_write_json, atomic_write_npz, atomic_write_text
 from mgnav.perception.depth import SHIPPED_DIR, WEIGHTS_NAME, DepthConfig, MonoDepth, save_depth, to_input
 from mgnav.sim.seeds import parse_seeds
-from mgnav.training import check_seed_split, load_checkpoint
+from mgnav.training import add_run_arguments, check_seed_split, resume, save_checkpoint, warmup_cosine_lr
 
 HELP = "train the monocular depth network that places goal images on the scan map"
 SEEDS_PER_SHARD = 10
@@ -45,19 +45,9 @@ class TrainSettings:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    d = TrainSettings()
-    parser.add_argument("--out", default="runs/depth", help="run folder: view shards, checkpoint, metrics, model")
-    parser.add_argument("--train-seeds", default="0-149", help="training scene seeds, within 0-999")
-    parser.add_argument("--eval-seeds", default="1000-1019", help="held-out evaluation scene seeds, >= 1000")
-    parser.add_argument("--views-per-scene", type=int, default=d.views_per_scene)
-    parser.add_argument("--steps", type=int, default=d.steps)
-    parser.add_argument("--batch-size", type=int, default=d.batch_size)
-    parser.add_argument("--lr", type=float, default=d.lr)
-    parser.add_argument("--seed", type=int, default=d.seed)
-    parser.add_argument("--threads", type=int, default=2, help="torch CPU threads")
-    parser.add_argument("--checkpoint-every", type=int, default=200)
-    parser.add_argument("--restart", action="store_true", help="ignore an existing checkpoint in --out")
-    parser.add_argument("--ship", action="store_true", help=f"also write the model and CARD.md into {SHIPPED_DIR}")
+    add_run_arguments(parser, TrainSettings(), out="runs/depth", data="view shards", train_seeds="0-149",
+                      eval_seeds="1000-1019", threads=2, shipped_dir=SHIPPED_DIR)
+    parser.add_argument("--views-per-scene", type=int, default=TrainSettings.views_per_scene)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -121,13 +111,6 @@ def _batch(data: dict[str, np.ndarray], index: np.ndarray, config: DepthConfig, 
     return x, target
 
 
-def _lr_at(step: int, s: TrainSettings) -> float:
-    if step < s.warmup:
-        return s.lr * (step + 1) / s.warmup
-    t = (step - s.warmup) / max(1, s.steps - s.warmup)
-    return s.lr * (0.05 + 0.95 * 0.5 * (1.0 + math.cos(math.pi * min(1.0, t))))
-
-
 @torch.no_grad()
 def evaluate(model: MonoDepth, data: dict[str, np.ndarray], mean_depth: np.ndarray, batch: int = 64) -> dict[str, dict[str, float]]:
     """abs-rel and the share of pixels within 1.25x (delta1) for the model and the mean-depth baseline."""
@@ -170,15 +153,8 @@ def run(args: argparse.Namespace) -> int:
     model = MonoDepth(config)
     opt = torch.optim.AdamW(model.parameters(), lr=s.lr, weight_decay=s.weight_decay)
     rng = np.random.default_rng(s.seed)
-    step, elapsed_before = 0, 0.0
     ckpt = out / "checkpoint.pt"
-    if ckpt.is_file() and not args.restart:
-        state = load_checkpoint(ckpt, signature)
-        model.load_state_dict(state["model"])
-        opt.load_state_dict(state["optimizer"])
-        step, elapsed_before = int(state["step"]), float(state["elapsed_s"])
-        rng.bit_generator.state = state["numpy_rng"]
-        print(f"resuming from step {step}")
+    step, elapsed_before = resume(ckpt, signature, model, opt, rng, restart=args.restart)
 
     def elapsed() -> float:
         return elapsed_before + time.perf_counter() - started
@@ -188,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
     with tqdm(total=s.steps, initial=step, desc="train depth", unit="step") as bar:
         while step < s.steps:
             for group in opt.param_groups:
-                group["lr"] = _lr_at(step, s)
+                group["lr"] = warmup_cosine_lr(step, s.lr, s.warmup, s.steps, floor=0.05)
             x, target = _batch(train, rng.integers(0, len(train["rgb"]), s.batch_size), config, rng)
             loss = F.l1_loss(model(x), target)
             opt.zero_grad(set_to_none=True)
@@ -198,9 +174,7 @@ def run(args: argparse.Namespace) -> int:
             bar.update(1)
             bar.set_postfix(loss=f"{loss.item():.3f}")
             if step % args.checkpoint_every == 0 or step == s.steps:
-                state = {"model": model.state_dict(), "optimizer": opt.state_dict(), "step": step, "elapsed_s": elapsed(),
-                         "signature": signature, "numpy_rng": rng.bit_generator.state}
-                atomic_write(ckpt, lambda p, state=state: torch.save(state, p))
+                save_checkpoint(ckpt, model, opt, step, elapsed(), signature, rng)
                 with open(log_path, "a") as fh:
                     fh.write(json.dumps({"step": step, "elapsed_s": round(elapsed(), 1), "loss": loss.item()}) + "\n")
 

@@ -28,7 +28,7 @@ from mgnav.io_utils import atomic_write, atomic_write_json, atomic_write_text
 from mgnav.policy.geometry import GeometryConfig, GeometryModel
 from mgnav.policy.geometry_data import PairConfig, PairShards, parse_seeds, swap_pose, world_source
 from mgnav.policy.vggt_loading import SHIPPED_DIR, save_geometry
-from mgnav.training import check_seed_split, load_checkpoint
+from mgnav.training import add_run_arguments, check_seed_split, resume, save_checkpoint, warmup_cosine_lr
 
 HELP = "pre-train the compact VGGT-style geometry model on simulator view pairs (pose + depth)"
 
@@ -46,19 +46,9 @@ class TrainSettings:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    d = TrainSettings()
-    parser.add_argument("--out", default="runs/geometry", help="run folder: pair shards, checkpoint, metrics, model")
-    parser.add_argument("--train-seeds", default="0-299", help="training scene seeds, within 0-999 (default 0-299)")
-    parser.add_argument("--eval-seeds", default="1000-1039", help="held-out evaluation scene seeds, >= 1000")
+    add_run_arguments(parser, TrainSettings(), out="runs/geometry", data="pair shards", train_seeds="0-299",
+                      eval_seeds="1000-1039", threads=1, shipped_dir=SHIPPED_DIR)
     parser.add_argument("--pairs-per-scene", type=int, default=24)
-    parser.add_argument("--steps", type=int, default=d.steps)
-    parser.add_argument("--batch-size", type=int, default=d.batch_size)
-    parser.add_argument("--lr", type=float, default=d.lr)
-    parser.add_argument("--seed", type=int, default=d.seed)
-    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (1 is fastest on a shared box)")
-    parser.add_argument("--checkpoint-every", type=int, default=200)
-    parser.add_argument("--restart", action="store_true", help="ignore an existing checkpoint in --out")
-    parser.add_argument("--ship", action="store_true", help=f"also write the model and CARD.md into {SHIPPED_DIR}")
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -179,26 +169,6 @@ def evaluate(model: GeometryModel, data: dict[str, np.ndarray], train: dict[str,
 # Checkpoints
 
 
-def _lr_at(step: int, s: TrainSettings) -> float:
-    if step < s.warmup:
-        return s.lr * (step + 1) / s.warmup
-    t = (step - s.warmup) / max(1, s.steps - s.warmup)
-    return s.lr * (0.1 + 0.9 * 0.5 * (1.0 + math.cos(math.pi * min(1.0, t))))
-
-
-def _save_checkpoint(path: Path, model: GeometryModel, opt: torch.optim.Optimizer, step: int, elapsed: float, signature: dict, rng: np.random.Generator) -> None:
-    state = {
-        "model": model.state_dict(),
-        "optimizer": opt.state_dict(),
-        "step": step,
-        "elapsed_s": elapsed,
-        "signature": signature,
-        "numpy_rng": rng.bit_generator.state,
-        "torch_rng": torch.get_rng_state(),
-    }
-    atomic_write(path, lambda p: torch.save(state, p))
-
-
 def _trim_log(path: Path, step: int) -> None:
     """Keeps the log lines of steps up to `step` (all of them gone on a fresh start), so the log of a resumed
     or restarted run describes that run only."""
@@ -242,16 +212,8 @@ def run(args: argparse.Namespace) -> int:
     model.source = "mgnav train geometry"
     opt = torch.optim.AdamW(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     rng = np.random.default_rng(settings.seed)
-    step, elapsed_before = 0, 0.0
     ckpt_path = out / "checkpoint.pt"
-    if ckpt_path.is_file() and not args.restart:
-        state = load_checkpoint(ckpt_path, signature)
-        model.load_state_dict(state["model"])
-        opt.load_state_dict(state["optimizer"])
-        step, elapsed_before = int(state["step"]), float(state["elapsed_s"])
-        rng.bit_generator.state = state["numpy_rng"]
-        torch.set_rng_state(state["torch_rng"])
-        print(f"resuming from step {step}")
+    step, elapsed_before = resume(ckpt_path, signature, model, opt, rng, restart=args.restart)
 
     def elapsed() -> float:
         return elapsed_before + time.perf_counter() - started
@@ -263,7 +225,7 @@ def run(args: argparse.Namespace) -> int:
     with tqdm(total=settings.steps, initial=step, desc="train geometry", unit="step") as bar:
         while step < settings.steps:
             for group in opt.param_groups:
-                group["lr"] = _lr_at(step, settings)
+                group["lr"] = warmup_cosine_lr(step, settings.lr, settings.warmup, settings.steps, floor=0.1)
             batch = _batch(train, rng.integers(0, n, settings.batch_size), rng)
             loss, parts = _loss(model, batch, settings)
             opt.zero_grad(set_to_none=True)
@@ -274,7 +236,7 @@ def run(args: argparse.Namespace) -> int:
             bar.update(1)
             bar.set_postfix({k: f"{v:.3f}" for k, v in parts.items()})
             if step % args.checkpoint_every == 0 or step == settings.steps:
-                _save_checkpoint(ckpt_path, model, opt, step, elapsed(), signature, rng)
+                save_checkpoint(ckpt_path, model, opt, step, elapsed(), signature, rng)
                 with open(log_path, "a") as fh:
                     fh.write(json.dumps({"step": step, "elapsed_s": round(elapsed(), 1), **parts}) + "\n")
 
