@@ -102,7 +102,7 @@ def _floats(value: Any, name: str, shape: Sequence[int | None], check_finite: bo
     the finiteness scan (`check_finite=False`) because the core checks every value it reads anyway."""
     arr = value if type(value) is np.ndarray else np.asarray(value)
     dtype = arr.dtype
-    if dtype is not _F32 and dtype != _F64 and dtype != _F32:  # `is` first: float32 arrays share one dtype object
+    if dtype not in (_F32, _F64):  # `in` tries identity first: float32 arrays share one dtype object
         raise InvalidInputError(f"{name} must be a float32 or float64 array, got dtype {arr.dtype}")
     # An exact match needs one tuple comparison; otherwise a plain loop (a generator expression here costs more
     # than a small retrieval's core work).
