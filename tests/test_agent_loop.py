@@ -219,3 +219,62 @@ def test_a_policy_stop_short_of_the_goal_becomes_a_hop_to_the_locally_matched_go
             assert np.linalg.norm(env.state.position[[0, 2]] - goal_xz) < 0.5
         else:
             assert steps == 0 and not agent.state.local_goals  # without a depth model the stop stands
+
+
+class StillPolicy(StraightPolicy):
+    """Point-goal: a straight line. Image-goal: stands still and never stops (a policy that never fires)."""
+
+    def imagegoal(self, rgb, depth, goal_rgb):
+        self.calls["imagegoal"] += 1
+        w = np.zeros((7, 2))
+        return PolicyStep(w, w[None], np.zeros(1), False)
+
+
+def test_a_sighted_goal_object_is_walked_up_to_and_stops_the_agent(scene):
+    import dataclasses
+
+    from mgnav.frames import forward_vector, quaternion_from_yaw
+
+    world, memory, encoder, segmenter, _, _ = scene
+    env = NavEnv(task="instance-imagenav", scene_seeds=(1000,), resolution=64)
+    def start_behind(ep):
+        """1.5 m behind one of the goal object's view points, facing the object and seeing it."""
+        goal = ep.goals[0]
+        for vp in goal.view_points:
+            yaw = yaw_from_quaternion(vp.rotation)
+            xz = np.asarray(vp.position)[[0, 2]] - 1.5 * forward_vector(yaw)
+            start = np.array([xz[0], vp.position[1], xz[1]])
+            if world.is_navigable(start) and not world.collides(start) \
+                    and (world.render(start, yaw)["instance"] == goal.object_id).mean() > 0.02:
+                return start, yaw
+        return None
+
+    for ep in generate_episodes("instance-imagenav", [world], 6, seed=0, progress=False):
+        found = start_behind(ep)
+        if found is not None:
+            start, yaw = found
+            break
+    else:
+        pytest.skip("no goal object of this scene is seen from 1.5 m behind a view point")
+    ep = dataclasses.replace(ep, start_position=start.tolist(), start_rotation=list(quaternion_from_yaw(yaw)))
+    goals = ep.success_points()[:, [0, 2]]
+    # goal_min_score above any score: the image-goal policy (which never moves) drives from the start, so only
+    # the goal-object watch can take the agent anywhere. Low cosines: the test is about the loop, not the
+    # classical encoder's embeddings.
+    for watch in (True, False):
+        policy = StillPolicy()
+        agent = _agent(scene, policy, goal_min_score=2.0, goal_object=watch, object_min_similarity=0.3,
+                       object_approach_similarity=0.3)
+        obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
+        agent.reset(obs["instance_imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+        assert agent.state.goal_object is watch and agent.state.mode == "image-goal"
+        for steps in range(60):
+            action = agent.act(obs)
+            if action == STOP:
+                break
+            obs, *_ = env.step(action)
+        if watch:
+            assert action == STOP and agent.state.approaches and policy.calls["pointgoal"] > 0
+            assert np.min(np.linalg.norm(goals - env.state.position[[0, 2]], axis=1)) < 1.0
+        else:
+            assert action != STOP and not agent.state.approaches

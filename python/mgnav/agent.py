@@ -14,6 +14,11 @@ own last views: the policy tends to stop as soon as the goal view fills its imag
 camera, and what the agent has just seen overlaps the goal view far better than the tour's map does. A confident
 match turns the stop into a short point-goal hop; otherwise the stop stands.
 
+Goal object (`goal_object`, for InstanceImageNav, whose goal image is a close view of one object): on the last
+leg the agent looks for that object in its own views (same category, object-embedding cosine) and reads its
+distance from the depth sensor. Near enough, it stops; seen confidently farther away, it hops to just short of
+it in point-goal mode. This replaces the policy's goal-match stop where it fires late or never.
+
 The agent reads only what a robot has: RGB, depth, GPS and compass (odometry from the episode start). Node
 positions live in the map frame of the tour, so the agent keeps an estimate of the map pose of its odometry
 origin: at each re-localization it takes the best-matching keyframe of the localized node (whose tour pose is in
@@ -72,6 +77,15 @@ class AgentConfig:
     # than the tour's, so this is below the scan matcher's default for the whole map)
     local_goal_min_inliers: float = 0.7  # match quality that turns a policy stop into a hop to the matched pose
     local_goal_tries: int = 3  # policy stops per episode checked this way (later ones stand as they are)
+    goal_object: bool = False  # recognise the goal image's object in the agent's own views on the last leg
+    # (InstanceImageNav): stop when it is near, walk up to it when it is seen farther away
+    object_min_similarity: float = 0.8  # embedding cosine a sighting needs to stop the agent
+    object_stop_distance: float = 1.4  # metres (sensor depth) at which a sighted goal object stops the agent:
+    # InstanceImageNav's view points lie 0.4-1.3 m from the object, and success is 1 m from any of them
+    object_approach_similarity: float = 0.9  # cosine a farther sighting needs to send the agent toward it
+    object_approach_range: float = 5.0  # metres; farther sightings are ignored (depth and masks are poor there)
+    object_standoff: float = 1.0  # metres short of the sighted object the approach hop ends
+    object_approaches: int = 4  # approach hops per episode (each new sighting may start one)
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -94,6 +108,9 @@ class AgentState:
     goal_placed: bool = False  # the placement was good enough to use (goal_pose may be dropped later on a stall)
     local_goals: list[tuple[float, float, float, float]] = field(default_factory=list)  # (x, z, yaw, inliers) of
     # every match tried at a policy stop, accepted or not
+    goal_object: bool = False  # the goal image's object was found (goal_object mode)
+    approaches: list[tuple[float, float, float]] = field(default_factory=list)  # (x, z, cosine) of every hop
+    # toward a sighted goal object
     map_from_odom: tuple[float, float, float] | None = None  # map pose of the odometry origin
     map_pose: tuple[float, float, float] | None = None
     relocalizations: int = 0
@@ -150,6 +167,7 @@ class MGNavAgent:
         self.timings: dict[str, float] = defaultdict(float)
         self._goal_rgb: np.ndarray | None = None
         self._goal_depth: np.ndarray | None = None
+        self._goal_object = None
         self.state = AgentState()
 
     # ----------------------------------------------------------------------------------------- episode
@@ -173,6 +191,9 @@ class MGNavAgent:
         self._pose_measured = False
         self._spin: list | None = None
         self._goal_depth = None
+        self._goal_object = None
+        self._approaching = False
+        self._seen: tuple | None = None  # (step, objects of that step's view)
         self._recent: deque = deque(maxlen=max(1, self.config.local_goal_views))  # (depth, odometry pose)
         if start_pose is not None:
             self.state.map_from_odom = tuple(float(v) for v in start_pose)
@@ -180,6 +201,11 @@ class MGNavAgent:
             self.state.mode = "image-goal"
             return
         cls, objects = self._describe(goal_image, goal_instances)
+        if self.config.goal_object:
+            from mgnav.goal_object import GoalObject
+
+            self._goal_object = GoalObject.from_goal_image(*self._objects(goal_image, goal_instances))
+            self.state.goal_object = self._goal_object is not None
         if self.depth_model is not None:
             t0 = time.perf_counter()
             self._goal_depth = self.depth_model.predict(goal_image)
@@ -216,6 +242,9 @@ class MGNavAgent:
             self.state.trajectory.append(self.state.map_pose[:2])
         if self.state.mode == "point-goal":
             self._advance_along_path()
+        if self._goal_object is not None and (self.state.mode == "image-goal" or self._approaching) \
+                and self._watch_goal_object(rgb, observation["depth"], observation.get("instance")):
+            return STOP
         return self._local_step(rgb, observation["depth"], local_due)
 
     # ----------------------------------------------------------------------------------------- global scale
@@ -328,16 +357,27 @@ class MGNavAgent:
         t0 = time.perf_counter()
         enc = self.encoder.encode(rgb[None])
         cls = np.asarray(enc.cls[0], dtype=np.float32)
+        self.timings["encoder"] += time.perf_counter() - t0
         objects = None
-        mode = RETRIEVAL_MODE.get(self.config.variant, "hybrid")
-        if mode != "keyframe" and self.segmenter is not None and self.object_embedder is not None:
-            instances = self.segmenter.segment(rgb, instance_ids)
-            cats, embs = self.object_embedder.embed(rgb, instances, patches=enc.patches[0])
+        if RETRIEVAL_MODE.get(self.config.variant, "hybrid") != "keyframe":
+            _, cats, embs = self._objects(rgb, instance_ids, enc.patches[0])
             if len(cats):
                 objects = (cats, embs)
-        self.timings["encoder"] += time.perf_counter() - t0
         self._last_cls = cls
         return cls, objects
+
+    def _objects(self, rgb: np.ndarray, instance_ids, patches=None):
+        """(instances, categories, embeddings) of the current view, computed at most once per step."""
+        if self._seen is not None and self._seen[0] == self._steps:
+            return self._seen[1]
+        t0 = time.perf_counter()
+        instances, cats, embs = [], np.zeros(0, np.int32), np.zeros((0, 1), np.float32)
+        if self.segmenter is not None and self.object_embedder is not None:
+            instances = self.segmenter.segment(rgb, instance_ids)
+            cats, embs = self.object_embedder.embed(rgb, instances, patches=patches)
+        self.timings["encoder"] += time.perf_counter() - t0
+        self._seen = (self._steps, (instances, cats, embs))
+        return self._seen[1]
 
     def _localize(self, cls, objects):
         t0 = time.perf_counter()
@@ -373,7 +413,7 @@ class MGNavAgent:
             return
         self._progress_ref = None
         if nxt == -1:
-            s.goal_pose, s.mode = None, "image-goal"
+            s.goal_pose, s.mode, self._approaching = None, "image-goal", False
             return
         if s.current_node is not None and s.current_node != nxt:
             self.graph.block_edge(s.current_node, nxt)
@@ -433,6 +473,28 @@ class MGNavAgent:
             return False
         s.goal_pose, s.mode, self._progress_ref = found[0], "point-goal", None
         return True
+
+    def _watch_goal_object(self, rgb: np.ndarray, depth, instance_ids) -> bool:
+        """On the last leg, looks for the goal object in the current view. True when it is near enough to stop;
+        a confident sighting farther away becomes (or moves) a point-goal hop to just short of it."""
+        from mgnav.policy.critic import HFOV_DEG
+
+        c, s = self.config, self.state
+        sighting = self._goal_object.find(*self._objects(rgb, instance_ids), depth, HFOV_DEG)
+        if sighting is None or sighting.similarity < c.object_min_similarity:
+            return False
+        if sighting.distance <= c.object_stop_distance:
+            return True
+        if sighting.similarity < c.object_approach_similarity or sighting.distance > c.object_approach_range \
+                or s.map_pose is None or (not self._approaching and len(s.approaches) >= c.object_approaches):
+            return False
+        short = np.asarray(sighting.forward_left) * (1.0 - c.object_standoff / sighting.distance)
+        x, z = frames.robot_to_world(s.map_pose, short)
+        if not self._approaching:  # a new hop; later sightings on the way only move its end
+            self._progress_ref = None
+            s.approaches.append((float(x), float(z), sighting.similarity))
+        s.goal_pose, s.mode, self._approaching = (float(x), float(z), s.map_pose[2]), "point-goal", True
+        return False
 
     def _point_target(self) -> np.ndarray | None:
         """Map (x, z) of the next point goal: the next node, then the placed goal; None in image-goal mode."""

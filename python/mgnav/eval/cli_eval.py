@@ -34,8 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--goal-placement", choices=GOAL_PLACEMENT, default="auto",
                         help="depth: the goal image is placed on the scan map from its predicted depth and the last "
                              "leg is a point-goal hop when that succeeds, and a policy stop is checked against the "
-                             "agent's own recent depth scans; local: only that check; none: the image-goal policy "
-                             "drives the last leg, as in the paper; auto (default): see AUTO_GOAL_PLACEMENT")
+                             "agent's own recent depth scans; local: only that check; object: the goal image's object "
+                             "is looked for in the agent's views on the last leg, which stops near it or walks up to "
+                             "it; none: the image-goal policy drives the last leg, as in the paper; auto (default): "
+                             "depth for imagenav, object for instance-imagenav")
     parser.add_argument("--max-steps", type=int, default=500, help="episode step limit (Habitat: 500)")
     parser.add_argument("--no-progress", action="store_true")
 

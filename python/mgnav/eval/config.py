@@ -12,11 +12,12 @@ from mgnav.sim.seeds import EVAL_SEED_START, parse_seeds  # noqa: F401  (re-expo
 TASKS = ("imagenav", "instance-imagenav")
 BACKENDS = ("local", "ray")
 LOCALIZATION = ("visual", "start-pose")
-GOAL_PLACEMENT = ("auto", "depth", "local", "none")
+GOAL_PLACEMENT = ("auto", "depth", "local", "object", "none")
 # What "auto" means per task. InstanceImageNav goal images are close views of one object (0.4-1.3 m from it):
 # their floor scans are short and show mostly the object, so placing them on the map misleads more often than
-# the image-goal policy fails (200-episode comparison in docs/results.md); ImageNav goal views see the room.
-AUTO_GOAL_PLACEMENT = {"imagenav": "depth", "instance-imagenav": "none"}
+# the image-goal policy fails (200-episode comparison in docs/results.md), while the object itself is easy to
+# recognise again in the agent's own views ("object"); ImageNav goal views see the room.
+AUTO_GOAL_PLACEMENT = {"imagenav": "depth", "instance-imagenav": "object"}
 
 
 @dataclass(frozen=True)
@@ -35,7 +36,8 @@ class EvalConfig:
     max_steps: int = 500
     localization: str = "visual"  # "visual": retrieval + scan matching; "start-pose": the start pose on the map is given
     goal_placement: str = "auto"  # "depth": the goal image placed on the tour's scan map by its predicted depth,
-    # and on the agent's own recent scans at a policy stop; "local": only the latter; "none": neither;
+    # and on the agent's own recent scans at a policy stop; "local": only the latter; "object": the goal
+    # image's object recognised in the agent's views on the last leg (mgnav.goal_object); "none": none of these;
     # "auto": the task's choice in AUTO_GOAL_PLACEMENT (config.json stores the resolved value)
     seed: int = 0
     episodes_file: str | None = None
@@ -53,7 +55,12 @@ class EvalConfig:
         if self.goal_placement not in GOAL_PLACEMENT:
             raise ConfigError(f"unknown goal placement {self.goal_placement!r}; expected one of {', '.join(GOAL_PLACEMENT)}")
         if self.goal_placement == "auto":
-            object.__setattr__(self, "goal_placement", AUTO_GOAL_PLACEMENT[self.task])
+            # The foundation policy drives the whole episode itself: no placement applies to it.
+            resolved = "none" if self.variant == "policy-only" else AUTO_GOAL_PLACEMENT[self.task]
+            object.__setattr__(self, "goal_placement", resolved)
+        if self.variant == "policy-only" and self.goal_placement != "none":
+            raise ConfigError(f"--goal-placement {self.goal_placement} has no effect on the policy-only variant, "
+                              "which never places the goal; leave it at auto (or none)")
         if not 1 <= self.max_steps <= 10_000:
             raise ConfigError(f"--max-steps must be within [1, 10000], got {self.max_steps}")
         if self.obstacles < 0:
@@ -72,7 +79,7 @@ class EvalConfig:
     @property
     def uses_depth(self) -> bool:
         """Whether the agent gets the goal-depth model (never for the foundation-policy row)."""
-        return self.goal_placement in ("depth", "local") and self.variant != "policy-only"
+        return self.goal_placement in ("depth", "local")
 
     @classmethod
     def from_json(cls, data: dict) -> EvalConfig:

@@ -11,7 +11,6 @@ import numpy as np
 
 from mgnav.eval.config import EvalConfig
 
-SEGMENTER_FOR_VARIANT = {"keyframe-only": "none"}
 
 
 def scene_id(seed: int) -> str:
@@ -40,7 +39,8 @@ class EpisodeWorker:
         self.cache = Path(cache)
         self.encoder = load_encoder(config.encoder)
         self.object_embedder = ObjectEmbedder(self.encoder)
-        self.agent_config = AgentConfig(variant=config.variant, map_goal_placement=config.goal_placement == "depth")
+        self.agent_config = AgentConfig(variant=config.variant, map_goal_placement=config.goal_placement == "depth",
+                                        goal_object=config.goal_placement == "object")
         self._policy = None
         self.depth_model = None
         if config.uses_depth:
@@ -63,7 +63,8 @@ class EpisodeWorker:
 
     # ---- scenes --------------------------------------------------------------------------------------------
     def _segmenter_spec(self) -> str:
-        return SEGMENTER_FOR_VARIANT.get(self.config.variant, self.config.segmenter if self.config.segmenter != "default" else "gt")
+        # Every variant perceives objects (keyframe-only retrieval ignores them, the last leg may not).
+        return self.config.segmenter if self.config.segmenter != "default" else "gt"
 
     def memory_dir(self, seed: int) -> Path:
         c = self.config
@@ -181,6 +182,8 @@ class EpisodeWorker:
             "goal_placed": agent.state.goal_placed,
             "goal_inliers": round(agent.state.goal_inliers, 4),
             "local_goals": [[round(float(v), 3) for v in g] for g in agent.state.local_goals],
+            "goal_object": agent.state.goal_object,
+            "approaches": [[round(float(v), 3) for v in g] for g in agent.state.approaches],
             "relocalizations": agent.state.relocalizations,
             "replans": agent.state.replans,
             "blocked_edges": [list(e) for e in agent.state.blocked],
