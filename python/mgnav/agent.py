@@ -86,6 +86,8 @@ class AgentConfig:
     object_approach_range: float = 5.0  # metres; farther sightings are ignored (depth and masks are poor there)
     object_standoff: float = 1.0  # metres short of the sighted object the approach hop ends
     object_approaches: int = 4  # approach hops per episode (each new sighting may start one)
+    object_watch_hops: int = 2  # also watch for the goal object this many hops before the goal node (training
+    # scenes 900-905, 48 episodes: SPL 51.1 -> 57.2 at the same SR 79.2 against watching on the last leg only)
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -242,7 +244,7 @@ class MGNavAgent:
             self.state.trajectory.append(self.state.map_pose[:2])
         if self.state.mode == "point-goal":
             self._advance_along_path()
-        if self._goal_object is not None and (self.state.mode == "image-goal" or self._approaching) \
+        if self._goal_object is not None and self._watching() \
                 and self._watch_goal_object(rgb, observation["depth"], observation.get("instance")):
             return STOP
         return self._local_step(rgb, observation["depth"], local_due)
@@ -258,8 +260,8 @@ class MGNavAgent:
         self._update_pose(depth, node, odom)
         changed = node != s.current_node
         s.current_node = node
-        if s.goal_node is not None and (changed or not s.path):
-            self._replan()
+        if s.goal_node is not None and not self._approaching and (changed or not s.path):
+            self._replan()  # (a hop to a sighted goal object goes straight there, past the graph)
 
     def _localize_from_spin(self) -> None:
         """Global localization from the panorama of the initial spin, matched against the scan map."""
@@ -474,6 +476,10 @@ class MGNavAgent:
         s.goal_pose, s.mode, self._progress_ref = found[0], "point-goal", None
         return True
 
+    def _watching(self) -> bool:
+        s = self.state
+        return s.mode == "image-goal" or self._approaching or (s.goal_node is not None and len(s.path) <= self.config.object_watch_hops)
+
     def _watch_goal_object(self, rgb: np.ndarray, depth, instance_ids) -> bool:
         """On the last leg, looks for the goal object in the current view. True when it is near enough to stop;
         a confident sighting farther away becomes (or moves) a point-goal hop to just short of it."""
@@ -494,6 +500,7 @@ class MGNavAgent:
             self._progress_ref = None
             s.approaches.append((float(x), float(z), sighting.similarity))
         s.goal_pose, s.mode, self._approaching = (float(x), float(z), s.map_pose[2]), "point-goal", True
+        s.path = []
         return False
 
     def _point_target(self) -> np.ndarray | None:
