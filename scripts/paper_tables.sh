@@ -1,22 +1,23 @@
 #!/usr/bin/env bash
 # The evaluation campaign behind the README's tables: every run resumes, so rerunning this script after an
 # interruption (or with larger counts) only adds the missing episodes.
-# Usage: scripts/paper_tables.sh [OUT] [N_MAIN] [N_ABLATION] [SEEDS] [N_POLICY_ONLY]
+# Usage: scripts/paper_tables.sh [OUT] [N_MAIN] [N_ABLATION] [SEEDS] [N_POLICY_ONLY] [N_PLACEMENT]
 set -euo pipefail
 out=${1:-runs/paper}
 n=${2:-36}
 m=${3:-12}
 seeds=${4:-1000-1005}
 b=${5:-$m}
+p=${6:-$m}
 w=${WORKERS:-2}
 run() { mgnav eval --scene-seeds "$seeds" --workers "$w" --no-progress "$@"; }
 run --task instance-imagenav --episodes "$n" --out "$out/iin-full"
 run --task imagenav --episodes "$n" --out "$out/in-full"
-run --task instance-imagenav --episodes "$m" --goal-placement depth --out "$out/iin-depth-placement"
-run --task imagenav --episodes "$m" --goal-placement none --out "$out/in-no-placement"
-run --task instance-imagenav --episodes "$m" --goal-placement none --out "$out/iin-no-placement"
-run --task instance-imagenav --episodes "$m" --goal-placement local --out "$out/iin-local-placement"
-run --task imagenav --episodes "$m" --goal-placement local --out "$out/in-local-placement"
+run --task instance-imagenav --episodes "$p" --goal-placement depth --out "$out/iin-depth-placement"
+run --task imagenav --episodes "$p" --goal-placement none --out "$out/in-no-placement"
+run --task instance-imagenav --episodes "$p" --goal-placement none --out "$out/iin-no-placement"
+run --task instance-imagenav --episodes "$p" --goal-placement local --out "$out/iin-local-placement"
+run --task imagenav --episodes "$p" --goal-placement local --out "$out/in-local-placement"
 run --task instance-imagenav --episodes "$m" --variant no-adapter --out "$out/iin-no-adapter"
 run --task instance-imagenav --episodes "$m" --variant keyframe-only --out "$out/iin-keyframe-only"
 run --task instance-imagenav --episodes "$m" --variant object-only --out "$out/iin-object-only"
