@@ -22,6 +22,8 @@ SUMMARY = "summary.json"
 CONFIG = "config.json"
 # Keys a rerun may change without making a different experiment: asking for more episodes extends the run.
 GROWABLE = frozenset({"episodes"})
+# Summary keys that describe one invocation of the runner rather than the episodes.
+RUN_KEYS = ("wall_s_this_run", "episodes_this_run", "workers", "backend", "episodes_per_hour_this_run")
 
 
 def episode_key(record: dict[str, Any]) -> tuple[str, str]:
@@ -100,6 +102,14 @@ class ResultsFolder:
         finally:
             os.close(fd)
         self.records.append(record)
+
+    def last_run_figures(self) -> dict[str, Any]:
+        """The throughput keys of the summary on disk (empty when there is none)."""
+        try:
+            old = json.loads((self.root / SUMMARY).read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            return {}
+        return {k: old[k] for k in RUN_KEYS if k in old}
 
     def write_summary(self, extra: dict[str, Any] | None = None) -> dict[str, Any]:
         summary = {**summarize(self.records), **(extra or {}), "config": self.config}

@@ -139,12 +139,11 @@ def evaluate(
             pool = _local_pool(workers, init_args)
         with pool as mapper:
             _drive(mapper, tasks, folder, config, progress)
+    if not tasks:  # nothing was left to run: the figures of the run that did the work stay on record
+        return folder.write_summary(folder.last_run_figures())
     wall = time.perf_counter() - t0
-    extra: dict[str, Any] = {"wall_s_this_run": wall, "episodes_this_run": len(tasks), "workers": workers,
-                             "backend": backend}
-    if tasks:
-        extra["episodes_per_hour_this_run"] = 3600.0 * len(tasks) / wall
-    return folder.write_summary(extra)
+    return folder.write_summary({"wall_s_this_run": wall, "episodes_this_run": len(tasks), "workers": workers,
+                                 "backend": backend, "episodes_per_hour_this_run": 3600.0 * len(tasks) / wall})
 
 
 def _drive(mapper, tasks: list[EpisodeTask], folder: ResultsFolder, config: EvalConfig, progress: bool) -> None:
