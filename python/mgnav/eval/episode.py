@@ -12,7 +12,6 @@ import numpy as np
 from mgnav.eval.config import EvalConfig
 
 
-
 def scene_id(seed: int) -> str:
     """The simulator's id of a generated scene (`Scene.name`), known without generating it."""
     return f"mgnav_{seed:05d}"
