@@ -213,8 +213,8 @@ def test_a_policy_stop_short_of_the_goal_becomes_a_hop_to_the_locally_matched_go
             obs, *_ = env.step(action)
         assert action == STOP
         if moves:
-            inliers = agent.state.local_goals[0][3]
-            assert inliers >= agent.config.local_goal_min_inliers, agent.state.local_goals
+            inliers, accepted = agent.state.local_goals[0][3], agent.state.local_goals[0][5]
+            assert inliers >= agent.config.local_goal_min_inliers and accepted == 1.0, agent.state.local_goals
             assert policy.calls["pointgoal"] > 0 and steps > 0
             assert np.linalg.norm(env.state.position[[0, 2]] - goal_xz) < 0.5
         else:

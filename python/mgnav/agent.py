@@ -108,8 +108,8 @@ class AgentState:
     goal_pose: tuple[float, float, float] | None = None  # map pose of the goal camera, when placed
     goal_inliers: float = 0.0  # quality of that placement
     goal_placed: bool = False  # the placement was good enough to use (goal_pose may be dropped later on a stall)
-    local_goals: list[tuple[float, float, float, float]] = field(default_factory=list)  # (x, z, yaw, inliers) of
-    # every match tried at a policy stop, accepted or not
+    local_goals: list[tuple[float, ...]] = field(default_factory=list)  # (x, z, yaw, inliers, agent yaw, accepted
+    # 1/0) of every match tried at a policy stop
     goal_object: bool = False  # the goal image's object was found (goal_object mode)
     approaches: list[tuple[float, float, float]] = field(default_factory=list)  # (x, z, cosine) of every hop
     # toward a sighted goal object
@@ -467,14 +467,14 @@ class MGNavAgent:
                                                                  c.local_goal_min_range)
         self.timings["goal placement"] += time.perf_counter() - t0
         if found is None:
-            s.local_goals.append((*s.map_pose, 0.0))
+            s.local_goals.append((*s.map_pose, 0.0, s.map_pose[2], 0.0))
             return False
-        s.local_goals.append((*found[0], float(found[1])))
         turn = abs(frames.wrap_angle(found[0][2] - s.map_pose[2]))
-        if found[1] < c.local_goal_min_inliers or turn > math.radians(c.local_goal_max_turn):
-            return False
-        s.goal_pose, s.mode, self._progress_ref = found[0], "point-goal", None
-        return True
+        accepted = found[1] >= c.local_goal_min_inliers and turn <= math.radians(c.local_goal_max_turn)
+        s.local_goals.append((*found[0], float(found[1]), s.map_pose[2], float(accepted)))
+        if accepted:
+            s.goal_pose, s.mode, self._progress_ref = found[0], "point-goal", None
+        return accepted
 
     def _watching(self) -> bool:
         s = self.state
