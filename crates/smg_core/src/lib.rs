@@ -15,3 +15,17 @@ pub mod collision;
 pub mod grid;
 
 pub use error::{CoreError, Result};
+
+#[cfg(test)]
+pub(crate) mod test_rng {
+    /// Marsaglia's xorshift64 stream from `seed` (non-zero): deterministic randomized unit tests without a
+    /// dependency.
+    pub fn xorshift64(mut x: u64) -> impl FnMut() -> u64 {
+        move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        }
+    }
+}

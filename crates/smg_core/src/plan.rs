@@ -225,13 +225,7 @@ mod tests {
     #[test]
     fn heap_pops_by_total_order_then_node() {
         // Interleaved pushes and pops against a sorted reference; negative values, both zeros and exact ties.
-        let mut x = 0x9E37_79B9_7F4A_7C15u64;
-        let mut next = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            x
-        };
+        let mut next = crate::test_rng::xorshift64(0x9E37_79B9_7F4A_7C15u64);
         let (mut heap, mut reference) = (MinHeap::default(), Vec::<(f64, u32)>::new());
         for round in 0..4000 {
             if next() % 3 != 0 || reference.is_empty() {

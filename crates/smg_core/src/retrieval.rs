@@ -1338,13 +1338,7 @@ mod tests {
 
     #[test]
     fn scaling_equals_division_bit_for_bit() {
-        let mut x = 0x2545_F491_4F6C_DD1Du64;
-        let mut next = move || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            x
-        };
+        let mut next = crate::test_rng::xorshift64(0x2545_F491_4F6C_DD1Du64);
         let mut out = Vec::new();
         for _ in 0..2000 {
             // Random values and norms, plus norms that put v / norm on or next to an f32 rounding midpoint.
