@@ -278,3 +278,42 @@ def test_a_sighted_goal_object_is_walked_up_to_and_stops_the_agent(scene):
             assert np.min(np.linalg.norm(goals - env.state.position[[0, 2]], axis=1)) < 1.0
         else:
             assert action != STOP and not agent.state.approaches
+
+
+def test_an_aligned_goal_view_is_walked_to_and_stops_the_agent(scene):
+    import dataclasses
+
+    from mgnav.frames import forward_vector, quaternion_from_yaw
+
+    world, memory, encoder, segmenter, episodes, _ = scene
+    env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
+    for ep in episodes:  # start 1.5 m behind the goal camera, looking the same way, with nothing in between
+        yaw = yaw_from_quaternion(ep.image_goal.rotation)
+        goal_xz = np.asarray(ep.image_goal.position)[[0, 2]]
+        start_xz = goal_xz - 1.5 * forward_vector(yaw)
+        start = np.array([start_xz[0], ep.start_position[1], start_xz[1]])
+        if world.is_navigable(start) and not world.collides(start) \
+                and world.render(start, yaw)["depth"][32, 32, 0] > 2.0:
+            break
+    else:
+        pytest.skip("no episode of this scene leaves a clear view behind its goal camera")
+    ep = dataclasses.replace(ep, start_position=start.tolist(), start_rotation=list(quaternion_from_yaw(yaw)))
+    # goal_min_score above any score: the image-goal policy (which never moves nor stops) drives from the start,
+    # so only the goal-view watch can take the agent anywhere.
+    for watch in (True, False):
+        policy = StillPolicy()
+        agent = MGNavAgent(memory, encoder, policy, segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
+                           config=AgentConfig(goal_min_score=2.0, goal_view=watch), depth_model=TrueGoalDepth(world, ep))
+        obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
+        agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+        assert agent.state.mode == "image-goal"
+        for _ in range(60):
+            action = agent.act(obs)
+            if action == STOP:
+                break
+            obs, *_ = env.step(action)
+        if watch:
+            assert action == STOP and agent.state.approaches and policy.calls["pointgoal"] > 0
+            assert np.linalg.norm(env.state.position[[0, 2]] - goal_xz) < 0.5
+        else:
+            assert action != STOP and not agent.state.approaches

@@ -19,6 +19,11 @@ leg the agent looks for that object in its own views (same category, object-embe
 distance from the depth sensor. Near enough, it stops; seen confidently farther away, it hops to just short of
 it in point-goal mode. This replaces the policy's goal-match stop where it fires late or never.
 
+Goal view (`goal_view`, for ImageNav, whose goal image is a view of the room from the goal camera): on the last
+hops, and at every stop the policy calls, the goal image lifted to 3-D by its predicted depth is aligned against
+the agent's current RGB-D view (`mgnav.view_align`). A confident alignment is the goal camera's pose seen from
+here: the agent hops there in point-goal mode and stops on arrival.
+
 The agent reads only what a robot has: RGB, depth, GPS and compass (odometry from the episode start). Node
 positions live in the map frame of the tour, so the agent keeps an estimate of the map pose of its odometry
 origin: at each re-localization it takes the best-matching keyframe of the localized node (whose tour pose is in
@@ -85,9 +90,17 @@ class AgentConfig:
     object_approach_similarity: float = 0.9  # cosine a farther sighting needs to send the agent toward it
     object_approach_range: float = 5.0  # metres; farther sightings are ignored (depth and masks are poor there)
     object_standoff: float = 1.0  # metres short of the sighted object the approach hop ends
-    object_approaches: int = 4  # approach hops per episode (each new sighting may start one)
-    object_watch_hops: int = 2  # also watch for the goal object this many hops before the goal node (training
-    # scenes 900-905, 48 episodes: SPL 51.1 -> 57.2 at the same SR 79.2 against watching on the last leg only)
+    goal_view: bool = False  # align the goal image, lifted by its predicted depth, against the agent's own RGB-D
+    # views (ImageNav, needs a depth model): a confident alignment is a hop to where the goal image was taken
+    view_min_score: float = 0.6  # consistent-pixel fraction an alignment needs (mgnav.view_align)
+    view_every: int = 3  # steps between alignments while watching (each costs ~0.05 s)
+    view_confirm_radius: float = 0.5  # metres: a hop needs two confident alignments, of different views, that
+    # put the goal camera this close together (one alone is wrong too often where walls are bare)
+    max_approaches: int = 4  # hops per episode toward a recognised goal object or view (each new sighting or
+    # alignment on the way moves the current hop's end)
+    watch_hops: int = 2  # watch for the goal object or view from this many hops before the goal node on
+    # (InstanceImageNav, training scenes 900-905, 48 episodes: SPL 51.1 -> 57.2 at the same SR 79.2 against
+    # watching on the last leg only)
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
@@ -111,8 +124,8 @@ class AgentState:
     local_goals: list[tuple[float, ...]] = field(default_factory=list)  # (x, z, yaw, inliers, agent yaw, accepted
     # 1/0) of every match tried at a policy stop
     goal_object: bool = False  # the goal image's object was found (goal_object mode)
-    approaches: list[tuple[float, float, float]] = field(default_factory=list)  # (x, z, cosine) of every hop
-    # toward a sighted goal object
+    approaches: list[tuple[float, float, float]] = field(default_factory=list)  # (x, z, match) of every hop
+    # toward a recognised goal: object-embedding cosine of a sighted object, or score of an aligned goal view
     map_from_odom: tuple[float, float, float] | None = None  # map pose of the odometry origin
     map_pose: tuple[float, float, float] | None = None
     relocalizations: int = 0
@@ -170,6 +183,7 @@ class MGNavAgent:
         self._goal_rgb: np.ndarray | None = None
         self._goal_depth: np.ndarray | None = None
         self._goal_object = None
+        self._goal_view = None
         self.state = AgentState()
 
     # ----------------------------------------------------------------------------------------- episode
@@ -194,6 +208,9 @@ class MGNavAgent:
         self._spin: list | None = None
         self._goal_depth = None
         self._goal_object = None
+        self._goal_view = None
+        self._aligned_at = -self.config.view_every  # step of the last goal-view alignment
+        self._view_guess: tuple[float, float, float] | None = None  # goal camera of the last confident alignment
         self._approaching = False
         self._seen: tuple | None = None  # (step, objects of that step's view)
         self._recent: deque = deque(maxlen=max(1, self.config.local_goal_views))  # (depth, odometry pose)
@@ -211,6 +228,11 @@ class MGNavAgent:
         if self.depth_model is not None:
             t0 = time.perf_counter()
             self._goal_depth = self.depth_model.predict(goal_image)
+            if self.config.goal_view:
+                from mgnav.policy.critic import HFOV_DEG
+                from mgnav.view_align import GoalViewAligner
+
+                self._goal_view = GoalViewAligner(goal_image, self._goal_depth, HFOV_DEG)
             self.timings["goal placement"] += time.perf_counter() - t0
         loc = self._localize(cls, objects)
         self.state.goal_score = float(loc.score)
@@ -244,9 +266,12 @@ class MGNavAgent:
             self.state.trajectory.append(self.state.map_pose[:2])
         if self.state.mode == "point-goal":
             self._advance_along_path()
-        if self._goal_object is not None and self._watching() \
-                and self._watch_goal_object(rgb, observation["depth"], observation.get("instance")):
-            return STOP
+        if self._watching():
+            if self._goal_object is not None \
+                    and self._watch_goal_object(rgb, observation["depth"], observation.get("instance")):
+                return STOP
+            if self._goal_view is not None and self._steps - self._aligned_at >= self.config.view_every:
+                self._watch_goal_view(rgb, observation["depth"])
         return self._local_step(rgb, observation["depth"], local_due)
 
     # ----------------------------------------------------------------------------------------- global scale
@@ -443,7 +468,7 @@ class MGNavAgent:
         self.timings["policy"] += time.perf_counter() - t0
         self._waypoints = step.waypoints
         if s.mode == "image-goal" and step.stop:
-            if self._place_goal_locally():
+            if (self._goal_view is not None and self._watch_goal_view(rgb, depth)) or self._place_goal_locally():
                 return self._local_step(rgb, depth, True)  # drive the hop (or stop if already there)
             return STOP
         return waypoints_to_action(step.waypoints)
@@ -478,7 +503,7 @@ class MGNavAgent:
 
     def _watching(self) -> bool:
         s = self.state
-        return s.mode == "image-goal" or self._approaching or (s.goal_node is not None and len(s.path) <= self.config.object_watch_hops)
+        return s.mode == "image-goal" or self._approaching or (s.goal_node is not None and len(s.path) <= self.config.watch_hops)
 
     def _watch_goal_object(self, rgb: np.ndarray, depth, instance_ids) -> bool:
         """On the last leg, looks for the goal object in the current view. True when it is near enough to stop;
@@ -492,16 +517,43 @@ class MGNavAgent:
         if sighting.distance <= c.object_stop_distance:
             return True
         if sighting.similarity < c.object_approach_similarity or sighting.distance > c.object_approach_range \
-                or s.map_pose is None or (not self._approaching and len(s.approaches) >= c.object_approaches):
+                or s.map_pose is None:
             return False
         short = np.asarray(sighting.forward_left) * (1.0 - c.object_standoff / sighting.distance)
         x, z = frames.robot_to_world(s.map_pose, short)
-        if not self._approaching:  # a new hop; later sightings on the way only move its end
-            self._progress_ref = None
-            s.approaches.append((float(x), float(z), sighting.similarity))
-        s.goal_pose, s.mode, self._approaching = (float(x), float(z), s.map_pose[2]), "point-goal", True
-        s.path = []
+        self._hop_to((float(x), float(z), s.map_pose[2]), sighting.similarity)
         return False
+
+    def _watch_goal_view(self, rgb: np.ndarray, depth) -> bool:
+        """Aligns the goal view against the current one; a confident alignment becomes (or moves) a point-goal
+        hop to where the goal image was taken. True when it did."""
+        s, c = self.state, self.config
+        if s.map_pose is None or self._aligned_at == self._steps:  # (this view has been aligned already)
+            return False
+        self._aligned_at = self._steps
+        t0 = time.perf_counter()
+        found = self._goal_view.align(rgb, depth)
+        self.timings["goal placement"] += time.perf_counter() - t0
+        if found is None or found.score < c.view_min_score:
+            return False
+        goal = frames.compose(s.map_pose, found.pose)
+        guess, self._view_guess = self._view_guess, goal
+        if guess is None or math.dist(guess[:2], goal[:2]) > c.view_confirm_radius:
+            return False
+        return self._hop_to(goal, found.score)
+
+    def _hop_to(self, goal: tuple[float, float, float], match: float) -> bool:
+        """Sends the agent straight to a recognised goal in point-goal mode, past the graph. A new hop counts
+        against `max_approaches`; during a hop, a new recognition only moves its end. True when it did."""
+        s = self.state
+        if not self._approaching:
+            if len(s.approaches) >= self.config.max_approaches:
+                return False
+            self._progress_ref = None
+            s.approaches.append((float(goal[0]), float(goal[1]), float(match)))
+        s.goal_pose, s.mode, self._approaching = goal, "point-goal", True
+        s.path = []
+        return True
 
     def _point_target(self) -> np.ndarray | None:
         """Map (x, z) of the next point goal: the next node, then the placed goal; None in image-goal mode."""

@@ -6,7 +6,7 @@ import argparse
 import json
 
 from mgnav.agent import VARIANTS
-from mgnav.eval.config import BACKENDS, GOAL_PLACEMENT, LOCALIZATION, TASKS
+from mgnav.eval.config import AUTO_GOAL_PLACEMENT, BACKENDS, GOAL_PLACEMENT, LOCALIZATION, TASKS
 
 HELP = "evaluate MG-Nav (SR, SPL, SoftSPL) on built-in ImageNav / InstanceImageNav episodes, resumably"
 
@@ -34,10 +34,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--goal-placement", choices=GOAL_PLACEMENT, default="auto",
                         help="depth: the goal image is placed on the scan map from its predicted depth and the last "
                              "leg is a point-goal hop when that succeeds, and a policy stop is checked against the "
-                             "agent's own recent depth scans; local: only that check; object: the goal image's object "
-                             "is looked for in the agent's views on the last leg, which stops near it or walks up to "
-                             "it; none: the image-goal policy drives the last leg, as in the paper; auto (default): "
-                             "depth for imagenav, object for instance-imagenav")
+                             "agent's own recent depth scans; local: only that check; view: depth, and on the last "
+                             "hops the goal image is aligned against the agent's own RGB-D views, two agreeing "
+                             "alignments sending it to where the goal image was taken; object: the goal image's "
+                             "object is looked for in the agent's views on the last leg, which stops near it or walks "
+                             "up to it; none: the image-goal policy drives the last leg, as in the paper; auto "
+                             "(default): the task's choice (%s)" % ", ".join(f"{t}: {g}" for t, g in AUTO_GOAL_PLACEMENT.items()))
     parser.add_argument("--max-steps", type=int, default=500, help="episode step limit (Habitat: 500)")
     parser.add_argument("--no-progress", action="store_true")
 

@@ -12,7 +12,7 @@ from mgnav.sim.seeds import EVAL_SEED_START, parse_seeds  # noqa: F401  (re-expo
 TASKS = ("imagenav", "instance-imagenav")
 BACKENDS = ("local", "ray")
 LOCALIZATION = ("visual", "start-pose")
-GOAL_PLACEMENT = ("auto", "depth", "local", "object", "none")
+GOAL_PLACEMENT = ("auto", "depth", "local", "object", "view", "none")
 # What "auto" means per task. InstanceImageNav goal images are close views of one object (0.4-1.3 m from it):
 # their floor scans are short and show mostly the object, so placing them on the map misleads more often than
 # the image-goal policy fails (200-episode comparison in docs/results.md), while the object itself is easy to
@@ -37,7 +37,8 @@ class EvalConfig:
     localization: str = "visual"  # "visual": retrieval + scan matching; "start-pose": the start pose on the map is given
     goal_placement: str = "auto"  # "depth": the goal image placed on the tour's scan map by its predicted depth,
     # and on the agent's own recent scans at a policy stop; "local": only the latter; "object": the goal
-    # image's object recognised in the agent's views on the last leg (mgnav.goal_object); "none": none of these;
+    # image's object recognised in the agent's views on the last leg (mgnav.goal_object); "view": "depth" and the
+    # goal view aligned against the agent's views on the last leg (mgnav.view_align); "none": none of these;
     # "auto": the task's choice in AUTO_GOAL_PLACEMENT (config.json stores the resolved value)
     seed: int = 0
     episodes_file: str | None = None
@@ -79,7 +80,7 @@ class EvalConfig:
     @property
     def uses_depth(self) -> bool:
         """Whether the agent gets the goal-depth model (never for the foundation-policy row)."""
-        return self.goal_placement in ("depth", "local")
+        return self.goal_placement in ("depth", "local", "view")
 
     @classmethod
     def from_json(cls, data: dict) -> EvalConfig:

@@ -38,8 +38,9 @@ class EpisodeWorker:
         self.cache = Path(cache)
         self.encoder = load_encoder(config.encoder)
         self.object_embedder = ObjectEmbedder(self.encoder)
-        self.agent_config = AgentConfig(variant=config.variant, map_goal_placement=config.goal_placement == "depth",
-                                        goal_object=config.goal_placement == "object")
+        placement = config.goal_placement
+        self.agent_config = AgentConfig(variant=config.variant, map_goal_placement=placement in ("depth", "view"),
+                                        goal_object=placement == "object", goal_view=placement == "view")
         self._policy = None
         self.depth_model = None
         if config.uses_depth:

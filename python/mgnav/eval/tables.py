@@ -153,7 +153,8 @@ def obstacles_table(runs: list[Run], task: str = "instance-imagenav") -> str:
 
 
 PLACEMENT_LABELS = {"none": "image-goal policy (paper)", "local": "policy, stops checked on own scans (ours)",
-                    "depth": "goal placement, else policy (ours)", "object": "policy, goal object watched (ours)"}
+                    "depth": "goal placement, else policy (ours)", "object": "policy, goal object watched (ours)",
+                    "view": "goal placement, goal view aligned (ours)"}
 
 
 def placement_table(runs: list[Run]) -> str:
