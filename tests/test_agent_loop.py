@@ -55,6 +55,18 @@ def _agent(scene, policy, **cfg):
                       config=AgentConfig(**cfg))
 
 
+def _drive(agent, env, obs, steps):
+    """Steps the agent until it stops, the episode ends or `steps` run out: (last action, steps taken)."""
+    for n in range(steps):
+        action = agent.act(obs)
+        if action == STOP:
+            return action, n
+        obs, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            return action, n + 1
+    return action, steps
+
+
 def _start_pose(episode):
     return (episode.start_position[0], episode.start_position[2], episode.start_yaw)
 
@@ -168,13 +180,7 @@ def test_a_placed_goal_ends_with_a_point_goal_hop_and_a_stop_there(scene):
     assert agent.state.goal_pose is not None and agent.state.goal_inliers >= agent.config.goal_min_inliers
     assert np.linalg.norm(np.asarray(agent.state.goal_pose[:2]) - goal_xz) < 0.3
     assert agent.state.mode == "point-goal"
-    for _ in range(300):
-        action = agent.act(obs)
-        if action == STOP:
-            break
-        obs, _, term, trunc, _ = env.step(action)
-        if term or trunc:
-            break
+    action, _ = _drive(agent, env, obs, 300)
     assert action == STOP and agent.state.mode == "point-goal" and policy.calls["imagegoal"] == 0
     assert np.linalg.norm(env.state.position[[0, 2]] - goal_xz) < 0.5
     assert "goal placement" in agent.timings
@@ -206,11 +212,7 @@ def test_a_policy_stop_short_of_the_goal_becomes_a_hop_to_the_locally_matched_go
         obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
         agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
         assert agent.state.mode == "image-goal"
-        for steps in range(60):
-            action = agent.act(obs)
-            if action == STOP:
-                break
-            obs, *_ = env.step(action)
+        action, steps = _drive(agent, env, obs, 60)
         assert action == STOP
         if moves:
             inliers, accepted = agent.state.local_goals[0][3], agent.state.local_goals[0][5]
@@ -268,11 +270,7 @@ def test_a_sighted_goal_object_is_walked_up_to_and_stops_the_agent(scene):
         obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
         agent.reset(obs["instance_imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
         assert agent.state.goal_object is watch and agent.state.mode == "image-goal"
-        for steps in range(60):
-            action = agent.act(obs)
-            if action == STOP:
-                break
-            obs, *_ = env.step(action)
+        action, steps = _drive(agent, env, obs, 60)
         if watch:
             assert action == STOP and agent.state.approaches and policy.calls["pointgoal"] > 0
             assert np.min(np.linalg.norm(goals - env.state.position[[0, 2]], axis=1)) < 1.0
@@ -307,11 +305,7 @@ def test_an_aligned_goal_view_is_walked_to_and_stops_the_agent(scene):
         obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
         agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
         assert agent.state.mode == "image-goal"
-        for _ in range(60):
-            action = agent.act(obs)
-            if action == STOP:
-                break
-            obs, *_ = env.step(action)
+        action, _ = _drive(agent, env, obs, 60)
         if watch:
             assert action == STOP and agent.state.approaches and policy.calls["pointgoal"] > 0
             assert np.linalg.norm(env.state.position[[0, 2]] - goal_xz) < 0.5
