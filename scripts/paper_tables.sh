@@ -14,6 +14,7 @@ run() { mgnav eval --scene-seeds "$seeds" --workers "$w" --no-progress "$@"; }
 run --task instance-imagenav --episodes "$n" --out "$out/iin-full"
 run --task imagenav --episodes "$n" --out "$out/in-full"
 run --task instance-imagenav --episodes "$p" --goal-placement depth --out "$out/iin-depth-placement"
+run --task imagenav --episodes "$p" --goal-placement depth --out "$out/in-depth-placement"
 run --task imagenav --episodes "$p" --goal-placement none --out "$out/in-no-placement"
 run --task instance-imagenav --episodes "$p" --goal-placement none --out "$out/iin-no-placement"
 run --task instance-imagenav --episodes "$p" --goal-placement local --out "$out/iin-local-placement"

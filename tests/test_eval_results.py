@@ -96,12 +96,12 @@ def test_placement_table_compares_the_two_last_legs(tmp_path):
 
 
 def test_auto_goal_placement_resolves_per_task_and_is_stored_resolved():
-    assert EvalConfig(task="imagenav").goal_placement == "depth"
+    assert EvalConfig(task="imagenav").goal_placement == "view"
     assert EvalConfig(task="instance-imagenav").goal_placement == "object"
     assert EvalConfig(task="instance-imagenav", goal_placement="depth").to_json()["goal_placement"] == "depth"
     # A folder's stored config reads back to the same, resolved value.
     again = EvalConfig.from_json(EvalConfig(task="imagenav").to_json())
-    assert again.goal_placement == "depth"
+    assert again.goal_placement == "view"
     assert EvalConfig(goal_placement="local").uses_depth and EvalConfig(task="imagenav").uses_depth
     assert not EvalConfig(task="instance-imagenav").uses_depth  # the goal-object watch needs no depth model
     assert not EvalConfig(task="imagenav", variant="policy-only").uses_depth

@@ -15,9 +15,10 @@ LOCALIZATION = ("visual", "start-pose")
 GOAL_PLACEMENT = ("auto", "depth", "local", "object", "view", "none")
 # What "auto" means per task. InstanceImageNav goal images are close views of one object (0.4-1.3 m from it):
 # their floor scans are short and show mostly the object, so placing them on the map misleads more often than
-# the image-goal policy fails (200-episode comparison in docs/results.md), while the object itself is easy to
-# recognise again in the agent's own views ("object"); ImageNav goal views see the room.
-AUTO_GOAL_PLACEMENT = {"imagenav": "depth", "instance-imagenav": "object"}
+# the image-goal policy fails, while the object itself is easy to recognise again in the agent's own views
+# ("object"). ImageNav goal views see the room: they are placed on the map and aligned against the agent's own
+# views on the last hops ("view"; 200-episode comparisons in docs/results.md).
+AUTO_GOAL_PLACEMENT = {"imagenav": "view", "instance-imagenav": "object"}
 
 
 @dataclass(frozen=True)
