@@ -8,7 +8,7 @@ import pytest
 from mgnav import frames
 from mgnav.errors import InvalidInputError
 from mgnav.sim import World, generate_scene
-from mgnav.view_align import GoalViewAligner
+from mgnav.view_align import GoalViewAligner, GoalViewWatch, ViewAlignment
 
 HFOV = 90.0
 
@@ -65,6 +65,32 @@ def test_a_view_that_does_not_see_the_goal_scores_lower(world):
         away = _view(world, (here[0], here[1], here[2] + math.pi))
         wins += aligner.align(facing["rgb"], facing["depth"]).score > aligner.align(away["rgb"], away["depth"]).score
     assert wins >= 3
+
+
+class ScriptedAligner:
+    """Stands in for the aligner: returns the given alignments in turn (None: too few pixels)."""
+
+    def __init__(self, *alignments):
+        self.alignments = list(alignments)
+
+    def align(self, rgb, depth):
+        return self.alignments.pop(0)
+
+
+def test_a_goal_needs_two_confident_alignments_that_agree():
+    def seen(forward, score):
+        return ViewAlignment(forward, 0.0, 0.0, score, 1.0)
+
+    watch = GoalViewWatch(ScriptedAligner(seen(2.0, 0.9), seen(2.0, 0.3), None, seen(3.5, 0.9), seen(3.3, 0.8)),
+                          min_score=0.6, confirm_radius=0.5)
+    here = (1.0, 1.0, 0.0)  # heading 0 looks along -z
+    assert watch.update(None, None, here) is None  # confident, but alone
+    assert watch.update(None, None, here) is None  # agrees, but not confident
+    assert watch.update(None, None, here) is None  # nothing to align
+    assert watch.update(None, None, here) is None  # confident, 1.5 m from the first: a new guess
+    goal = watch.update(None, None, here)  # confident and within 0.5 m of the last guess
+    assert goal == pytest.approx((1.0, 1.0 - 3.3, 0.0))
+    assert [round(row[3], 1) for row in watch.log] == [0.9, 0.3, 0.9, 0.8]
 
 
 def test_a_goal_image_without_texture_gives_no_alignment():

@@ -124,6 +124,8 @@ class AgentState:
     local_goals: list[tuple[float, ...]] = field(default_factory=list)  # (x, z, yaw, inliers, agent yaw, accepted
     # 1/0) of every match tried at a policy stop
     goal_object: bool = False  # the goal image's object was found (goal_object mode)
+    view_alignments: list[tuple[float, ...]] = field(default_factory=list)  # (x, z, yaw, score) of the goal camera
+    # from every goal-view alignment
     approaches: list[tuple[float, float, float]] = field(default_factory=list)  # (x, z, match) of every hop
     # toward a recognised goal: object-embedding cosine of a sighted object, or score of an aligned goal view
     map_from_odom: tuple[float, float, float] | None = None  # map pose of the odometry origin
@@ -210,7 +212,6 @@ class MGNavAgent:
         self._goal_object = None
         self._goal_view = None
         self._aligned_at = -self.config.view_every  # step of the last goal-view alignment
-        self._view_guess: tuple[float, float, float] | None = None  # goal camera of the last confident alignment
         self._approaching = False
         self._seen: tuple | None = None  # (step, objects of that step's view)
         self._recent: deque = deque(maxlen=max(1, self.config.local_goal_views))  # (depth, odometry pose)
@@ -230,9 +231,12 @@ class MGNavAgent:
             self._goal_depth = self.depth_model.predict(goal_image)
             if self.config.goal_view:
                 from mgnav.policy.critic import HFOV_DEG
-                from mgnav.view_align import GoalViewAligner
+                from mgnav.view_align import GoalViewAligner, GoalViewWatch
 
-                self._goal_view = GoalViewAligner(goal_image, self._goal_depth, HFOV_DEG)
+                c = self.config
+                aligner = GoalViewAligner(goal_image, self._goal_depth, HFOV_DEG)
+                self._goal_view = GoalViewWatch(aligner, c.view_min_score, c.view_confirm_radius)
+                self.state.view_alignments = self._goal_view.log
             self.timings["goal placement"] += time.perf_counter() - t0
         loc = self._localize(cls, objects)
         self.state.goal_score = float(loc.score)
@@ -525,22 +529,18 @@ class MGNavAgent:
         return False
 
     def _watch_goal_view(self, rgb: np.ndarray, depth) -> bool:
-        """Aligns the goal view against the current one; a confident alignment becomes (or moves) a point-goal
+        """Aligns the goal view against the current one; a confirmed alignment becomes (or moves) a point-goal
         hop to where the goal image was taken. True when it did."""
-        s, c = self.state, self.config
+        s = self.state
         if s.map_pose is None or self._aligned_at == self._steps:  # (this view has been aligned already)
             return False
         self._aligned_at = self._steps
         t0 = time.perf_counter()
-        found = self._goal_view.align(rgb, depth)
+        goal = self._goal_view.update(rgb, depth, s.map_pose)
         self.timings["goal placement"] += time.perf_counter() - t0
-        if found is None or found.score < c.view_min_score:
+        if goal is None:
             return False
-        goal = frames.compose(s.map_pose, found.pose)
-        guess, self._view_guess = self._view_guess, goal
-        if guess is None or math.dist(guess[:2], goal[:2]) > c.view_confirm_radius:
-            return False
-        return self._hop_to(goal, found.score)
+        return self._hop_to(goal, self._goal_view.log[-1][3])
 
     def _hop_to(self, goal: tuple[float, float, float], match: float) -> bool:
         """Sends the agent straight to a recognised goal in point-goal mode, past the graph. A new hop counts

@@ -158,3 +158,31 @@ def _positive(value: float, name: str) -> float:
     if not (math.isfinite(v) and 0 < v < 180):
         raise InvalidInputError(f"{name} must be in (0, 180), got {value!r}")
     return v
+
+
+class GoalViewWatch:
+    """Turns a stream of alignments into goal estimates one can act on: an alignment counts when it scores at
+    least `min_score`, and a goal is confirmed when two counted alignments of different views put the goal camera
+    within `confirm_radius` metres of each other (one alone is wrong too often where walls are bare)."""
+
+    def __init__(self, aligner: GoalViewAligner, min_score: float, confirm_radius: float):
+        self.aligner, self.min_score, self.confirm_radius = aligner, float(min_score), float(confirm_radius)
+        self.log: list[tuple[float, ...]] = []  # (x, z, yaw, score) of the goal camera, every alignment
+        self._guess: tuple[float, float, float] | None = None
+
+    def update(self, rgb: np.ndarray, depth: np.ndarray, pose: tuple[float, float, float]) -> tuple[float, float, float] | None:
+        """Aligns one view taken at planar `pose` (x, z, yaw); the confirmed goal camera pose in that frame, or
+        None."""
+        from mgnav.frames import compose
+
+        found = self.aligner.align(rgb, depth)
+        if found is None:
+            return None
+        goal = compose(pose, found.pose)
+        self.log.append((*goal, found.score))
+        if found.score < self.min_score:
+            return None
+        guess, self._guess = self._guess, goal
+        if guess is None or math.dist(guess[:2], goal[:2]) > self.confirm_radius:
+            return None
+        return goal

@@ -184,6 +184,7 @@ class EpisodeWorker:
             "local_goals": [[round(float(v), 3) for v in g] for g in agent.state.local_goals],
             "goal_object": agent.state.goal_object,
             "approaches": [[round(float(v), 3) for v in g] for g in agent.state.approaches],
+            "view_alignments": [[round(float(v), 3) for v in g] for g in agent.state.view_alignments],
             "relocalizations": agent.state.relocalizations,
             "replans": agent.state.replans,
             "blocked_edges": [list(e) for e in agent.state.blocked],

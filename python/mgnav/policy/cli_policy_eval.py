@@ -8,7 +8,10 @@ Two tasks, each with and without the geometry adapter:
   so it runs once ("adapter-unused");
 * image-goal final approach: the goal view is rendered at a goal pose, the agent starts 1-3 m (geodesic) away
   heading along its shortest path give or take 60 degrees; success = the policy itself calls stop (its
-  goal-match head) within 1.0 m (geodesic) of the goal. No oracle distance is read by the policy.
+  goal-match head) within 1.0 m (geodesic) of the goal. No oracle distance is read by the policy. The
+  `adapter+view` variant adds the agent's goal-view watch (`mgnav.view_align.GoalViewWatch`, the goal image's
+  depth from the shipped depth model): every third view and every policy stop is aligned with the goal view, and
+  a confirmed alignment turns the rest into a point-goal hop to the goal camera that stops on arrival.
 
 Episodes are drawn from `--seed` and the scene seed, so every variant sees the same episodes.
 """
@@ -27,6 +30,7 @@ import numpy as np
 from mgnav.errors import ConfigError
 from mgnav.io_utils import atomic_write_json
 
+VARIANTS = ("adapter", "no-adapter", "adapter+view")
 HELP = "evaluate the local policy alone: point-goal hops and image-goal final approach, with/without adapter"
 
 
@@ -94,16 +98,32 @@ def run_pointgoal(world, policy, start, yaw, goal, max_steps: int, success_m: fl
     return d < success_m, max_steps, collisions, d, False
 
 
-def run_imagegoal(world, policy, start, yaw, goal, goal_rgb, max_steps: int, success_m: float):
+def run_imagegoal(world, policy, start, yaw, goal, goal_rgb, max_steps: int, success_m: float, watch=None):
+    """The final approach; with a `GoalViewWatch`, a confirmed goal camera becomes a point-goal hop (as the
+    agent's last leg does). The pose the watch is given is the simulator's, which GPS and compass would give."""
+    from mgnav.agent import AgentConfig
+    from mgnav.policy.policy_data import world_to_robot_batch
     from mgnav.policy.tracking import waypoints_to_action
 
+    every, stop_radius = AgentConfig.view_every, AgentConfig.goal_stop_radius
     x, z = float(start[0]), float(start[1])
-    collisions = 0
+    collisions, target = 0, None
     policy.reset()
     for step in range(max_steps):
         rgb, depth = world.render(x, z, yaw)
-        out = policy.imagegoal(rgb, depth, goal_rgb)
-        if out.stop:
+        if watch is not None and step % every == 0:
+            target = watch.update(rgb, depth, (x, z, yaw)) or target
+        if target is not None:
+            goal_fl = world_to_robot_batch(x, z, yaw, np.asarray(target[:2]))
+            out = policy.pointgoal(rgb, depth, goal_fl.astype(np.float32))
+            stop = bool(np.linalg.norm(goal_fl) <= stop_radius)
+        else:
+            out = policy.imagegoal(rgb, depth, goal_rgb)
+            stop = out.stop
+            if stop and watch is not None and step % every != 0:
+                target = watch.update(rgb, depth, (x, z, yaw))  # a confirmed goal view overrides the stop
+                stop = target is None
+        if stop:
             d = world.geodesic(np.array([x, z]), goal)
             return d < success_m, step, collisions, d, True
         x, z, yaw, hit = world.step(x, z, yaw, waypoints_to_action(out.waypoints))
@@ -111,11 +131,22 @@ def run_imagegoal(world, policy, start, yaw, goal, goal_rgb, max_steps: int, suc
     return False, max_steps, collisions, world.geodesic(np.array([x, z]), goal), False
 
 
+def _goal_view_watch(goal_rgb: np.ndarray, depth_model):
+    from mgnav.agent import AgentConfig
+    from mgnav.policy.critic import HFOV_DEG
+    from mgnav.view_align import GoalViewAligner, GoalViewWatch
+
+    aligner = GoalViewAligner(goal_rgb, depth_model.predict(goal_rgb), HFOV_DEG)
+    return GoalViewWatch(aligner, AgentConfig.view_min_score, AgentConfig.view_confirm_radius)
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scene-seeds", default="1000-1004", help="evaluation scene seeds A-B (>= 1000)")
     parser.add_argument("--episodes", type=int, default=20, help="episodes per task and variant")
     parser.add_argument("--tasks", default="pointgoal,imagegoal")
-    parser.add_argument("--variants", default="adapter,no-adapter")
+    parser.add_argument("--variants", default="adapter,no-adapter",
+                        help="comma list of adapter, no-adapter and adapter+view (image-goal only: the policy with "
+                             "the agent's goal-view watch)")
     parser.add_argument("--checkpoint", default=None, help="policy checkpoint (default: the shipped one)")
     parser.add_argument("--geometry", default=None, help="geometry checkpoint (default: the shipped one)")
     parser.add_argument("--samples", type=int, default=16, help="K trajectories per call")
@@ -165,30 +196,38 @@ def run(args: argparse.Namespace) -> int:
         if t not in ("pointgoal", "imagegoal"):
             raise ConfigError(f"unknown task {t!r}; expected pointgoal or imagegoal")
     for v in variants:
-        if v not in ("adapter", "no-adapter"):
-            raise ConfigError(f"unknown variant {v!r}; expected adapter or no-adapter")
+        if v not in VARIANTS:
+            raise ConfigError(f"unknown variant {v!r}; expected one of {', '.join(VARIANTS)}")
+    if "adapter+view" in variants and tasks != ["imagegoal"]:
+        raise ConfigError("the adapter+view variant only changes the image-goal approach: use --tasks imagegoal")
     if args.episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
     network = load_network(args.checkpoint or DEFAULT_CHECKPOINT)
     geometry = None
-    if "adapter" in variants and "imagegoal" in tasks:
+    if any(v.startswith("adapter") for v in variants) and "imagegoal" in tasks:
         from mgnav.policy.geometry import load_geometry
 
         geometry = load_geometry(args.geometry).eval()
     from mgnav.policy.navpolicy import calibrated_stop_threshold
 
     checkpoint = args.checkpoint or DEFAULT_CHECKPOINT
+    adapter = {v: v != "no-adapter" for v in variants}
     thresholds = {
-        v: args.stop_threshold if args.stop_threshold is not None else calibrated_stop_threshold(checkpoint, v == "adapter")
+        v: args.stop_threshold if args.stop_threshold is not None else calibrated_stop_threshold(checkpoint, adapter[v])
         for v in variants
     }
     policies = {
-        v: NavPolicy(network, geometry=geometry if v == "adapter" else None, use_adapter=v == "adapter",
+        v: NavPolicy(network, geometry=geometry if adapter[v] else None, use_adapter=adapter[v],
                      samples=args.samples, stop_threshold=thresholds[v], seed=args.seed,
                      stop_patience=args.stop_patience)
         for v in variants
     }
     print(f"stop thresholds: {thresholds}")
+    depth_model = None
+    if "adapter+view" in variants:
+        from mgnav.perception.depth import load_depth
+
+        depth_model = load_depth()
     worlds: dict[int, SimExpertWorld] = {}
     results: list[EpisodeResult] = []
     per_episode = sum(len(variants) if t == "imagegoal" else 1 for t in tasks)
@@ -219,8 +258,9 @@ def run(args: argparse.Namespace) -> int:
                     ok, steps, coll, dist, stop = run_pointgoal(world, policy, start, yaw, goal, args.max_steps,
                                                                 args.pointgoal_success)
                 else:
+                    watch = None if variant != "adapter+view" else _goal_view_watch(goal_rgb, depth_model)
                     ok, steps, coll, dist, stop = run_imagegoal(world, policy, start, yaw, goal, goal_rgb,
-                                                                args.max_steps, args.imagegoal_success)
+                                                                args.max_steps, args.imagegoal_success, watch)
                 results.append(EpisodeResult(task, variant, seed, i, bool(ok), steps, coll, round(dist, 3), stop,
                                              round(time.perf_counter() - t0, 2)))
                 bar.update(1)
