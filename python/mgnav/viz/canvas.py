@@ -17,6 +17,7 @@ TRAJECTORY = (200, 30, 160)
 START = (30, 170, 60)
 GOAL = (230, 40, 40)
 OBSTACLE = (90, 90, 90)
+HOP = (20, 20, 20)
 
 
 @dataclass

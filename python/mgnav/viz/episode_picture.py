@@ -1,18 +1,22 @@
 """Top-down picture of one episode: the scene, the SMG (nodes, edges, blocked edges), the first node plan,
-inserted obstacles, the true and the believed trajectory, start and goal."""
+inserted obstacles, the true and the believed trajectory, where the agent first aimed each hop to a recognised
+goal (object or view), start and goal."""
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
 
-from mgnav.viz.canvas import BLOCKED, GOAL, OBSTACLE, PLAN, START, TRAJECTORY, Canvas, save_png
+from mgnav.viz.canvas import BLOCKED, GOAL, HOP, OBSTACLE, PLAN, START, TRAJECTORY, Canvas, save_png
 from mgnav.viz.graph_picture import draw_graph, graph_canvas
 
 
 def episode_image(record: dict, memory=None, scene=None) -> np.ndarray:
+    traj = np.asarray(record["trajectory"], dtype=np.float64)
+    goals = np.asarray(record.get("goal_points") or [], dtype=np.float64).reshape(-1, 2)
+    hops = np.asarray([h[:2] for h in record.get("approaches") or []], dtype=np.float64).reshape(-1, 2)
     canvas = graph_canvas(memory, scene) if (memory is not None or scene is not None) else \
-        Canvas.around(np.asarray(record["trajectory"]))
+        Canvas.around(np.concatenate([traj, goals, hops]))
     for x0, z0, x1, z1 in record.get("obstacles", []):
         a, b = canvas.px([[x0, z0], [x1, z1]])
         cv2.rectangle(canvas.image, tuple(int(v) for v in a), tuple(int(v) for v in b), OBSTACLE, -1)
@@ -25,10 +29,9 @@ def episode_image(record: dict, memory=None, scene=None) -> np.ndarray:
     est = np.asarray(record.get("estimated_trajectory") or [], dtype=np.float64).reshape(-1, 2)
     if len(est) >= 2:
         canvas.polyline(est, (150, 150, 150), 1)
-    traj = np.asarray(record["trajectory"], dtype=np.float64)
     canvas.polyline(traj, TRAJECTORY, 2)
     canvas.dots(traj[:1], START, 6)
-    goals = np.asarray(record.get("goal_points") or [], dtype=np.float64).reshape(-1, 2)
+    canvas.dots(hops, HOP, 6, filled=False)
     if len(goals) > 3:  # InstanceImageNav: every view point of the goal object counts
         canvas.dots(goals, GOAL, 2)
     elif len(goals):
@@ -38,7 +41,8 @@ def episode_image(record: dict, memory=None, scene=None) -> np.ndarray:
                  (6, 12))
     canvas.legend([
         ("trajectory", TRAJECTORY), ("believed trajectory", (150, 150, 150)), ("node plan", PLAN),
-        ("blocked edge", BLOCKED), ("start", START), ("goal (view points)", GOAL), ("inserted obstacle", OBSTACLE),
+        ("blocked edge", BLOCKED), ("start", START), ("goal (view points)", GOAL), ("hop aimed at", HOP),
+        ("inserted obstacle", OBSTACLE),
     ])
     return canvas.image
 
