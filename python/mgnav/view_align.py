@@ -1,6 +1,6 @@
 """Where was the goal image taken, seen from here? Direct alignment of the goal view against the current RGB-D.
 
-The goal image's pixels, lifted to 3-D with its predicted monocular depth, are moved by a hypothesised planar
+The goal image's textured pixels, lifted to 3-D with its predicted monocular depth, are moved by a hypothesised planar
 pose of the goal camera (forward, left, yaw in the robot frame; both cameras share height and have no pitch) and
 projected into the current view. A pixel is consistent when it lands in the view, in front of the camera, where
 the depth sensor reads about the same depth, and where the image has about the same brightness. The hypothesis
@@ -30,7 +30,7 @@ class ViewAlignment:
     forward: float
     left: float
     yaw: float  # radians, counter-clockwise from the current heading
-    score: float  # fraction of the goal image's valid pixels consistent with the current view
+    score: float  # fraction of the goal image's textured pixels consistent with the current view
     overlap: float  # fraction of them that land in the current view at all
 
     @property

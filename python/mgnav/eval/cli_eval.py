@@ -39,7 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "alignments sending it to where the goal image was taken; object: the goal image's "
                              "object is looked for in the agent's views on the last leg, which stops near it or walks "
                              "up to it; none: the image-goal policy drives the last leg, as in the paper; auto "
-                             "(default): the task's choice (%s)" % ", ".join(f"{t}: {g}" for t, g in AUTO_GOAL_PLACEMENT.items()))
+                             "(default): the task's choice (%s)"
+                             % ", ".join(f"{t}: {g}" for t, g in AUTO_GOAL_PLACEMENT.items()))
     parser.add_argument("--max-steps", type=int, default=500, help="episode step limit (Habitat: 500)")
     parser.add_argument("--no-progress", action="store_true")
 
