@@ -94,7 +94,7 @@ class AgentConfig:
     # views (ImageNav, needs a depth model): a confident alignment is a hop to where the goal image was taken
     view_min_score: float = 0.6  # consistent-pixel fraction an alignment needs (mgnav.view_align)
     view_every: int = 3  # steps between alignments while watching (each costs ~0.05 s)
-    view_confirm_radius: float = 0.5  # metres: a hop needs two confident alignments, of different views, that
+    view_confirm_radius: float = 0.5  # metres: a hop needs two confident alignments, at different steps, that
     # put the goal camera this close together (one alone is wrong too often where walls are bare)
     max_approaches: int = 4  # hops per episode toward a recognised goal object or view (each new sighting or
     # alignment on the way moves the current hop's end)
@@ -507,7 +507,8 @@ class MGNavAgent:
 
     def _watching(self) -> bool:
         s = self.state
-        return s.mode == "image-goal" or self._approaching or (s.goal_node is not None and len(s.path) <= self.config.watch_hops)
+        near_goal = s.goal_node is not None and len(s.path) <= self.config.watch_hops
+        return s.mode == "image-goal" or self._approaching or near_goal
 
     def _watch_goal_object(self, rgb: np.ndarray, depth, instance_ids) -> bool:
         """On the last leg, looks for the goal object in the current view. True when it is near enough to stop;

@@ -57,7 +57,8 @@ class AlignConfig:
 class GoalViewAligner:
     """`align(rgb, depth)` estimates where `goal_rgb` (with its predicted depth) was taken from."""
 
-    def __init__(self, goal_rgb: np.ndarray, goal_depth: np.ndarray, hfov_deg: float, config: AlignConfig | None = None):
+    def __init__(self, goal_rgb: np.ndarray, goal_depth: np.ndarray, hfov_deg: float,
+                 config: AlignConfig | None = None):
         self.config = config or AlignConfig()
         self.focal = (SIZE / 2.0) / math.tan(math.radians(_positive(hfov_deg, "hfov_deg")) / 2.0)
         grey = _grey(goal_rgb, "goal_rgb")
@@ -162,7 +163,7 @@ def _positive(value: float, name: str) -> float:
 
 class GoalViewWatch:
     """Turns a stream of alignments into goal estimates one can act on: an alignment counts when it scores at
-    least `min_score`, and a goal is confirmed when two counted alignments of different views put the goal camera
+    least `min_score`, and a goal is confirmed when two counted alignments (of two calls) put the goal camera
     within `confirm_radius` metres of each other (one alone is wrong too often where walls are bare)."""
 
     def __init__(self, aligner: GoalViewAligner, min_score: float, confirm_radius: float):
@@ -170,7 +171,8 @@ class GoalViewWatch:
         self.log: list[tuple[float, ...]] = []  # (x, z, yaw, score) of the goal camera, every alignment
         self._guess: tuple[float, float, float] | None = None
 
-    def update(self, rgb: np.ndarray, depth: np.ndarray, pose: tuple[float, float, float]) -> tuple[float, float, float] | None:
+    def update(self, rgb: np.ndarray, depth: np.ndarray,
+               pose: tuple[float, float, float]) -> tuple[float, float, float] | None:
         """Aligns one view taken at planar `pose` (x, z, yaw); the confirmed goal camera pose in that frame, or
         None."""
         from mgnav.frames import compose
