@@ -25,8 +25,8 @@ def _view(world, pose):
 
 
 def _pairs(world, rng, n):
-    """(goal pose, current pose 0.8-2 m behind it, turned by up to 20 degrees): both navigable, and nothing
-    between them."""
+    """(goal pose, current pose 0.8-2 m behind it, turned by up to 20 degrees, the view from there): both
+    navigable, and nothing between them."""
     while n:
         p = world.sample_navigable(rng, min_clearance=0.3)
         goal = (float(p[0]), float(p[2]), float(rng.uniform(-math.pi, math.pi)))
@@ -34,19 +34,20 @@ def _pairs(world, rng, n):
         if not world.is_navigable(np.array([here[0], 0.0, here[1]])):
             continue
         forward, left, _ = frames.relative(here, goal)
-        depth = _view(world, here)["depth"][..., 0]
+        view = _view(world, here)
+        depth = view["depth"][..., 0]
         side = depth.shape[1]
         column = int(side / 2 - (side / 2) * left / forward)  # hfov 90: focal = half the width
         if depth[side // 2, column] > forward + 0.3:
             n -= 1
-            yield goal, here
+            yield goal, here, view
 
 
 def test_the_goal_camera_is_found_from_behind_it(world):
     rng = np.random.default_rng(0)
     found = 0
-    for goal, here in _pairs(world, rng, 6):
-        g, o = _view(world, goal), _view(world, here)
+    for goal, here, o in _pairs(world, rng, 6):
+        g = _view(world, goal)
         alignment = GoalViewAligner(g["rgb"], g["depth"], HFOV).align(o["rgb"], o["depth"])
         estimate = frames.compose(here, alignment.pose)
         if math.dist(estimate[:2], goal[:2]) < 0.35 and abs(frames.wrap_angle(estimate[2] - goal[2])) < math.radians(8):
@@ -58,10 +59,9 @@ def test_the_goal_camera_is_found_from_behind_it(world):
 def test_a_view_that_does_not_see_the_goal_scores_lower(world):
     rng = np.random.default_rng(1)
     wins = 0
-    for goal, here in _pairs(world, rng, 4):
+    for goal, here, facing in _pairs(world, rng, 4):
         g = _view(world, goal)
         aligner = GoalViewAligner(g["rgb"], g["depth"], HFOV)
-        facing = _view(world, here)
         away = _view(world, (here[0], here[1], here[2] + math.pi))
         wins += aligner.align(facing["rgb"], facing["depth"]).score > aligner.align(away["rgb"], away["depth"]).score
     assert wins >= 3

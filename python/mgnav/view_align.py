@@ -19,6 +19,8 @@ import cv2
 import numpy as np
 
 from mgnav.errors import InvalidInputError
+from mgnav.perception.images import as_image
+from mgnav.policy.geometry_data import focal_length
 
 SIZE = 64  # pixels a side the alignment works at (the monocular depth model's output size)
 
@@ -60,7 +62,7 @@ class GoalViewAligner:
     def __init__(self, goal_rgb: np.ndarray, goal_depth: np.ndarray, hfov_deg: float,
                  config: AlignConfig | None = None):
         self.config = config or AlignConfig()
-        self.focal = (SIZE / 2.0) / math.tan(math.radians(_positive(hfov_deg, "hfov_deg")) / 2.0)
+        self.focal = focal_length(SIZE, _positive(hfov_deg, "hfov_deg"))
         grey = _grey(goal_rgb, "goal_rgb")
         depth = _depth(goal_depth, "goal_depth")
         rays_x, rays_y = _rays(self.focal)
@@ -91,7 +93,7 @@ class GoalViewAligner:
         l0, l1 = c.left
         yaw_max, step, yaw_step = math.radians(c.yaw_deg), c.step, math.radians(c.yaw_step_deg)
         centre = None
-        for level in range(c.refinements + 1):
+        for _ in range(c.refinements + 1):
             if centre is None:
                 fs = np.arange(f0, f1 + 1e-9, step)
                 ls = np.arange(l0, l1 + 1e-9, step)
@@ -135,10 +137,7 @@ def _rays(focal: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _grey(rgb: np.ndarray, name: str) -> np.ndarray:
-    arr = np.asarray(rgb)
-    if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
-        raise InvalidInputError(f"{name} must be a uint8 (H, W, 3) RGB image, got {arr.dtype} {arr.shape}")
-    grey = cv2.cvtColor(np.ascontiguousarray(arr), cv2.COLOR_RGB2GRAY)
+    grey = cv2.cvtColor(as_image(rgb, name), cv2.COLOR_RGB2GRAY)
     return cv2.resize(grey, (SIZE, SIZE), interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
 
 
