@@ -98,10 +98,10 @@ def test_reaches_goal_node_then_switches_to_image_goal_and_stops(scene):
     assert set(agent.timings) >= {"encoder", "retrieval", "policy"}
 
 
-def test_a_stalled_edge_is_blocked_and_replanned(scene):
+def test_a_stalled_edge_is_detoured_then_blocked_and_replanned(scene):
     world, memory, *_, episodes, _ = scene
     env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
-    agent = _agent(scene, StraightPolicy(stuck=True), stall_steps=5)
+    agent = _agent(scene, StraightPolicy(stuck=True), stall_steps=5, detour_steps=3)
     for ep in episodes:
         obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
         agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
@@ -113,6 +113,8 @@ def test_a_stalled_edge_is_blocked_and_replanned(scene):
             break
     assert agent.state.blocked, "no progress toward the next node must block that edge"
     assert agent.state.replans >= 2
+    assert agent.state.detours, "a stall first tries a detour on the local grid"
+    assert agent.state.detours[0][2] == agent.state.blocked[0][1], "the edge blocked is the one the detour tried"
     for a, b in agent.state.blocked:
         memory.graph.unblock_edge(a, b)
 

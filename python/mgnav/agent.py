@@ -63,6 +63,10 @@ class AgentConfig:
     goal_min_score: float = 0.2  # below this the goal is not placed on the graph (policy-only fallback)
     arrive_radius: float = 0.45  # metres to a node centre that count as arrival
     stall_steps: int = 24  # steps without 0.25 m of progress toward the next node => edge blocked
+    detour: bool = True  # before blocking an edge, plan a way around what blocks it on a local grid of the
+    # tour's scan map and the agent's own last scans (mgnav.detour)
+    detour_steps: int = 12  # steps without progress that start a detour (blocking then takes stall_steps more)
+    detour_every: int = 4  # steps between re-plans of a detour (new views show more of the obstacle)
     image_goal_hops: int = 0  # switch to image-goal mode this many hops before the goal node
     max_correction: float = 0.3  # metres; a tracked pose further than this from the belief is rejected
     track_min_inliers: float = 0.75  # scan-match quality a drift correction needs
@@ -105,8 +109,9 @@ class AgentConfig:
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ConfigError(f"unknown variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
-        if int(self.stall_steps) < 1:
-            raise ConfigError(f"stall_steps must be a positive integer, got {self.stall_steps!r}")
+        for name in ("stall_steps", "detour_steps", "detour_every"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"{name} must be a positive integer, got {getattr(self, name)!r}")
 
 
 @dataclass
@@ -133,6 +138,8 @@ class AgentState:
     relocalizations: int = 0
     replans: int = 0
     blocked: list[tuple[int, int]] = field(default_factory=list)  # every edge this episode found blocked
+    detours: list[tuple[float, float, int]] = field(default_factory=list)  # (x, z, toward node; -1: the placed
+    # goal) where each detour started
     trajectory: list[tuple[float, float]] = field(default_factory=list)  # estimated map (x, z) per step
 
 
@@ -215,6 +222,7 @@ class MGNavAgent:
         self._approaching = False
         self._seen: tuple | None = None  # (step, objects of that step's view)
         self._recent: deque = deque(maxlen=max(1, self.config.local_goal_views))  # (depth, odometry pose)
+        self._detour: tuple[int, np.ndarray, int] | None = None  # (toward node or -1, way, planned at step)
         if start_pose is not None:
             self.state.map_from_odom = tuple(float(v) for v in start_pose)
         if self.config.variant == "policy-only":
@@ -253,8 +261,7 @@ class MGNavAgent:
         rgb = _check_rgb(observation["rgb"], "observation['rgb']")
         odom = odometry_pose(observation)
         self._steps += 1
-        if self.depth_model is not None:
-            self._recent.append((observation["depth"], odom))
+        self._recent.append((observation["depth"], odom))
         if self._spin is not None:
             self._spin.append((rgb, observation["depth"], odom))
             if len(self._spin) < self.config.initial_spin:
@@ -426,23 +433,30 @@ class MGNavAgent:
                 self._check_progress(dist)
                 break
             s.current_node = s.path.pop(0)
-            self._progress_ref = None
+            self._progress_ref = self._detour = None
         if not s.path and s.goal_pose is not None and s.map_pose is not None:
             self._check_progress(math.dist(s.map_pose[:2], s.goal_pose[:2]))
         if len(s.path) <= self.config.image_goal_hops and s.goal_pose is None:
             s.mode = "image-goal"
 
     def _check_progress(self, dist: float) -> None:
-        """Blocks the edge toward the next node when the agent stops getting closer to it; on the hop to a
-        placed goal, hands the last leg to the image-goal policy instead."""
-        s = self.state
+        """When the agent stops getting closer to the next node, first plans a detour to it; when that finds
+        no way or stalls too, blocks the edge toward the node (on the hop to a placed goal, hands the last leg
+        to the image-goal policy instead)."""
+        s, c = self.state, self.config
         nxt = s.path[0] if s.path else -1  # -1: the placed goal
         if self._progress_ref is None or self._progress_ref[0] != nxt or dist < self._progress_ref[1] - 0.25:
             self._progress_ref = (nxt, dist, self._steps)
             return
-        if self._steps - self._progress_ref[2] < self.config.stall_steps:
+        detouring = self._detour is not None and self._detour[0] == nxt
+        patience = c.detour_steps if c.detour and not detouring else c.stall_steps
+        if self._steps - self._progress_ref[2] < patience:
             return
         self._progress_ref = None
+        if c.detour and not detouring and self._plan_detour(nxt) is not None:
+            s.detours.append((*s.map_pose[:2], nxt))
+            return
+        self._detour = None
         if nxt == -1:
             s.goal_pose, s.mode, self._approaching = None, "image-goal", False
             return
@@ -550,20 +564,55 @@ class MGNavAgent:
         if not self._approaching:
             if len(s.approaches) >= self.config.max_approaches:
                 return False
-            self._progress_ref = None
+            self._progress_ref = self._detour = None
             s.approaches.append((float(goal[0]), float(goal[1]), float(match)))
         s.goal_pose, s.mode, self._approaching = goal, "point-goal", True
         s.path = []
         return True
 
     def _point_target(self) -> np.ndarray | None:
-        """Map (x, z) of the next point goal: the next node, then the placed goal; None in image-goal mode."""
+        """Map (x, z) of the next point goal: a sub-goal on the detour toward the next node, the next node, then
+        the placed goal; None in image-goal mode."""
         s = self.state
         if s.map_pose is None:
             return None
-        if s.path:
-            return self.graph.positions[s.path[0]][[0, 2]].astype(np.float64)
-        return None if s.goal_pose is None else np.asarray(s.goal_pose[:2], dtype=np.float64)
+        nxt = s.path[0] if s.path else -1
+        target = self._node_or_goal(nxt)
+        if target is None or self._detour is None or self._detour[0] != nxt:
+            return target
+        way = self._detour[1]
+        if self._steps - self._detour[2] >= self.config.detour_every:
+            way = self._plan_detour(nxt)
+            if way is None:  # the way closed: keep the last one until the stall rule blocks the edge
+                way = self._detour[1]
+        from mgnav.detour import DetourConfig, subgoal
+
+        return subgoal(way, s.map_pose[:2], DetourConfig().lookahead)
+
+    def _node_or_goal(self, nxt: int) -> np.ndarray | None:
+        if nxt >= 0:
+            return self.graph.positions[nxt][[0, 2]].astype(np.float64)
+        return None if self.state.goal_pose is None else np.asarray(self.state.goal_pose[:2], dtype=np.float64)
+
+    def _plan_detour(self, nxt: int) -> np.ndarray | None:
+        """A way to the next node (or the placed goal) around the tour's scan map and the agent's own last
+        scans (mgnav.detour); it becomes the current detour. None when there is none."""
+        from mgnav.detour import plan_detour
+        from mgnav.scan_match import floor_scan, to_map
+
+        s = self.state
+        target = self._node_or_goal(nxt)
+        if target is None or s.map_from_odom is None:
+            return None
+        t0 = time.perf_counter()
+        seen = [to_map(floor_scan(d, seed=i), frames.compose(s.map_from_odom, odom))
+                for i, (d, odom) in enumerate(self._recent)]
+        known = [self.memory.scan_map] if self.memory is not None else []
+        way = plan_detour(np.concatenate([*known, *seen]), s.map_pose[:2], target)
+        self.timings["planning"] += time.perf_counter() - t0
+        if way is not None:
+            self._detour = (nxt, way, self._steps)
+        return way
 
 
 def _check_rgb(image, name: str) -> np.ndarray:

@@ -188,6 +188,7 @@ class EpisodeWorker:
             "relocalizations": agent.state.relocalizations,
             "replans": agent.state.replans,
             "blocked_edges": [list(e) for e in agent.state.blocked],
+            "detours": [[round(float(v), 3) for v in d] for d in agent.state.detours],
             "node_path": first_plan,
             "memory": str(self.memory_dir(seed).relative_to(self.cache)) if scene["memory"] is not None else None,
             "obstacles": obstacles,
