@@ -583,7 +583,8 @@ class MGNavAgent:
         way = self._detour[1]
         if self._steps - self._detour[2] >= self.config.detour_every:
             way = self._plan_detour(nxt)
-            if way is None:  # the way closed: keep the last one until the stall rule blocks the edge
+            if way is None:  # the way closed: follow the last one, re-planning each step, until the stall
+                # rule blocks the edge
                 way = self._detour[1]
         from mgnav.detour import DetourConfig, subgoal
 

@@ -70,3 +70,8 @@ def invert(rel: tuple[float, float, float]) -> tuple[float, float, float]:
     f, l, dyaw = rel
     c, s = math.cos(-dyaw), math.sin(-dyaw)
     return (-(c * f - s * l), -(s * f + c * l), wrap_angle(-dyaw))
+
+
+def focal_length(width: int, hfov_deg: float) -> float:
+    """Pinhole focal length in pixels of an image `width` pixels wide with a horizontal field of view."""
+    return (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)

@@ -9,12 +9,12 @@ the agent can stop when the object is near, or walk up to it when the policy sto
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from mgnav.errors import InvalidInputError
+from mgnav.frames import focal_length
 
 
 @dataclass(frozen=True)
@@ -63,7 +63,7 @@ class GoalObject:
             return None
         distance = float(np.median(d))
         h, w = mask.shape
-        f = (w / 2) / math.tan(math.radians(hfov_deg) / 2)
+        f = focal_length(w, hfov_deg)
         cols = np.nonzero(mask)[1]
         lateral = float(np.median(cols)) + 0.5 - w / 2  # pixels right of the optical axis
         return Sighting(float(sims.max()), distance, (distance, -distance * lateral / f))

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from mgnav.errors import InvalidInputError
-from mgnav.frames import compose, forward_vector, left_vector
+from mgnav.frames import compose, focal_length, forward_vector, left_vector
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,7 @@ def floor_scan(depth: np.ndarray, config: ScanConfig = ScanConfig(), seed: int =
     if d.ndim != 2:
         raise InvalidInputError(f"depth must be (H, W) or (H, W, 1), got shape {np.shape(depth)}")
     h, w = d.shape
-    f = (w / 2) / math.tan(math.radians(config.hfov_deg) / 2)
+    f = focal_length(w, config.hfov_deg)
     v, u = np.mgrid[0:h, 0:w]
     left = -(u + 0.5 - w / 2) / f * d
     up = config.camera_height - (v + 0.5 - h / 2) / f * d

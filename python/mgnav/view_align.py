@@ -19,8 +19,8 @@ import cv2
 import numpy as np
 
 from mgnav.errors import InvalidInputError
+from mgnav.frames import focal_length
 from mgnav.perception.images import as_image
-from mgnav.policy.geometry_data import focal_length
 
 SIZE = 64  # pixels a side the alignment works at (the monocular depth model's output size)
 

@@ -8,12 +8,12 @@ a trajectory that runs into one is penalised again, and moving away from obstacl
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from mgnav.errors import InvalidInputError
+from mgnav.frames import focal_length
 
 AGENT_RADIUS_M = 0.18
 CAMERA_HEIGHT_M = 0.88
@@ -53,7 +53,7 @@ def depth_to_points(
     if d.ndim == 3:
         d = d[..., 0]
     h, w = d.shape
-    f = (w / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
+    f = focal_length(w, hfov_deg)
     rows = np.arange(0, h, stride)
     cols = np.arange(0, w, stride)
     z = d[np.ix_(rows, cols)]

@@ -19,7 +19,7 @@ import numpy as np
 from tqdm import tqdm
 
 from mgnav.errors import ConfigError, InvalidInputError
-from mgnav.frames import relative
+from mgnav.frames import focal_length, relative
 from mgnav.io_utils import atomic_write_npz
 from mgnav.sim.seeds import parse_seeds  # noqa: F401  (the one parser of seed ranges)
 
@@ -68,10 +68,6 @@ def camera_axes(yaw: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """World (forward, right, up) unit vectors of a camera with heading `yaw`."""
     s, c = math.sin(yaw), math.cos(yaw)
     return np.array([-s, 0.0, -c]), np.array([c, 0.0, -s]), np.array([0.0, 1.0, 0.0])
-
-
-def focal_length(size: int, hfov_deg: float) -> float:
-    return (size / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
 
 
 def unproject(depth: np.ndarray, position: np.ndarray, yaw: float, hfov_deg: float) -> np.ndarray:
