@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "localize": "mgnav.cli_localize",
     "eval": "mgnav.eval.cli_eval",
     "table": "mgnav.eval.cli_table",
+    "compare": "mgnav.eval.cli_compare",
     "viz": "mgnav.viz.cli_viz",
     "recall": "mgnav.perception.cli_recall",
     "policy-eval": "mgnav.policy.cli_policy_eval",
