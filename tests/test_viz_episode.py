@@ -1,6 +1,7 @@
-"""The episode picture marks where each hop to a recognised goal was first aimed."""
+"""The episode picture marks where each hop to a recognised goal was first aimed and where each detour started."""
 
 import numpy as np
+import pytest
 
 from mgnav.viz.canvas import Canvas
 from mgnav.viz.episode_picture import episode_image
@@ -9,17 +10,18 @@ TRAJECTORY = [[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]]
 GOALS = [[2.0, 2.0]]
 
 
-def _record(approaches):
+def _record(approaches, detours=()):
     return {"scene_id": "mgnav_01000", "episode_id": "0", "success": 0.0, "spl": 0.0, "trajectory": TRAJECTORY,
-            "goal_points": GOALS, "approaches": approaches}
+            "goal_points": GOALS, "approaches": approaches, "detours": list(detours)}
 
 
-def test_a_hop_is_drawn_where_it_was_aimed():
-    hop = [0.5, 1.5]  # inside the framed area, so both pictures share their frame
-    without, with_hop = episode_image(_record([])), episode_image(_record([[*hop, 0.9]]))
-    changed = np.argwhere(np.any(without != with_hop, axis=-1))  # (row, col)
+@pytest.mark.parametrize("key", ["approaches", "detours"])
+def test_a_hop_or_detour_is_drawn_where_it_was_aimed_or_started(key):
+    at = [0.5, 1.5]  # inside the framed area, so both pictures share their frame
+    without, with_mark = episode_image(_record([])), episode_image(_record(**{"approaches": [], key: [[*at, 0.9]]}))
+    changed = np.argwhere(np.any(without != with_mark, axis=-1))  # (row, col)
     assert len(changed) > 10
-    u, v = Canvas.around(np.array(TRAJECTORY + GOALS)).px([hop])[0]
+    u, v = Canvas.around(np.array(TRAJECTORY + GOALS)).px([at])[0]
     assert np.abs(changed - [v, u]).max() <= 8
 
 

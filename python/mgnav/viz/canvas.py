@@ -18,6 +18,7 @@ START = (30, 170, 60)
 GOAL = (230, 40, 40)
 OBSTACLE = (90, 90, 90)
 HOP = (20, 20, 20)
+DETOUR = (0, 170, 200)
 
 
 @dataclass

@@ -1,13 +1,13 @@
 """Top-down picture of one episode: the scene, the SMG (nodes, edges, blocked edges), the first node plan,
 inserted obstacles, the true and the believed trajectory, where the agent first aimed each hop to a recognised
-goal (object or view), start and goal."""
+goal (object or view), where it started each detour, start and goal."""
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
 
-from mgnav.viz.canvas import BLOCKED, GOAL, HOP, OBSTACLE, PLAN, START, TRAJECTORY, Canvas, save_png
+from mgnav.viz.canvas import BLOCKED, DETOUR, GOAL, HOP, OBSTACLE, PLAN, START, TRAJECTORY, Canvas, save_png
 from mgnav.viz.graph_picture import draw_graph, graph_canvas
 
 
@@ -32,6 +32,8 @@ def episode_image(record: dict, memory=None, scene=None) -> np.ndarray:
     canvas.polyline(traj, TRAJECTORY, 2)
     canvas.dots(traj[:1], START, 6)
     canvas.dots(hops, HOP, 6, filled=False)
+    canvas.dots(np.asarray([d[:2] for d in record.get("detours") or []], dtype=np.float64).reshape(-1, 2), DETOUR, 5,
+                filled=False)
     if len(goals) > 3:  # InstanceImageNav: every view point of the goal object counts
         canvas.dots(goals, GOAL, 2)
     elif len(goals):
@@ -42,7 +44,7 @@ def episode_image(record: dict, memory=None, scene=None) -> np.ndarray:
     canvas.legend([
         ("trajectory", TRAJECTORY), ("believed trajectory", (150, 150, 150)), ("node plan", PLAN),
         ("blocked edge", BLOCKED), ("start", START), ("goal (view points)", GOAL), ("hop aimed at", HOP),
-        ("inserted obstacle", OBSTACLE),
+        ("detour started", DETOUR), ("inserted obstacle", OBSTACLE),
     ])
     return canvas.image
 
