@@ -2,6 +2,7 @@
 # The evaluation campaign behind the README's tables: every run resumes, so rerunning this script after an
 # interruption (or with larger counts) only adds the missing episodes.
 # Usage: scripts/paper_tables.sh [OUT] [N_MAIN] [N_ABLATION] [SEEDS] [N_POLICY_ONLY] [N_PLACEMENT]
+# (N_MAIN: the main rows and 10 obstacles, whose drop against the main row is a target; N_ABLATION: the rest)
 set -euo pipefail
 out=${1:-runs/paper}
 n=${2:-36}
@@ -22,7 +23,7 @@ run --task imagenav --episodes "$p" --goal-placement local --out "$out/in-local-
 run --task instance-imagenav --episodes "$m" --variant no-adapter --out "$out/iin-no-adapter"
 run --task instance-imagenav --episodes "$m" --variant keyframe-only --out "$out/iin-keyframe-only"
 run --task instance-imagenav --episodes "$m" --variant object-only --out "$out/iin-object-only"
-run --task instance-imagenav --episodes "$m" --obstacles 10 --out "$out/iin-obstacles-10"
+run --task instance-imagenav --episodes "$n" --obstacles 10 --out "$out/iin-obstacles-10"
 run --task instance-imagenav --episodes "$m" --obstacles 5 --out "$out/iin-obstacles-5"
 run --task instance-imagenav --episodes "$m" --spacing 2.0 --radius 1.0 --out "$out/iin-d2.0-r1.0"
 run --task instance-imagenav --episodes "$m" --spacing 1.5 --radius 0.8 --out "$out/iin-d1.5-r0.8"
