@@ -500,9 +500,7 @@ class MGNavAgent:
         if self._goal_depth is None or s.map_pose is None or len(s.local_goals) >= c.local_goal_tries:
             return False
         t0 = time.perf_counter()
-        # One map-from-odometry transform for every view keeps their relative geometry exact (odometry).
-        poses = [frames.compose(s.map_from_odom, odom) for _, odom in self._recent]
-        points = build_scan_map([d for d, _ in self._recent], poses)
+        points = build_scan_map(*self._recent_views())
         found = None
         if len(points) >= MIN_MAP_POINTS:
             here = np.asarray(s.map_pose[:2])
@@ -590,6 +588,12 @@ class MGNavAgent:
 
         return subgoal(way, s.map_pose[:2], DetourConfig().lookahead)
 
+    def _recent_views(self) -> tuple[list, list]:
+        """Depths and map poses of the agent's last views. One map-from-odometry transform for every view keeps
+        their relative geometry exact (odometry)."""
+        poses = [frames.compose(self.state.map_from_odom, odom) for _, odom in self._recent]
+        return [d for d, _ in self._recent], poses
+
     def _node_or_goal(self, nxt: int) -> np.ndarray | None:
         if nxt >= 0:
             return self.graph.positions[nxt][[0, 2]].astype(np.float64)
@@ -599,17 +603,15 @@ class MGNavAgent:
         """A way to the next node (or the placed goal) around the tour's scan map and the agent's own last
         scans (mgnav.detour); it becomes the current detour. None when there is none."""
         from mgnav.detour import plan_detour
-        from mgnav.scan_match import floor_scan, to_map
+        from mgnav.scan_match import scan_points
 
         s = self.state
         target = self._node_or_goal(nxt)
         if target is None or s.map_from_odom is None:
             return None
         t0 = time.perf_counter()
-        seen = [to_map(floor_scan(d, seed=i), frames.compose(s.map_from_odom, odom))
-                for i, (d, odom) in enumerate(self._recent)]
         known = [self.memory.scan_map] if self.memory is not None else []
-        way = plan_detour(np.concatenate([*known, *seen]), s.map_pose[:2], target)
+        way = plan_detour(np.concatenate([*known, scan_points(*self._recent_views())]), s.map_pose[:2], target)
         self.timings["planning"] += time.perf_counter() - t0
         if way is not None:
             self._detour = (nxt, way, self._steps)

@@ -67,11 +67,15 @@ def to_map(points_fl: np.ndarray, pose: tuple[float, float, float]) -> np.ndarra
     return np.array([x, z]) + points_fl[:, :1] * forward_vector(yaw) + points_fl[:, 1:2] * left_vector(yaw)
 
 
-def build_scan_map(depths, poses, config: ScanConfig = ScanConfig()) -> np.ndarray:
-    """The (M, 2) float32 floor-plane point map of a tour: every frame's scan in the map frame, one point per
-    `map_cell`. `poses` are map poses (x, z, yaw) of the frames."""
+def scan_points(depths, poses, config: ScanConfig = ScanConfig()) -> np.ndarray:
+    """Every frame's floor scan in the map frame, concatenated: (N, 2). `poses` are map poses (x, z, yaw)."""
     parts = [to_map(floor_scan(d, config, seed=i), tuple(p)) for i, (d, p) in enumerate(zip(depths, poses))]
-    pts = np.concatenate(parts) if parts else np.zeros((0, 2))
+    return np.concatenate(parts) if parts else np.zeros((0, 2))
+
+
+def build_scan_map(depths, poses, config: ScanConfig = ScanConfig()) -> np.ndarray:
+    """The (M, 2) float32 floor-plane point map of a tour: `scan_points`, one point kept per `map_cell`."""
+    pts = scan_points(depths, poses, config)
     _, keep = np.unique(np.floor(pts / config.map_cell).astype(np.int64), axis=0, return_index=True)
     return pts[np.sort(keep)].astype(np.float32)
 

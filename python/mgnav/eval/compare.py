@@ -9,6 +9,7 @@ import math
 from dataclasses import dataclass
 
 from mgnav.errors import ResultsError
+from mgnav.eval.results import episode_key
 from mgnav.eval.tables import Run
 
 # (record key, label, scale): rates are in percent as in the tables
@@ -40,8 +41,8 @@ def compare(a: Run, b: Run) -> Comparison:
     if a.config.get("task") != b.config.get("task"):
         raise ResultsError(f"{a.path} is {a.config.get('task')!r} and {b.path} is {b.config.get('task')!r}: "
                            "only runs of one task share episodes")
-    recs_a = {(r["scene_id"], r["episode_id"]): r for r in a.records}
-    recs_b = {(r["scene_id"], r["episode_id"]): r for r in b.records}
+    recs_a = {episode_key(r): r for r in a.records}
+    recs_b = {episode_key(r): r for r in b.records}
     keys = sorted(set(recs_a) & set(recs_b))
     if not keys:
         raise ResultsError(f"{a.path} and {b.path} have no finished episode in common")
