@@ -119,6 +119,32 @@ def test_a_stalled_edge_is_detoured_then_blocked_and_replanned(scene):
         memory.graph.unblock_edge(a, b)
 
 
+def test_a_node_no_way_reaches_is_skipped_for_the_node_after_it(scene, monkeypatch):
+    world, memory, *_, episodes, _ = scene
+    env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
+    agent = _agent(scene, StraightPolicy(stuck=True), detour_steps=3)
+    for ep in episodes:
+        obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
+        agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+        obs, *_ = env.step(agent.act(obs))
+        if len(agent.state.path) >= 2:
+            break
+    covered, after = agent.state.path[:2]
+
+    def plan_detour(nxt):  # an obstacle stands on `covered`: no way reaches it, one passes it
+        if nxt == covered:
+            return None
+        agent._detour = (nxt, np.zeros((2, 2)), agent._steps)
+        return agent._detour[1]
+
+    monkeypatch.setattr(agent, "_plan_detour", plan_detour)
+    for _ in range(6):
+        obs, *_ = env.step(agent.act(obs))
+    assert not agent.state.blocked, "a way past the node is no reason to block the edge"
+    assert agent.state.detours and agent.state.detours[0][2] == after
+    assert agent.state.path[0] == after and agent.state.current_node == covered
+
+
 def test_policy_only_goes_straight_to_image_goal_mode(scene):
     world, _, encoder, segmenter, episodes, _ = scene
     policy = StraightPolicy()

@@ -64,3 +64,11 @@ def test_the_subgoal_is_ahead_of_the_agent_on_the_way():
 def test_bad_positions_are_refused(here):
     with pytest.raises(InvalidInputError, match="here"):
         plan_detour(np.zeros((0, 2)), here, (1.0, 0.0))
+
+
+def test_a_narrow_gap_is_taken_at_the_smaller_clearance_only():
+    # 0.45 m: shut for 2 x 0.25 m of clearance, open for 2 x 0.19 m
+    wall = np.concatenate([_segment((1.0, -3.0), (1.0, 0.9)), _segment((1.0, 1.35), (1.0, 4.0))])
+    way = plan_detour(wall, (0.0, 0.0), (2.0, 0.0), DetourConfig(margin=3.0))
+    assert way is not None and _clearance(way, wall) >= DetourConfig().min_clearance - DetourConfig().cell / 2
+    assert plan_detour(wall, (0.0, 0.0), (2.0, 0.0), DetourConfig(margin=3.0, min_clearance=0.25)) is None

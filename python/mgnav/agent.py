@@ -453,9 +453,16 @@ class MGNavAgent:
         if self._steps - self._progress_ref[2] < patience:
             return
         self._progress_ref = None
-        if c.detour and not detouring and self._plan_detour(nxt) is not None:
-            s.detours.append((*s.map_pose[:2], nxt))
-            return
+        if c.detour and not detouring:
+            if self._plan_detour(nxt) is not None:
+                s.detours.append((*s.map_pose[:2], nxt))
+                return
+            # An obstacle can stand on the node itself, which is only a waypoint: a way to the node after it
+            # passes the place as well (evaluation scene 1001, 10 obstacles: a node between two boxes).
+            if len(s.path) >= 2 and self._plan_detour(s.path[1]) is not None:
+                s.current_node = s.path.pop(0)
+                s.detours.append((*s.map_pose[:2], s.path[0]))
+                return
         self._detour = None
         if nxt == -1:
             s.goal_pose, s.mode, self._approaching = None, "image-goal", False

@@ -22,13 +22,15 @@ from mgnav.errors import InvalidInputError, NoPathError
 class DetourConfig:
     cell: float = 0.05  # metres per grid cell (the scan map keeps one point per 5 cm cell)
     clearance: float = 0.25  # metres kept from every known point: the body radius (0.18) and pose error
+    min_clearance: float = 0.19  # kept instead when no way keeps `clearance` (a doorway an obstacle narrows)
     margin: float = 2.0  # metres the grid reaches past the agent and the target, room to go round
     lookahead: float = 0.8  # metres along the way to the sub-goal handed to the point-goal policy
 
 
 def plan_detour(points: np.ndarray, here, target, config: DetourConfig = DetourConfig()) -> np.ndarray | None:
-    """The shortest (P, 2) map-frame way from `here` to `target` (x, z) that keeps `config.clearance` from every
-    known point (N, 2), `here` first and `target` last; None when the known points close every way. A start or
+    """The shortest (P, 2) map-frame way from `here` to `target` (x, z) that keeps `config.clearance` (else
+    `config.min_clearance`) from every known point (N, 2), `here` first and `target` last; None when the known
+    points close every way. A start or
     target inside the clearance is joined to the nearest free cell (the agent may be pressed against the
     obstacle, and a node may stand right behind one)."""
     from mgnav._core import NavGrid
@@ -44,11 +46,13 @@ def plan_detour(points: np.ndarray, here, target, config: DetourConfig = DetourC
     seen[idx[:, 1], idx[:, 0]] = True
     if not seen.any():
         return np.stack([here, target]).astype(np.float32)
-    occupied = distance_transform_edt(~seen) * c.cell <= c.clearance
-    try:
-        return np.asarray(NavGrid(occupied, lo.tolist(), c.cell).shortest_path(here, target))
-    except NoPathError:
-        return None
+    distance = distance_transform_edt(~seen) * c.cell
+    for clearance in (c.clearance, c.min_clearance):
+        try:
+            return np.asarray(NavGrid(distance <= clearance, lo.tolist(), c.cell).shortest_path(here, target))
+        except NoPathError:
+            continue
+    return None
 
 
 def subgoal(way: np.ndarray, here, lookahead: float) -> np.ndarray:

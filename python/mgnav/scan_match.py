@@ -37,7 +37,7 @@ class ScanConfig:
     refine: int = 64  # most distinct seeds refined by ICP, best scored first
     accept: float = 0.95  # inlier fraction at which the search stops early (correct matches reach ~1.0)
     iterations: int = 15
-    free_space_bins: int = 32  # bearings a single view is split into for the free-space check
+    free_space_bin_deg: float = 2.8125  # bearing width of one bin of the free-space check (32 bins per view)
     free_space_margin: float = 0.3  # a map point this much nearer than the view's return contradicts it (m)
     place_min_range: float = 1.2  # single views with a nearer median return are not placed (calibrated on
     # training scenes 900-911 with the shipped depth network: ~80 % of the placed goals within 1 m)
@@ -158,7 +158,10 @@ class ScanLocalizer:
         panorama = np.concatenate(parts) if parts else np.zeros((0, 2))
         if len(panorama) < 50:
             return None
-        return self._search(panorama, self.seeds)
+        # Points alone let a wrong place win once obstacles placed after the tour hide part of the walls
+        # (evaluation scenes 1000-1005, 10 obstacles: 11 of 200 starts off by 1.3-6.6 m); seeing through a wall
+        # of the map does not happen at the right place.
+        return self._search(panorama, self.seeds, fov_deg=360.0)
 
     def place_view(self, depth: np.ndarray, centres, radius: float, min_range: float | None = None) -> tuple[tuple[float, float, float], float] | None:
         """Map pose of the camera of one depth image (measured or predicted) found within `radius` metres of
@@ -172,35 +175,39 @@ class ScanLocalizer:
         min_range = self.config.place_min_range if min_range is None else min_range
         if len(scan) < 30 or not near.any() or np.median(np.hypot(scan[:, 0], scan[:, 1])) < min_range:
             return None
-        return self._search(scan, self.seeds[near], free_space=True)
+        return self._search(scan, self.seeds[near])
 
-    def free_space_agreement(self, scan: np.ndarray, pose: tuple[float, float, float]) -> float:
-        """Share of the view's bearings along which the map has no obstacle in front of what the view sees.
+    def free_space_agreement(self, scan: np.ndarray, pose: tuple[float, float, float], fov_deg: float | None = None) -> float:
+        """Share of the scan's bearings along which the map has no obstacle in front of what the scan sees.
 
-        One view of a few walls fits many places by its points alone; seeing open space where the map has a
-        wall rules a place out (the negative information of a range scan)."""
+        A few walls fit many places by their points alone; seeing open space where the map has a wall rules a
+        place out (the negative information of a range scan). The check is one-sided, so it also holds where
+        the scan sees things the map lacks (obstacles placed after the tour only shorten returns). `fov_deg`
+        is the field of view the scan covers around its forward axis: one view (default) or 360 (a panorama)."""
         c = self.config
-        bins = c.free_space_bins
-        half = math.radians(c.hfov_deg) / 2
-        angle = np.arctan2(scan[:, 1], scan[:, 0])
-        b = np.clip(((angle + half) / (2 * half) * bins).astype(int), 0, bins - 1)
+        half = math.radians(c.hfov_deg if fov_deg is None else fov_deg) / 2
+        bins = max(1, round(math.degrees(2 * half) / c.free_space_bin_deg))
+
+        def bearing_bin(angle: np.ndarray) -> np.ndarray:
+            return np.clip(((angle + half) / (2 * half) * bins).astype(int), 0, bins - 1)
+
         seen = np.full(bins, c.max_range)
-        np.minimum.at(seen, b, np.hypot(scan[:, 0], scan[:, 1]))
+        np.minimum.at(seen, bearing_bin(np.arctan2(scan[:, 1], scan[:, 0])), np.hypot(scan[:, 0], scan[:, 1]))
         x, z, yaw = pose
         rel = self.points - np.array([x, z])
         fwd, left = rel @ forward_vector(yaw), rel @ left_vector(yaw)
         rng = np.hypot(fwd, left)
         a = np.arctan2(left, fwd)
-        inside = (fwd > 0.1) & (np.abs(a) < half) & (rng < c.max_range)
-        mb = np.clip(((a[inside] + half) / (2 * half) * bins).astype(int), 0, bins - 1)
+        inside = (rng > 0.1) & (np.abs(a) <= half) & (rng < c.max_range)
+        mb = bearing_bin(a[inside])
         blocked = np.zeros(bins, dtype=int)
         np.add.at(blocked, mb, rng[inside] < seen[mb] - c.free_space_margin)
         return float(np.mean(blocked < 2))  # one stray map point is noise, not a wall
 
-    def _search(self, scan: np.ndarray, seeds: np.ndarray, free_space: bool = False) -> tuple[tuple[float, float, float], float]:
+    def _search(self, scan: np.ndarray, seeds: np.ndarray, fov_deg: float | None = None) -> tuple[tuple[float, float, float], float]:
         """Best pose of a robot-frame scan over position seeds x headings: every seed scored on the likelihood
-        field, then the most distinct best-scored ones refined by ICP. With `free_space`, a refined pose's
-        inlier fraction is multiplied by its `free_space_agreement` (for single views)."""
+        field, then the most distinct best-scored ones refined by ICP. A refined pose's inlier fraction is
+        multiplied by its `free_space_agreement` over the `fov_deg` the scan covers."""
         c = self.config
         rng = np.random.default_rng(0)
         coarse = scan[rng.choice(len(scan), min(c.coarse_points, len(scan)), replace=False)]
@@ -220,10 +227,10 @@ class ScanLocalizer:
                 continue
             tried.append(seed)
             pose, inliers = self._icp(scan, seed)
-            if free_space:
-                inliers *= self.free_space_agreement(scan, pose)
-            if best is None or inliers > best[1]:
-                best = (pose, inliers)
+            if best is None or inliers > best[1]:  # (the agreement is at most 1: else this pose cannot win)
+                inliers *= self.free_space_agreement(scan, pose, fov_deg)
+                if best is None or inliers > best[1]:
+                    best = (pose, inliers)
             if len(tried) >= c.refine or best[1] >= c.accept:
                 break
         return best
