@@ -64,3 +64,23 @@ def test_bad_input():
         floor_scan(np.zeros((2, 3, 4, 5)))
     with pytest.raises(InvalidInputError, match="at least 50"):
         ScanLocalizer(np.zeros((3, 2)), np.zeros((1, 2)))
+
+
+def _ring(centre, radius, n=400):
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    return np.asarray(centre, float) + radius * np.stack([np.cos(t), np.sin(t)], 1)
+
+
+def test_free_space_of_a_panorama_rules_out_seeing_through_walls_but_not_new_obstacles():
+    room = _ring((0.0, 0.0), 2.0)
+    neighbour = _ring((5.0, 0.0), 2.0)
+    loc = ScanLocalizer(np.concatenate([room, neighbour]), np.zeros((1, 2)))
+    pano = room.copy()  # what a 360-degree scan from the room's centre sees, in its own frame (yaw 0)
+    forward, left = frames.forward_vector(0.0), frames.left_vector(0.0)
+    pano_fl = np.stack([pano @ forward, pano @ left], 1)
+    assert loc.free_space_agreement(pano_fl, (0.0, 0.0, 0.0), 360.0) == 1.0
+    # a box the map lacks, 0.8 m away, only shortens some returns: still no contradiction
+    box = np.stack([np.full(20, 0.8), np.linspace(-0.3, 0.3, 20)], 1)
+    assert loc.free_space_agreement(np.concatenate([pano_fl, box]), (0.0, 0.0, 0.0), 360.0) == 1.0
+    # the same panorama placed between the rooms sees through both rooms' walls
+    assert loc.free_space_agreement(pano_fl, (2.5, 0.0, 0.0), 360.0) < 0.8

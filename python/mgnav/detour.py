@@ -30,9 +30,8 @@ class DetourConfig:
 def plan_detour(points: np.ndarray, here, target, config: DetourConfig = DetourConfig()) -> np.ndarray | None:
     """The shortest (P, 2) map-frame way from `here` to `target` (x, z) that keeps `config.clearance` (else
     `config.min_clearance`) from every known point (N, 2), `here` first and `target` last; None when the known
-    points close every way. A start or
-    target inside the clearance is joined to the nearest free cell (the agent may be pressed against the
-    obstacle, and a node may stand right behind one)."""
+    points close every way. A start or target inside the clearance is joined to the nearest free cell (the
+    agent may be pressed against the obstacle, and a node may stand right behind one)."""
     from mgnav._core import NavGrid
 
     here, target = _xz(here, "here"), _xz(target, "target")
