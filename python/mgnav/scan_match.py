@@ -17,7 +17,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from mgnav.errors import InvalidInputError
-from mgnav.frames import compose, focal_length, forward_vector, left_vector
+from mgnav.frames import compose, focal_length, forward_vector, left_vector, world_to_robot
 
 
 @dataclass(frozen=True)
@@ -193,9 +193,7 @@ class ScanLocalizer:
 
         seen = np.full(bins, c.max_range)
         np.minimum.at(seen, bearing_bin(np.arctan2(scan[:, 1], scan[:, 0])), np.hypot(scan[:, 0], scan[:, 1]))
-        x, z, yaw = pose
-        rel = self.points - np.array([x, z])
-        fwd, left = rel @ forward_vector(yaw), rel @ left_vector(yaw)
+        fwd, left = world_to_robot(pose, self.points)
         rng = np.hypot(fwd, left)
         a = np.arctan2(left, fwd)
         inside = (rng > 0.1) & (np.abs(a) <= half) & (rng < c.max_range)
