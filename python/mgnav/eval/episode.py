@@ -113,7 +113,8 @@ class EpisodeWorker:
 
         c = self.config
         if c.episodes_file:
-            return [e for e in load_episodes(c.episodes_file) if e.scene_id == world.scene.scene_id]
+            from mgnav.habitat.datasets import load_episode_file  # the project's layout or habitat-lab's
+            return [e for e in load_episode_file(c.episodes_file) if e.scene_id == world.scene.scene_id]
         from mgnav.eval.runner import plan_tasks
 
         count = sum(1 for t in plan_tasks(c) if t.scene_seed == seed)

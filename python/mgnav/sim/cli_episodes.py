@@ -7,7 +7,7 @@ import math
 from collections import Counter
 from pathlib import Path
 
-HELP = "generate ImageNav / InstanceImageNav episodes (Habitat JSON layout) on a range of scene seeds"
+HELP = "generate ImageNav / InstanceImageNav episodes (the project's or habitat-lab's JSON layout) on a range of scene seeds"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -18,6 +18,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
     parser.add_argument("--resolution", type=int, default=128, help="goal image side in pixels")
     parser.add_argument("--hfov", type=float, default=90.0, help="goal camera horizontal field of view")
+    parser.add_argument("--format", choices=("mgnav", "habitat"), default="mgnav",
+                        help="mgnav: the project's layout (default); habitat: habitat-lab's PointNav-v1 (ImageNav) or "
+                             "InstanceImageNav-v1 dataset, scene_id paths of `mgnav export habitat`")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,7 +46,13 @@ def run(args: argparse.Namespace) -> int:
     episodes = episodes[: args.episodes]
     for i, ep in enumerate(episodes):
         ep.episode_id = str(i)
-    save_episodes(args.out, episodes)
+    if args.format == "habitat":
+        from mgnav.habitat.datasets import save_habitat_episodes
+
+        layout = save_habitat_episodes(args.out, episodes)
+        print(f"habitat-lab {layout} layout")
+    else:
+        save_episodes(args.out, episodes)
     bins = Counter(e.difficulty for e in episodes)
     print(f"{len(episodes)} {task} episodes on {len(seeds)} {splits.pop()} scenes "
           f"({', '.join(f'{k} {v}' for k, v in sorted(bins.items()))}) -> {args.out}")
