@@ -5,6 +5,7 @@ are removed from sys.modules afterwards, so no other test sees a fake habitat_si
 
 from __future__ import annotations
 
+import functools
 import importlib.machinery
 import sys
 import types
@@ -50,6 +51,7 @@ def _identity(*args, **kwargs):
     return lambda f: f
 
 
+@functools.lru_cache(maxsize=1)
 def load() -> types.SimpleNamespace | None:
     """habitat-lab's dataset and episode classes, or None where habitat-lab (or a dependency) is absent."""
     stubs: dict[str, types.ModuleType] = {}
