@@ -100,14 +100,15 @@ def check_fields(d: Any, cls: str, where: str) -> None:
             raise EpisodeError(f"{where}: {cls}.{k} is {type(v).__name__}, expected {' or '.join(t.__name__ for t in types)}")
 
 
-def check_habitat_dataset(data: Any, layout: str) -> None:
-    """Check a whole dataset dict (`layout` "PointNav-v1" or "InstanceImageNav-v1") against `HABITAT_SCHEMA`."""
+def check_habitat_dataset(data: Any, layout: str, strict_top: bool = True) -> None:
+    """Check a whole dataset dict (`layout` "PointNav-v1" or "InstanceImageNav-v1") against `HABITAT_SCHEMA`.
+    habitat-lab ignores top-level keys it does not know; `strict_top=False` does too (reading others' files)."""
     if layout not in _TOP_LEVEL:
         raise EpisodeError(f"unknown habitat layout {layout!r}; expected one of {', '.join(_TOP_LEVEL)}")
     required, optional = _TOP_LEVEL[layout]
     if not isinstance(data, dict):
         raise EpisodeError(f"a {layout} dataset is an object, got {type(data).__name__}")
-    if required - set(data) or set(data) - required - optional:
+    if required - set(data) or (strict_top and set(data) - required - optional):
         raise EpisodeError(f"{layout} dataset keys {sorted(data)}; expected {sorted(required)} and optionally {sorted(optional)}")
     instance = layout == "InstanceImageNav-v1"
     for i, ep in enumerate(data["episodes"]):
@@ -314,7 +315,7 @@ def from_habitat(data: Any, source: str = "habitat dataset", scene_map: Mapping[
         raise EpisodeError(
             f"{source} uses {len(missing)} scene(s) the project does not have: {names}; mgnav eval runs on built-in scenes "
             f"(exported as {scene_path('mgnav_01000')}); run HM3D / MP3D episodes in habitat-sim (docs/habitat.md)")
-    check_habitat_dataset(data, layout)
+    check_habitat_dataset(data, layout, strict_top=False)
     task = "instance-imagenav" if layout == "InstanceImageNav-v1" else "imagenav"
     out = []
     for d in episodes:
