@@ -158,3 +158,15 @@ def test_habitat_lab_loads_our_files(episodes, habitat_lab, task):
             assert list(goal.image_goals[hab.goal_image_id].image_dimensions) == ours.image_goal.image_dimensions[::-1]
         again = json.loads(ds.to_json())  # habitat's own writer
         assert set(again["goals"]) == set(data["goals"])
+
+
+def test_episodes_of_one_object_share_its_goal(episodes):
+    first = episodes["instance-imagenav"][0]
+    second = copy.deepcopy(first)
+    second.episode_id = "second"
+    second.goal.image_goals[0].rotation = [0.0, 1.0, 0.0, 0.0]  # another camera on the same object
+    _, data = to_habitat([first, second])
+    assert len(data["goals"]) == 1 and len(next(iter(data["goals"].values()))["image_goals"]) == 2
+    assert [e["goal_image_id"] for e in data["episodes"]] == [0, 1]
+    back = from_habitat(data)
+    assert back[0].image_goal == first.image_goal and back[1].image_goal == second.image_goal
