@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from mgnav.embodiment import PRESETS, Embodiment
+from mgnav.embodiment import Embodiment
 from mgnav.errors import InvalidInputError
 from mgnav.habitat.observations import GOAL_KEYS, ActionAdapter, habitat_to_mgnav, to_habitat_action
 

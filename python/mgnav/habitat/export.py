@@ -25,7 +25,6 @@ import io
 import json
 import math
 import os
-from collections import defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
