@@ -106,6 +106,11 @@ class AgentConfig:
     # (InstanceImageNav, training scenes 900-905, 48 episodes: SPL 51.1 -> 57.2 at the same SR 79.2 against
     # watching on the last leg only)
 
+    @classmethod
+    def from_flat(cls, **settings) -> AgentConfig:
+        """The configuration from its settings by their flat names (the ones the eval CLI sets)."""
+        return cls(**settings)
+
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ConfigError(f"unknown variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
