@@ -5,14 +5,14 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-from mgnav.agent import VARIANTS
+from mgnav.agent import NEEDS_DEPTH, VARIANTS, AgentConfig, LastLegConfig, LoopConfig
 from mgnav.errors import ConfigError
 from mgnav.sim.seeds import EVAL_SEED_START, parse_seeds  # noqa: F401  (re-exported for the CLI)
 
 TASKS = ("imagenav", "instance-imagenav")
 BACKENDS = ("local", "ray")
 LOCALIZATION = ("visual", "start-pose")
-GOAL_PLACEMENT = ("auto", "depth", "local", "object", "view", "none")
+GOAL_PLACEMENT = ("auto", "depth", "local", "object", "view", "none")  # "auto" and the agent's LAST_LEGS
 # What "auto" means per task. InstanceImageNav goal images are close views of one object (0.4-1.3 m from it):
 # their floor scans are short and show mostly the object, so placing them on the map misleads more often than
 # the image-goal policy fails, while the object itself is easy to recognise again in the agent's own views
@@ -81,7 +81,12 @@ class EvalConfig:
     @property
     def uses_depth(self) -> bool:
         """Whether the agent gets the goal-depth model (never for the foundation-policy row)."""
-        return self.goal_placement in ("depth", "local", "view")
+        return self.goal_placement in NEEDS_DEPTH
+
+    def agent_config(self) -> AgentConfig:
+        """The agent's settings for this run: the variant, and the last leg named by --goal-placement; the rest
+        are the agent's defaults."""
+        return AgentConfig(loop=LoopConfig(variant=self.variant), last_leg=LastLegConfig(name=self.goal_placement))
 
     @classmethod
     def from_json(cls, data: dict) -> EvalConfig:

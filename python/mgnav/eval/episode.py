@@ -31,16 +31,13 @@ class EpisodeWorker:
     """Holds the models once and the current scene's world and memory between episodes."""
 
     def __init__(self, config: EvalConfig, cache: Path) -> None:
-        from mgnav.agent import AgentConfig
         from mgnav.perception import ObjectEmbedder, load_encoder
 
         self.config = config
         self.cache = Path(cache)
         self.encoder = load_encoder(config.encoder)
         self.object_embedder = ObjectEmbedder(self.encoder)
-        placement = config.goal_placement
-        self.agent_config = AgentConfig(variant=config.variant, map_goal_placement=placement in ("depth", "view"),
-                                        goal_object=placement == "object", goal_view=placement == "view")
+        self.agent_config = config.agent_config()
         self._policy = None
         self.depth_model = None
         if config.uses_depth:

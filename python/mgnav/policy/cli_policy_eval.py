@@ -101,11 +101,11 @@ def run_pointgoal(world, policy, start, yaw, goal, max_steps: int, success_m: fl
 def run_imagegoal(world, policy, start, yaw, goal, goal_rgb, max_steps: int, success_m: float, watch=None):
     """The final approach; with a `GoalViewWatch`, a confirmed goal camera becomes a point-goal hop (as the
     agent's last leg does). The pose the watch is given is the simulator's, which GPS and compass would give."""
-    from mgnav.agent import AgentConfig
+    from mgnav.agent import LastLegConfig, ViewWatchConfig
     from mgnav.policy.policy_data import world_to_robot_batch
     from mgnav.policy.tracking import waypoints_to_action
 
-    every, stop_radius = AgentConfig.view_every, AgentConfig.goal_stop_radius
+    every, stop_radius = ViewWatchConfig.every, LastLegConfig.stop_radius
     x, z = float(start[0]), float(start[1])
     collisions, target = 0, None
     policy.reset()
@@ -132,12 +132,12 @@ def run_imagegoal(world, policy, start, yaw, goal, goal_rgb, max_steps: int, suc
 
 
 def _goal_view_watch(goal_rgb: np.ndarray, depth_model):
-    from mgnav.agent import AgentConfig
+    from mgnav.agent import ViewWatchConfig
     from mgnav.policy.critic import HFOV_DEG
     from mgnav.view_align import GoalViewAligner, GoalViewWatch
 
     aligner = GoalViewAligner(goal_rgb, depth_model.predict(goal_rgb), HFOV_DEG)
-    return GoalViewWatch(aligner, AgentConfig.view_min_score, AgentConfig.view_confirm_radius)
+    return GoalViewWatch(aligner, ViewWatchConfig.min_score, ViewWatchConfig.confirm_radius)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -1,0 +1,235 @@
+"""The dual-scale loop (the paper's sections 3.3 to 3.5): memory, scheduler and policy calls.
+
+Global scale (slow, every `T_g` steps, on a confidence drop or a blocked edge): encode the observation, localize
+it on the Sparse Spatial Memory Graph by hybrid retrieval, update the map pose (`mgnav.agent.pose`), and re-plan
+the node path with A*. Local scale (every step): the diffusion policy drives to the next node in point-goal mode
+(`mgnav.agent.progress` watches the progress and plans detours); on the last leg it switches to image-goal mode
+and decides to stop by itself, unless the way the last leg ends (`mgnav.agent.last_leg`) places the goal first.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from mgnav import frames
+from mgnav.agent.config import RETRIEVAL_MODE, AgentConfig
+from mgnav.agent.last_leg import LAST_LEGS, NoLastLeg
+from mgnav.agent.pose import PoseTracker, odometry_pose
+from mgnav.agent.progress import Progress
+from mgnav.agent.state import AgentState, Episode
+from mgnav.errors import ConfigError, InvalidInputError, NoPathError
+from mgnav.smg import DualFrequencyScheduler
+
+STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
+
+
+class MGNavAgent:
+    """`reset(goal_image, ...)` then `act(observation) -> action` until it returns `STOP` (0)."""
+
+    def __init__(
+        self,
+        memory,
+        encoder,
+        policy,
+        segmenter=None,
+        object_embedder=None,
+        localizer=None,
+        config: AgentConfig | None = None,
+        depth_model=None,
+    ) -> None:
+        """`memory` is a `mgnav.memory.SceneMemory` (graph, keyframe poses and images, scan map); None only for
+        the policy-only variant. `localizer` (default: a `ScanLocalizer` on the memory's scan map) gives metric
+        poses: `global_pose(views)`, `track(depth, belief)` and `place_view(depth, centres, radius)`.
+        `depth_model` (`mgnav.perception.depth.MonoDepth`, `predict(rgb) -> depth`) turns on the ways of ending
+        the last leg that use the goal image's depth."""
+        self.config = config or AgentConfig()
+        if not isinstance(self.config, AgentConfig):
+            raise ConfigError(f"config must be an AgentConfig (AgentConfig.from_flat builds one from flat "
+                              f"settings), got {type(self.config).__name__}")
+        if self.config.variant != "policy-only" and memory is None:
+            raise ConfigError(f"variant {self.config.variant!r} needs a scene memory; only 'policy-only' runs without")
+        self.memory = memory
+        self.graph = memory.graph if memory is not None else None
+        self.encoder = encoder
+        self.policy = policy
+        self.segmenter = segmenter
+        self.object_embedder = object_embedder
+        self.depth_model = depth_model
+        if localizer is None:
+            from mgnav.scan_match import ScanLocalizer
+
+            localizer = ScanLocalizer.for_memory(memory)
+        self.localizer = localizer
+        c = self.config.loop
+        self.scheduler = DualFrequencyScheduler(c.t_global, c.t_local, c.confidence_threshold, c.hysteresis)
+        self.episode = Episode()  # replaced by every reset
+
+    @property
+    def state(self) -> AgentState:
+        """What the agent believes in the current episode."""
+        return self.episode.state
+
+    @property
+    def timings(self):
+        """Seconds spent per stage in the current episode."""
+        return self.episode.timings
+
+    # ----------------------------------------------------------------------------------------- episode
+    def reset(self, goal_image: np.ndarray, goal_instances=None, start_pose=None) -> None:
+        """Starts an episode toward `goal_image`. `goal_instances` are the segmenter's hints for the goal
+        image (the simulator's instance buffer for the ground-truth segmenter). `start_pose`, a map-frame
+        (x, z, yaw), is an oracle for ablations only; by default the agent localizes itself."""
+        goal_image = _check_rgb(goal_image, "goal_image")
+        c = self.config
+        ep = Episode(goal_rgb=goal_image, recent=deque(maxlen=max(1, c.loop.recent_views)))
+        self.episode = ep
+        if self.graph is not None:  # blocks are episode knowledge: a new episode starts from the full graph
+            for a, b in self.graph.blocked_edges:
+                self.graph.unblock_edge(a, b)
+        self.scheduler.reset()
+        self.policy.reset()
+        ep.pose = PoseTracker(c.pose, ep, self.memory, self.localizer, start_pose)
+        ep.progress = Progress(c.progress, ep, self)
+        if c.variant == "policy-only":  # the foundation policy alone: no graph, so no goal to place
+            ep.leg = NoLastLeg(self, ep)
+            ep.state.mode = "image-goal"
+            return
+        ep.leg = LAST_LEGS[c.last_leg.name](self, ep)
+        cls, objects = self._describe(goal_image, goal_instances)
+        ep.leg.start(goal_image, goal_instances)
+        loc = self._localize(cls, objects)
+        ep.state.goal_score = float(loc.score)
+        if loc.score < c.loop.goal_min_score:
+            # Documented fallback: a goal the graph cannot place is pursued by the policy alone.
+            ep.state.mode = "image-goal"
+            return
+        ep.state.goal_node = int(loc.node)
+        ep.leg.place(loc)
+        ep.pose.start_spin()
+
+    def act(self, observation: dict[str, Any]) -> int:
+        ep = self.episode
+        if ep.goal_rgb is None:
+            raise InvalidInputError("act() before reset(goal_image): the agent has no goal")
+        rgb = _check_rgb(observation["rgb"], "observation['rgb']")
+        depth = observation["depth"]
+        odom = odometry_pose(observation)
+        ep.steps += 1
+        ep.recent.append((depth, odom))
+        if ep.pose.spinning(rgb, depth, odom):
+            return TURN_LEFT  # turning in place adds no path length
+        local_due = True
+        if self.config.variant != "policy-only":
+            if self.scheduler.tick():
+                self._global_update(rgb, depth, observation.get("instance"), odom)
+            local_due = self.scheduler.local_due
+        s = ep.state
+        if s.map_from_odom is not None:
+            s.map_pose = frames.compose(s.map_from_odom, odom)
+            s.trajectory.append(s.map_pose[:2])
+        if s.mode == "point-goal":
+            ep.progress.advance()
+        if ep.leg.watch(rgb, depth, observation.get("instance")):
+            return STOP
+        return self._local_step(rgb, depth, local_due)
+
+    # ----------------------------------------------------------------------------------------- global scale
+    def _global_update(self, rgb: np.ndarray, depth, instance_ids, odom) -> None:
+        ep = self.episode
+        cls, objects = self._describe(rgb, instance_ids)
+        loc = self._localize(cls, objects)
+        s = ep.state
+        s.relocalizations += 1
+        node = self.scheduler.select_localization(loc)
+        self.scheduler.report_confidence(float(loc.score))
+        ep.pose.update(depth, node, odom, cls)
+        changed = node != s.current_node
+        s.current_node = node
+        if s.goal_node is not None and not ep.approaching and (changed or not s.path):
+            self.replan()  # (a hop to a recognised goal goes straight there, past the graph)
+
+    def replan(self) -> None:
+        """A* from the current node to the goal node; the mode follows from what is left of the path."""
+        s = self.episode.state
+        with self.episode.timed("planning"):
+            try:
+                path = self.graph.plan(s.current_node, s.goal_node)
+            except NoPathError:
+                # Every route is blocked: forget the blocks (obstacles may have been passed) and try once more.
+                for a, b in self.graph.blocked_edges:
+                    self.graph.unblock_edge(a, b)
+                try:
+                    path = self.graph.plan(s.current_node, s.goal_node)
+                except NoPathError:
+                    path = [s.current_node, s.goal_node]
+        s.replans += 1
+        s.path = list(path[1:]) if len(path) > 1 else []
+        hops = self.config.loop.image_goal_hops
+        s.mode = "point-goal" if len(s.path) > hops or s.goal_pose is not None else "image-goal"
+
+    def _describe(self, rgb: np.ndarray, instance_ids):
+        """CLS embedding and object rows of one image (the retrieval query)."""
+        ep = self.episode
+        with ep.timed("encoder"):
+            enc = self.encoder.encode(rgb[None])
+            cls = np.asarray(enc.cls[0], dtype=np.float32)
+        objects = None
+        if RETRIEVAL_MODE.get(self.config.variant, "hybrid") != "keyframe":
+            _, cats, embs = self.view_objects(rgb, instance_ids, enc.patches[0])
+            if len(cats):
+                objects = (cats, embs)
+        ep.last_cls = cls
+        return cls, objects
+
+    def view_objects(self, rgb: np.ndarray, instance_ids, patches=None):
+        """(instances, categories, embeddings) of the current view, computed at most once per step."""
+        ep = self.episode
+        if ep.seen is not None and ep.seen[0] == ep.steps:
+            return ep.seen[1]
+        with ep.timed("encoder"):
+            instances, cats, embs = [], np.zeros(0, np.int32), np.zeros((0, 1), np.float32)
+            if self.segmenter is not None and self.object_embedder is not None:
+                instances = self.segmenter.segment(rgb, instance_ids)
+                cats, embs = self.object_embedder.embed(rgb, instances, patches=patches)
+        ep.seen = (ep.steps, (instances, cats, embs))
+        return ep.seen[1]
+
+    def _localize(self, cls, objects):
+        with self.episode.timed("retrieval"):
+            return self.graph.localize(cls, objects=objects, mode=RETRIEVAL_MODE.get(self.config.variant, "hybrid"))
+
+    # ----------------------------------------------------------------------------------------- local scale
+    def _local_step(self, rgb: np.ndarray, depth, local_due: bool) -> int:
+        from mgnav.policy import waypoints_to_action
+
+        ep = self.episode
+        s = ep.state
+        if not local_due and ep.waypoints is not None:
+            return waypoints_to_action(ep.waypoints)  # between policy calls, keep tracking the last plan
+        target = ep.progress.target()
+        with ep.timed("policy"):
+            if s.mode == "point-goal" and target is not None:
+                if not s.path and math.dist(s.map_pose[:2], target) <= self.config.last_leg.stop_radius:
+                    return STOP  # arrived at the placed goal
+                goal_fl = frames.world_to_robot(s.map_pose, target)
+                step = self.policy.pointgoal(rgb, depth, goal_fl.astype(np.float32))
+            else:
+                s.mode = "image-goal"
+                step = self.policy.imagegoal(rgb, depth, ep.goal_rgb)
+        ep.waypoints = step.waypoints
+        if s.mode == "image-goal" and step.stop:
+            if ep.leg.at_stop(rgb, depth):
+                return self._local_step(rgb, depth, True)  # drive the hop (or stop if already there)
+            return STOP
+        return waypoints_to_action(step.waypoints)
+
+
+def _check_rgb(image, name: str) -> np.ndarray:
+    arr = np.asarray(image)
+    if arr.ndim != 3 or arr.shape[2] != 3 or arr.dtype != np.uint8:
+        raise InvalidInputError(f"{name} must be a uint8 (H, W, 3) RGB image, got {arr.dtype} {arr.shape}")
+    return arr

@@ -1,0 +1,107 @@
+"""Where the agent is on the map. The agent reads only GPS and compass (odometry from the episode start); node
+positions live in the tour's map frame, so it keeps the map pose of its odometry origin: measured by matching a
+panorama (the views of an initial spin in place) against the tour's scan map, else guessed from the best
+keyframe of the localized node, then refined at each global update by scan matching the current view."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from mgnav import frames
+from mgnav.agent.config import PoseConfig
+from mgnav.agent.state import Episode
+from mgnav.errors import InvalidInputError
+
+
+def odometry_pose(observation: dict[str, Any]) -> tuple[float, float, float]:
+    """Episode-start-frame planar pose (forward, left, yaw) from Habitat's GPS (forward, right) and compass
+    (radians, counter-clockwise)."""
+    gps = np.asarray(observation["gps"], dtype=np.float64).reshape(2)
+    compass = float(np.asarray(observation["compass"]).reshape(-1)[0])
+    if not (np.all(np.isfinite(gps)) and math.isfinite(compass)):
+        raise InvalidInputError(f"gps {gps.tolist()} / compass {compass} must be finite")
+    return (float(gps[0]), -float(gps[1]), compass)
+
+
+class PoseTracker:
+    """One episode's map pose of the odometry origin (`episode.state.map_from_odom`). `localizer` gives metric
+    poses (`global_pose(views)`, `track(depth, belief)`), None without a scan map; `start_pose`, a map-frame
+    (x, z, yaw), is an oracle for ablations and is never overridden."""
+
+    def __init__(self, config: PoseConfig, episode: Episode, memory, localizer, start_pose=None) -> None:
+        self.config = config
+        self.episode = episode
+        self.memory = memory
+        self.localizer = localizer
+        self.oracle = start_pose is not None
+        self.measured = False  # the belief comes from a scan match, not from a keyframe guess
+        self.spin: list | None = None  # views of the initial spin while it lasts
+        if start_pose is not None:
+            episode.state.map_from_odom = tuple(float(v) for v in start_pose)
+
+    def start_spin(self) -> None:
+        """Turns in place for a panorama first, unless the start pose is given or nothing can match it."""
+        if not self.oracle and self.config.initial_spin > 1 and self.localizer is not None:
+            self.spin = []
+
+    def spinning(self, rgb: np.ndarray, depth, odom) -> bool:
+        """Adds a view to the panorama; True while it needs more (the agent turns left meanwhile). The last view
+        matches the panorama against the scan map."""
+        if self.spin is None:
+            return False
+        self.spin.append((rgb, depth, odom))
+        if len(self.spin) < self.config.initial_spin:
+            return True
+        views, self.spin = self.spin, None
+        with self.episode.timed("pose"):
+            found = self.localizer.global_pose([(d, o) for _, d, o in views])
+        if found is not None and found[1] >= self.config.panorama_min_inliers:
+            self.episode.state.map_from_odom, self.measured = found[0], True
+        return False
+
+    def update(self, depth, node: int, odom, cls: np.ndarray) -> None:
+        """Keeps the belief up to date at a global update. Without a measured pose, the keyframe of the
+        localized node most like the view (`cls`) is the guess. A measured belief is refined by scan matching
+        the current view; the result is blended in when it is good and close to the belief (drift is small
+        between global updates)."""
+        from mgnav.scan_match import odometry_origin
+
+        s, c = self.episode.state, self.config
+        if self.oracle:
+            return
+        if s.map_from_odom is None or not self.measured:
+            kf = self._best_keyframe(node, cls)
+            if kf is None:
+                return
+            s.map_from_odom = odometry_origin(self._keyframe_pose(kf), odom)
+        if self.localizer is None:
+            return
+        belief = frames.compose(s.map_from_odom, odom)
+        with self.episode.timed("pose"):
+            found = self.localizer.track(depth, belief)
+        if found is None or found[1] < c.first_fix_min_inliers:
+            return
+        origin = odometry_origin(found[0], odom)
+        if not self.measured:
+            s.map_from_odom, self.measured = origin, True
+            return
+        # Tracking only corrects drift: a large correction from one view is more likely a wrong match.
+        if found[1] < c.track_min_inliers or math.dist(belief[:2], found[0][:2]) > c.max_correction \
+                or abs(frames.wrap_angle(found[0][2] - belief[2])) > math.radians(10):
+            return
+        s.map_from_odom = frames.blend(s.map_from_odom, origin, c.pose_blend)
+
+    def _best_keyframe(self, node: int, cls: np.ndarray) -> int | None:
+        graph = self.memory.graph
+        idx = np.flatnonzero(graph.keyframe_node == node)
+        if idx.size == 0:
+            return None
+        sims = graph.keyframes[idx] @ cls
+        return int(idx[int(np.argmax(sims))])
+
+    def _keyframe_pose(self, kf: int) -> tuple[float, float, float]:
+        x, z, yaw = (float(v) for v in self.memory.keyframe_poses[kf])
+        return (x, z, yaw)
