@@ -4,7 +4,16 @@ assertions are about the loop (localization, planning, switching, blocking), not
 import numpy as np
 import pytest
 
-from mgnav.agent import STOP, AgentConfig, MGNavAgent, odometry_pose
+from mgnav.agent import (
+    LAST_LEGS,
+    STOP,
+    AgentConfig,
+    LastLegConfig,
+    LoopConfig,
+    MGNavAgent,
+    odometry_pose,
+    register_last_leg,
+)
 from mgnav.errors import ConfigError, InvalidInputError
 from mgnav.frames import compose, relative, yaw_from_quaternion
 from mgnav.memory import SceneMemory, build_memory
@@ -52,7 +61,7 @@ def scene(tmp_path_factory):
 def _agent(scene, policy, **cfg):
     world, memory, encoder, segmenter, _, _ = scene
     return MGNavAgent(memory, encoder, policy, segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
-                      config=AgentConfig(**cfg))
+                      config=AgentConfig.from_flat(**cfg))
 
 
 def _drive(agent, env, obs, steps):
@@ -76,7 +85,7 @@ def test_reaches_goal_node_then_switches_to_image_goal_and_stops(scene):
     env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
     policy = StraightPolicy()
     agent = _agent(scene, policy)
-    ep = max(episodes, key=lambda e: e.info.get("geodesic_distance", 0) if hasattr(e, "info") else 0)
+    ep = max(episodes, key=lambda e: e.geodesic_distance)  # the longest: several hops before the last leg
     obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
     agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
     assert agent.state.goal_node is not None
@@ -134,10 +143,11 @@ def test_a_node_no_way_reaches_is_skipped_for_the_node_after_it(scene, monkeypat
     def plan_detour(nxt):  # an obstacle stands on `covered`: no way reaches it, one passes it
         if nxt == covered:
             return None
-        agent._detour = (nxt, np.zeros((2, 2)), agent._steps)
-        return agent._detour[1]
+        progress.detour = (nxt, np.zeros((2, 2)), agent.episode.steps)
+        return progress.detour[1]
 
-    monkeypatch.setattr(agent, "_plan_detour", plan_detour)
+    progress = agent.episode.progress
+    monkeypatch.setattr(progress, "plan_detour", plan_detour)
     for _ in range(6):
         obs, *_ = env.step(agent.act(obs))
     assert not agent.state.blocked, "a way past the node is no reason to block the edge"
@@ -148,7 +158,7 @@ def test_a_node_no_way_reaches_is_skipped_for_the_node_after_it(scene, monkeypat
 def test_policy_only_goes_straight_to_image_goal_mode(scene):
     world, _, encoder, segmenter, episodes, _ = scene
     policy = StraightPolicy()
-    agent = MGNavAgent(None, encoder, policy, config=AgentConfig(variant="policy-only"))
+    agent = MGNavAgent(None, encoder, policy, config=AgentConfig(loop=LoopConfig(variant="policy-only")))
     env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
     obs, _ = env.reset(seed=0, options={"episode": episodes[0], "world": world})
     agent.reset(obs["imagegoal"])
@@ -165,7 +175,17 @@ def test_memory_round_trip(scene, tmp_path):
 
 def test_bad_input(scene):
     with pytest.raises(ConfigError, match="unknown variant"):
-        AgentConfig(variant="magic")
+        AgentConfig.from_flat(variant="magic")
+    with pytest.raises(ConfigError, match="unknown last leg 'magic'"):
+        LastLegConfig(name="magic")
+    with pytest.raises(ConfigError, match=r"unknown agent settings \['spin_candidates'\]"):
+        AgentConfig.from_flat(spin_candidates=5)
+    with pytest.raises(ConfigError, match="choose one"):
+        AgentConfig.from_flat(goal_object=True, goal_view=True)
+    with pytest.raises(ConfigError, match="must be an AgentConfig"):
+        MGNavAgent(scene[1], scene[2], StraightPolicy(), config={"variant": "full"})
+    with pytest.raises(InvalidInputError, match=r"act\(\) before reset"):
+        _agent(scene, StraightPolicy()).act({})
     with pytest.raises(ConfigError, match="needs a scene memory"):
         MGNavAgent(None, scene[2], StraightPolicy())
     agent = _agent(scene, StraightPolicy())
@@ -205,7 +225,7 @@ def test_a_placed_goal_ends_with_a_point_goal_hop_and_a_stop_there(scene):
     obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
     agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
     goal_xz = np.asarray(ep.image_goal.position)[[0, 2]]
-    assert agent.state.goal_pose is not None and agent.state.goal_inliers >= agent.config.goal_min_inliers
+    assert agent.state.goal_pose is not None and agent.state.goal_inliers >= agent.config.last_leg.map.min_inliers
     assert np.linalg.norm(np.asarray(agent.state.goal_pose[:2]) - goal_xz) < 0.3
     assert agent.state.mode == "point-goal"
     action, _ = _drive(agent, env, obs, 300)
@@ -229,14 +249,14 @@ def test_a_policy_stop_short_of_the_goal_becomes_a_hop_to_the_locally_matched_go
         if world.is_navigable(start) and not world.collides(start):
             break
     else:
-        pytest.skip("no episode of this scene leaves room behind its goal camera")
+        pytest.fail("no episode of this scene leaves room behind its goal camera")
     ep = dataclasses.replace(ep, start_position=start.tolist(), start_rotation=list(quaternion_from_yaw(yaw)))
     # goal_min_score above any score: the goal is not placed on the graph, so the image-goal policy (which
     # stops at once) drives from the start, and only the local match can move the agent.
     for depth_model, moves in ((TrueGoalDepth(world, ep), True), (None, False)):
         policy = StraightPolicy()
         agent = MGNavAgent(memory, encoder, policy, segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
-                           config=AgentConfig(goal_min_score=2.0), depth_model=depth_model)
+                           config=AgentConfig.from_flat(goal_min_score=2.0), depth_model=depth_model)
         obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
         agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
         assert agent.state.mode == "image-goal"
@@ -244,7 +264,7 @@ def test_a_policy_stop_short_of_the_goal_becomes_a_hop_to_the_locally_matched_go
         assert action == STOP
         if moves:
             inliers, accepted = agent.state.local_goals[0][3], agent.state.local_goals[0][5]
-            assert inliers >= agent.config.local_goal_min_inliers and accepted == 1.0, agent.state.local_goals
+            assert inliers >= agent.config.last_leg.local.min_inliers and accepted == 1.0, agent.state.local_goals
             assert policy.calls["pointgoal"] > 0 and steps > 0
             assert np.linalg.norm(env.state.position[[0, 2]] - goal_xz) < 0.5
         else:
@@ -285,7 +305,7 @@ def test_a_sighted_goal_object_is_walked_up_to_and_stops_the_agent(scene):
             start, yaw = found
             break
     else:
-        pytest.skip("no goal object of this scene is seen from 1.5 m behind a view point")
+        pytest.fail("no goal object of this scene is seen from 1.5 m behind a view point")
     ep = dataclasses.replace(ep, start_position=start.tolist(), start_rotation=list(quaternion_from_yaw(yaw)))
     goals = ep.success_points()[:, [0, 2]]
     # goal_min_score above any score: the image-goal policy (which never moves) drives from the start, so only
@@ -322,14 +342,15 @@ def test_an_aligned_goal_view_is_walked_to_and_stops_the_agent(scene):
                 and world.render(start, yaw)["depth"][32, 32, 0] > 2.0:
             break
     else:
-        pytest.skip("no episode of this scene leaves a clear view behind its goal camera")
+        pytest.fail("no episode of this scene leaves a clear view behind its goal camera")
     ep = dataclasses.replace(ep, start_position=start.tolist(), start_rotation=list(quaternion_from_yaw(yaw)))
     # goal_min_score above any score: the image-goal policy (which never moves nor stops) drives from the start,
     # so only the goal-view watch can take the agent anywhere.
     for watch in (True, False):
         policy = StillPolicy()
         agent = MGNavAgent(memory, encoder, policy, segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
-                           config=AgentConfig(goal_min_score=2.0, goal_view=watch), depth_model=TrueGoalDepth(world, ep))
+                           config=AgentConfig.from_flat(goal_min_score=2.0, goal_view=watch),
+                           depth_model=TrueGoalDepth(world, ep))
         obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
         agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
         assert agent.state.mode == "image-goal"
@@ -339,3 +360,64 @@ def test_an_aligned_goal_view_is_walked_to_and_stops_the_agent(scene):
             assert np.linalg.norm(env.state.position[[0, 2]] - goal_xz) < 0.5
         else:
             assert action != STOP and not agent.state.approaches
+
+
+def test_flat_settings_land_in_their_parts():
+    c = AgentConfig.from_flat(variant="keyframe-only", stall_steps=5, spin_min_inliers=0.4, local_goal_views=7,
+                              object_standoff=0.8, goal_object=True)
+    assert c.variant == "keyframe-only" and c.progress.stall_steps == 5 and c.loop.recent_views == 7
+    assert c.pose.panorama_min_inliers == c.pose.first_fix_min_inliers == 0.4  # the old name set both
+    assert c.last_leg.name == "object" and c.last_leg.object.standoff == 0.8
+    assert AgentConfig.from_flat() == AgentConfig()
+    assert AgentConfig.from_flat(map_goal_placement=False).last_leg.name == "local"
+    assert AgentConfig.from_flat(last_leg="none").last_leg.name == "none"
+
+
+class CountingLeg:
+    """A user's way of ending the last leg: counts the calls, and turns the first policy stop into a hop to the
+    agent's own position (so the agent stops by arrival instead)."""
+
+    def __init__(self, agent, episode):
+        self.agent, self.episode, self.calls = agent, episode, {"start": 0, "place": 0, "watch": 0, "at_stop": 0}
+
+    def start(self, goal_rgb, goal_instances):
+        self.calls["start"] += 1
+
+    def place(self, loc):
+        self.calls["place"] += 1
+
+    def watch(self, rgb, depth, instance_ids):
+        self.calls["watch"] += 1
+        return False
+
+    def at_stop(self, rgb, depth):
+        self.calls["at_stop"] += 1
+        s = self.episode.state
+        if self.calls["at_stop"] > 1 or s.map_pose is None:
+            return False
+        s.goal_pose, s.mode = s.map_pose, "point-goal"
+        return True
+
+
+def test_a_registered_last_leg_is_chosen_by_name_and_state_lives_in_the_episode(scene, monkeypatch):
+    world, memory, *_, episodes, _ = scene
+    monkeypatch.setitem(LAST_LEGS, "counting", LAST_LEGS["none"])  # (removed again after the test)
+    register_last_leg("counting", CountingLeg)
+    with pytest.raises(ConfigError, match="must be callable"):
+        register_last_leg("broken", 3)
+    env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
+    policy = StraightPolicy()
+    agent = MGNavAgent(memory, scene[2], policy, segmenter=scene[3], object_embedder=ObjectEmbedder(scene[2]),
+                       config=AgentConfig(last_leg=LastLegConfig(name="counting")))
+    before = set(vars(agent))
+    ep = episodes[0]
+    obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
+    agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+    first = agent.episode
+    leg = first.leg
+    assert isinstance(leg, CountingLeg) and leg.calls["start"] == 1 and leg.calls["place"] == 1
+    action, steps = _drive(agent, env, obs, 300)
+    assert action == STOP and leg.calls["at_stop"] >= 1 and leg.calls["watch"] == steps + 1
+    assert set(vars(agent)) == before, "reset and act create no attributes on the agent"
+    agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+    assert agent.episode is not first and agent.state.relocalizations == 0 and agent.episode.steps == 0
