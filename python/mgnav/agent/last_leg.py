@@ -229,7 +229,8 @@ class ViewWatch(MapPlacement, _Approach):
         self.episode.state.view_alignments = self.goal_view.log
 
     def watch(self, rgb, depth, instance_ids) -> bool:
-        if self.goal_view is not None and self.watching() and self.episode.steps - self.aligned_at >= self.config.view.every:
+        due = self.episode.steps - self.aligned_at >= self.config.view.every
+        if self.goal_view is not None and self.watching() and due:
             self._align(rgb, depth)
         return False
 
