@@ -11,8 +11,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     src = parser.add_mutually_exclusive_group(required=True)
     src.add_argument("--tour", help="a tour folder written by `mgnav tour`")
     src.add_argument("--images", help="a folder of RGB images (needs --poses)")
-    parser.add_argument("--poses", help="pose file: TUM 'name tx ty tz qx qy qz qw' or COLMAP images.txt")
-    parser.add_argument("--pose-format", choices=("auto", "tum", "colmap"), default="auto")
+    parser.add_argument("--poses", help="pose file: TUM 'name tx ty tz qx qy qz qw', COLMAP images.txt or images.bin")
+    parser.add_argument("--pose-format", choices=("auto", "tum", "colmap", "colmap-bin"), default="auto")
+    parser.add_argument("--max-time-diff", type=float, default=0.02,
+                        help="TUM: pair an image with the pose nearest its timestamp within this many seconds")
     parser.add_argument("--up", choices=("y", "z", "-y"), default="y", help="world up axis of the pose file")
     parser.add_argument("--encoder", default="compact", help="encoder spec (see mgnav.perception.load_encoder)")
     parser.add_argument("--segmenter", default="auto",
@@ -24,15 +26,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from mgnav.errors import ConfigError
     from mgnav.eval.runner import default_cache
-    from mgnav.memory import build_memory
+    from mgnav.memory import build_memory, check_output_folder
     from mgnav.perception import load_encoder
     from mgnav.smg import SmgConfig
     from mgnav.viz.graph_picture import write_graph_picture
 
     if args.images and not args.poses:
         raise ConfigError("--images needs --poses (a TUM or COLMAP pose file)")
+    check_output_folder(Path(args.out))  # before the work, not after it
     if args.tour:
         from mgnav.sim import Tour
 
@@ -40,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         from mgnav.posed_images import load_posed_images
 
-        source = load_posed_images(args.images, args.poses, args.pose_format, args.up)
+        source = load_posed_images(args.images, args.poses, args.pose_format, args.up, max_dt=args.max_time_diff)
     encoder = load_encoder(args.encoder)
     segmenter = _segmenter(args.segmenter, source)
     config = SmgConfig(spacing=args.spacing, radius=args.radius)

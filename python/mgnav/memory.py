@@ -1,10 +1,13 @@
 """A scene's memory: the Sparse Spatial Memory Graph plus what the agent needs of its keyframes at run time
 (their tour poses and images, for metric re-localization and for pictures). Built from a tour (or a folder of
-posed images) with an encoder and a segmenter; saved as `graph.smg` + `keyframes.npz` in one folder."""
+posed images) with an encoder and a segmenter; saved as `graph.smg` + `keyframes.npz` in one folder, which is
+written beside its place and swapped in as a whole (a kill leaves the old memory or the new one, never a mix)."""
 
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -12,12 +15,15 @@ from typing import Any
 import numpy as np
 
 from mgnav import frames
-from mgnav.errors import GraphFileError
-from mgnav.io_utils import atomic_write
+from mgnav.errors import GraphFileError, InvalidInputError
+from mgnav.faults import point
+from mgnav.io_utils import NpzError, clean_stale_temps, current_umask, fsync_dir, read_npz, recover_dir, replace_dir
 from mgnav.smg import ObjectRows, SmgConfig, SparseMemoryGraph
 
 GRAPH_FILE = "graph.smg"
 KEYFRAMES_FILE = "keyframes.npz"
+# What a memory folder may hold; replacing a folder with anything else in it would delete that.
+MEMORY_FILES = frozenset({GRAPH_FILE, KEYFRAMES_FILE, "graph.png"})
 
 
 @dataclass
@@ -29,32 +35,79 @@ class SceneMemory:
     scan_seeds: np.ndarray  # (S, 2) float32 tour positions 0.5 m apart: where global localization starts looking
 
     def save(self, folder: str | os.PathLike) -> Path:
+        """Writes the memory to `folder`, replacing an older memory there as a whole."""
         folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        self.graph.save(folder / GRAPH_FILE)
-        def write(tmp: Path) -> None:
-            with open(tmp, "wb") as fh:
+        check_output_folder(folder)
+        recover_dir(folder)
+        clean_stale_temps(folder.parent)
+        tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".tmp"))
+        try:
+            os.chmod(tmp, 0o777 & ~current_umask())  # mkdtemp's 0700 would hide a shared cache from other users
+            self.graph.save(tmp / GRAPH_FILE)
+            with open(tmp / KEYFRAMES_FILE, "wb") as fh:
                 np.savez(fh, poses=self.keyframe_poses, images=self.keyframe_images, scan_map=self.scan_map,
                          scan_seeds=self.scan_seeds)
-
-        atomic_write(folder / KEYFRAMES_FILE, write)
+                fh.flush()
+                os.fsync(fh.fileno())
+            fsync_dir(tmp)
+            point("memory.replace", "written")
+            replace_dir(tmp, folder, fault="memory.replace")
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
         return folder
 
     @classmethod
     def load(cls, folder: str | os.PathLike) -> SceneMemory:
         folder = Path(folder)
+        recover_dir(folder)
+        if not folder.is_dir():
+            raise GraphFileError(f"memory folder {folder} does not exist")
         graph = SparseMemoryGraph.load(folder / GRAPH_FILE)
         try:
-            with np.load(folder / KEYFRAMES_FILE) as data:
-                poses, images = data["poses"], data["images"]
-                scan_map, scan_seeds = data["scan_map"], data["scan_seeds"]
-        except (OSError, KeyError, ValueError) as exc:
+            data = read_npz(folder / KEYFRAMES_FILE, ("poses", "images", "scan_map", "scan_seeds"))
+        except NpzError as exc:
             raise GraphFileError(f"{folder / KEYFRAMES_FILE} is missing or unreadable: {exc}") from None
+        poses, images, scan_map, scan_seeds = (data[k] for k in ("poses", "images", "scan_map", "scan_seeds"))
+        _check_arrays(folder / KEYFRAMES_FILE, poses, images, scan_map, scan_seeds)
         if len(poses) != len(graph.keyframes) or len(images) != len(graph.keyframes):
             raise GraphFileError(
                 f"{folder}: {len(poses)} keyframe poses / {len(images)} images for {len(graph.keyframes)} keyframes"
             )
         return cls(graph, poses, images, scan_map, scan_seeds)
+
+
+def check_output_folder(folder: Path) -> None:
+    """A clear error for an output folder that cannot hold a memory, before any work is lost on it."""
+    if folder.exists() and not folder.is_dir():
+        raise InvalidInputError(f"output {folder} is a file; expected a folder (new, empty or a memory)")
+    try:
+        folder.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise InvalidInputError(f"cannot create output folder {folder}: {exc.strerror}") from None
+    if not os.access(folder.parent, os.W_OK | os.X_OK):
+        raise InvalidInputError(f"output folder {folder}: {folder.parent} is not writable")
+    if folder.is_dir():
+        foreign = sorted(p.name for p in folder.iterdir() if p.name not in MEMORY_FILES)
+        if foreign:
+            raise InvalidInputError(f"output folder {folder} holds files that are not a memory ({foreign[:3]}); "
+                                    "replacing it would delete them: use a new or empty folder")
+
+
+def _check_arrays(path: Path, poses, images, scan_map, scan_seeds) -> None:
+    """Shapes and dtypes the agent relies on, so a damaged file fails here and not in the middle of a run."""
+    checks = (
+        ("poses", poses, poses.ndim == 2 and poses.shape[1:] == (3,) and poses.dtype.kind == "f"),
+        ("images", images, images.ndim == 4 and images.shape[3] == 3 and images.dtype == np.uint8),
+        ("scan_map", scan_map, scan_map.ndim == 2 and scan_map.shape[1:] == (2,) and scan_map.dtype.kind == "f"),
+        ("scan_seeds", scan_seeds, scan_seeds.ndim == 2 and scan_seeds.shape[1:] == (2,) and scan_seeds.dtype.kind == "f"),
+    )
+    for name, arr, ok in checks:
+        if not ok:
+            raise GraphFileError(f"{path}: array {name!r} has shape {arr.shape} and dtype {arr.dtype}, not what a "
+                                 "memory holds")
+        if arr.dtype.kind == "f" and not np.all(np.isfinite(arr)):
+            raise GraphFileError(f"{path}: array {name!r} holds NaN or infinite values")
 
 
 def build_memory(

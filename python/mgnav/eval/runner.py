@@ -22,12 +22,13 @@ from mgnav.eval.results import ResultsFolder
 class EpisodeTask:
     scene_seed: int
     episode_index: int
+    episode_id: str | None = None  # the id an --episodes-file gives this episode (its record's key)
 
     @property
     def key(self) -> tuple[str, str]:
         from mgnav.eval.episode import scene_id, episode_id
 
-        return (scene_id(self.scene_seed), episode_id(self.episode_index))
+        return (scene_id(self.scene_seed), self.episode_id or episode_id(self.episode_index))
 
 
 def plan_tasks(config: EvalConfig) -> list[EpisodeTask]:
@@ -35,9 +36,24 @@ def plan_tasks(config: EvalConfig) -> list[EpisodeTask]:
     seeds = list(config.scene_seeds)
     per, extra = divmod(config.episodes, len(seeds))
     tasks = []
+    file_ids = _file_episode_ids(config)
     for i, seed in enumerate(seeds):
-        tasks += [EpisodeTask(seed, k) for k in range(per + (1 if i < extra else 0))]
+        ids = file_ids.get(seed, [])
+        tasks += [EpisodeTask(seed, k, ids[k] if k < len(ids) else None) for k in range(per + (1 if i < extra else 0))]
     return tasks
+
+
+def _file_episode_ids(config: EvalConfig) -> dict[int, list[str]]:
+    """Scene seed -> the ids of its episodes in --episodes-file, in the order the worker indexes them."""
+    if not config.episodes_file:
+        return {}
+    from mgnav.eval.episode import scene_id
+    from mgnav.sim import load_episodes
+
+    by_scene: dict[str, list[str]] = {}
+    for e in load_episodes(config.episodes_file):
+        by_scene.setdefault(e.scene_id, []).append(e.episode_id)
+    return {seed: by_scene.get(scene_id(seed), []) for seed in config.scene_seeds}
 
 
 def model_fingerprint(config: EvalConfig) -> dict[str, str]:

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from mgnav.errors import ResultsError
-from mgnav.eval.results import CONFIG, summarize
+from mgnav.eval.results import CONFIG, read_records, summarize
 
 
 @dataclass
@@ -41,10 +41,9 @@ def discover(roots: list[str | Path]) -> list[Run]:
         for cfg in sorted([root / CONFIG] if (root / CONFIG).exists() else root.rglob(CONFIG)):
             try:
                 config = json.loads(cfg.read_text())
-            except json.JSONDecodeError as exc:
+            except (json.JSONDecodeError, UnicodeDecodeError) as exc:
                 raise ResultsError(f"{cfg} is not valid JSON: {exc}") from None
-            episodes = cfg.parent / "episodes.jsonl"
-            records = [json.loads(l) for l in episodes.read_text().splitlines() if l.strip()] if episodes.exists() else []
+            records = read_records(cfg.parent)  # a folder being written: its torn last line is skipped
             summary = summarize(records) if records else {"episodes": 0}
             runs.append(Run(cfg.parent, config, summary, records))
     if not runs:

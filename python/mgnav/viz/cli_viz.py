@@ -42,7 +42,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if not args.results:
         raise ConfigError(f"viz {args.what} needs --results FOLDER")
-    from mgnav.viz.results import episode_pictures, episode_video, read_results
+    from mgnav.viz.results import episode_pictures, episode_video, read_results, safe_name
 
     if args.what == "episodes":
         paths = episode_pictures(args.results, cache, args.out, args.limit)
@@ -57,6 +57,6 @@ def run(args: argparse.Namespace) -> int:
         scene_id, episode_id = records[0]["scene_id"], records[0]["episode_id"]
     else:
         raise ConfigError(f"{args.results} has no finished episode to film")
-    out = Path(args.out or Path(args.results) / f"{scene_id}_{episode_id}.mp4")
+    out = Path(args.out or Path(args.results) / f"{safe_name(scene_id, episode_id)}.mp4")
     print(episode_video(args.results, scene_id, episode_id, cache, out))
     return 0
