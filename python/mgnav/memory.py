@@ -40,7 +40,10 @@ class SceneMemory:
         check_output_folder(folder)
         recover_dir(folder)
         clean_stale_temps(folder.parent)
-        tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".tmp"))
+        try:
+            tmp = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".tmp"))
+        except OSError as exc:
+            raise InvalidInputError(f"cannot write memory folder {folder}: {exc.strerror}") from None
         try:
             os.chmod(tmp, 0o777 & ~current_umask())  # mkdtemp's 0700 would hide a shared cache from other users
             self.graph.save(tmp / GRAPH_FILE)

@@ -51,6 +51,17 @@ class SmgConfig:
     object_tau: float = 0.75  # cosine above which same-category objects are one instance
     top_k: int = 5  # candidate nodes kept after keyframe retrieval (N_o in the paper)
 
+    def __post_init__(self) -> None:
+        # Types and what fits the core's integers; the core checks the finer ranges when a graph is built.
+        for name in ("keyframes", "keyframe_pool", "top_k"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 0 <= v <= 1 << 20:
+                raise InvalidInputError(f"SmgConfig.{name} must be an integer within [0, {1 << 20}], got {v!r}")
+        for name in ("spacing", "radius", "object_tau"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not np.isfinite(v):
+                raise InvalidInputError(f"SmgConfig.{name} must be a finite number, got {v!r}")
+
     @classmethod
     def from_dict(cls, values: Mapping[str, Any]) -> SmgConfig:
         # The core stores float32: print-round them back so 0.3 reads 0.3, not 0.30000001192.

@@ -46,12 +46,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
     from mgnav.errors import ConfigError
     from mgnav.eval.config import EvalConfig, parse_seeds
     from mgnav.eval.runner import evaluate
 
-    if args.workers < 1:
-        raise ConfigError(f"--workers must be at least 1, got {args.workers}")
+    if not 1 <= args.workers <= 1024:
+        raise ConfigError(f"--workers must be within [1, 1024], got {args.workers}")
+    if args.policy != "shipped" and not Path(args.policy).is_file():
+        raise ConfigError(f"--policy {args.policy!r} is neither 'shipped' nor an existing checkpoint file")
     config = EvalConfig(
         task=args.task,
         episodes=args.episodes,

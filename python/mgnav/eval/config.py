@@ -10,6 +10,7 @@ from mgnav.errors import ConfigError
 from mgnav.sim.seeds import EVAL_SEED_START, parse_seeds  # noqa: F401  (re-exported for the CLI)
 
 TASKS = ("imagenav", "instance-imagenav")
+MAX_EPISODES = 1_000_000  # one run; a larger count is a typo (a million episodes take weeks on a cluster)
 BACKENDS = ("local", "ray")
 LOCALIZATION = ("visual", "start-pose")
 GOAL_PLACEMENT = ("auto", "depth", "local", "object", "view", "none")
@@ -50,8 +51,8 @@ class EvalConfig:
             raise ConfigError(f"unknown task {self.task!r}; expected one of {', '.join(TASKS)}")
         if self.variant not in VARIANTS:
             raise ConfigError(f"unknown variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
-        if self.episodes < 1:
-            raise ConfigError(f"--episodes must be at least 1, got {self.episodes}")
+        if not 1 <= self.episodes <= MAX_EPISODES:  # checked before the episode list is made
+            raise ConfigError(f"--episodes must be within [1, {MAX_EPISODES}], got {self.episodes}")
         if self.localization not in LOCALIZATION:
             raise ConfigError(f"unknown localization {self.localization!r}; expected one of {', '.join(LOCALIZATION)}")
         if self.goal_placement not in GOAL_PLACEMENT:

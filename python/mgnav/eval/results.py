@@ -129,6 +129,13 @@ def unlock(root: str | os.PathLike) -> None:
         os.close(fd)
 
 
+def _write_config(path: Path, config: dict[str, Any]) -> None:
+    try:
+        atomic_write_json(path, config)
+    except OSError as exc:  # a read-only folder or a full disk: say so before any episode runs
+        raise ResultsError(f"cannot write {path}: {exc.strerror}") from None
+
+
 @dataclass
 class ResultsFolder:
     root: Path
@@ -165,9 +172,9 @@ class ResultsFolder:
                     f"{root} holds results of another configuration ({shown}); use another --out to keep them apart"
                 )
             if old != config:  # only the episode count changed: the run grows (or is read back) in place
-                atomic_write_json(config_path, config)
+                _write_config(config_path, config)
         else:
-            atomic_write_json(config_path, config)
+            _write_config(config_path, config)
         folder = cls(root, config)
         folder.records = folder._read_and_repair()
         return folder

@@ -18,7 +18,8 @@ import numpy as np
 from tqdm import tqdm
 
 from mgnav.errors import InvalidInputError
-from mgnav.io_utils import atomic_write
+from mgnav.faults import point
+from mgnav.io_utils import NpzError, atomic_write, clean_stale_temps, read_npz
 from mgnav.perception.encoder import Encoder
 from mgnav.perception.objects import ObjectEmbedder
 from mgnav.perception.segment import Segmenter
@@ -50,19 +51,33 @@ class TourEmbeddings:
         def write(tmp: Path) -> None:
             with open(tmp, "wb") as f:  # a file object, so numpy does not append ".npz" to the temp name
                 np.savez(f, key=np.array(key), version=CACHE_VERSION, **arrays)
+            point("cache.publish", Path(path).name)  # fault tests: the entry is written, not yet published
 
         return atomic_write(path, write)
 
     @classmethod
     def load(cls, path: str | os.PathLike, key: str) -> TourEmbeddings | None:
         """The cached embeddings, or None when the file is absent, unreadable or made under another key."""
+        fields = tuple(cls.__dataclass_fields__)
         try:
-            with np.load(path) as data:
-                if int(data["version"]) != CACHE_VERSION or str(data["key"]) != key:
-                    return None
-                return cls(**{k: data[k] for k in cls.__dataclass_fields__})
-        except (OSError, KeyError, ValueError, EOFError):
+            data = read_npz(path, ("version", "key", *fields))
+        except NpzError:  # absent, truncated or damaged: the entry is recomputed and written again
             return None
+        try:
+            if int(data["version"]) != CACHE_VERSION or str(data["key"]) != key:
+                return None
+        except (TypeError, ValueError):
+            return None
+        entry = cls(**{k: data[k] for k in fields})
+        return entry if entry._consistent() else None
+
+    def _consistent(self) -> bool:
+        """Shapes that agree with each other (a damaged entry is recomputed, never used)."""
+        k = len(self.object_frame)
+        return (self.cls.ndim == 2 and self.object_embedding.ndim == 2 and self.object_frame.ndim == 1
+                and len(self.object_category) == k and len(self.object_score) == k and len(self.object_embedding) == k
+                and (k == 0 or self.object_embedding.shape[1] == self.cls.shape[1])
+                and bool(np.all(np.isfinite(self.cls))) and bool(np.all(np.isfinite(self.object_embedding))))
 
 
 def tour_content_hash(tour: TourLike) -> str:
@@ -101,6 +116,7 @@ def embed_tour(
     path = key = None
     if cache_dir is not None:
         key = cache_key(tour, encoder, segmenter, cls_weight)
+        clean_stale_temps(cache_dir)  # temp files of killed writers, hours old
         path = Path(cache_dir) / f"tour-{hashlib.sha256(key.encode()).hexdigest()[:24]}.npz"
         cached = TourEmbeddings.load(path, key)
         if cached is not None:

@@ -6,6 +6,8 @@ from mgnav.errors import ConfigError
 
 TRAIN_SEEDS = range(0, 1000)
 EVAL_SEED_START = 1000
+MAX_SEED = 2**31 - 1  # scene generators seed numpy with it
+MAX_SEEDS = 100_000  # scenes in one list: checked before the list is made, so a typo cannot fill the memory
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -13,16 +15,16 @@ def parse_seeds(text: str) -> list[int]:
     for chunk in str(text).split(","):
         chunk = chunk.strip()
         try:
-            if "-" in chunk:
-                lo, hi = (int(v) for v in chunk.split("-", 1))
-                if hi < lo:
-                    raise ValueError
-                seeds += range(lo, hi + 1)
-            else:
-                seeds.append(int(chunk))
+            lo, hi = (int(v) for v in chunk.split("-", 1)) if "-" in chunk else (int(chunk),) * 2
         except ValueError:
-            raise ConfigError(f"bad scene seed range {text!r}; expected e.g. '1000-1009', '3' or '1,4,7'") from None
-    if not seeds or min(seeds) < 0:
+            lo = hi = -1
+        if hi < lo or lo < 0:
+            raise ConfigError(f"bad scene seed range {text!r}; expected e.g. '1000-1009', '3' or '1,4,7'")
+        if hi > MAX_SEED or hi - lo + 1 + len(seeds) > MAX_SEEDS:
+            raise ConfigError(f"scene seeds {chunk!r} are too many or too large: seeds go up to {MAX_SEED} and one "
+                              f"list holds at most {MAX_SEEDS} seeds")
+        seeds += range(lo, hi + 1)
+    if not seeds:
         raise ConfigError(f"scene seeds {text!r} must be non-negative integers")
     return list(dict.fromkeys(seeds))
 

@@ -29,6 +29,7 @@ import numpy as np
 from tqdm import tqdm
 
 from mgnav.errors import InvalidInputError, SceneError
+from mgnav.io_utils import clean_stale_temps, current_umask
 from mgnav.sim.render import yaw_quaternion
 from mgnav.sim.world import AgentState, World, wrap_angle
 
@@ -138,8 +139,10 @@ def record_tour(world: World, out: str | os.PathLike[str], config: TourConfig | 
     out = Path(out)
     positions, yaws, rooms, at_stop = plan_tour(world, config)
     out.parent.mkdir(parents=True, exist_ok=True)
+    clean_stale_temps(out.parent)  # folders of recordings killed hours ago (younger ones may be live)
     tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
     try:
+        os.chmod(tmp, 0o777 & ~current_umask())  # mkdtemp's 0700 would hide a shared cache from other users
         for sub in ("rgb", "depth", "instance"):
             (tmp / sub).mkdir()
         for i in tqdm(range(len(positions)), desc="tour frames", disable=not progress):
