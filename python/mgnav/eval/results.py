@@ -103,9 +103,14 @@ _LOCKS: dict[Path, int] = {}
 
 def _lock(root: Path) -> None:
     key = root.resolve()
-    if key in _LOCKS:
-        return
     path = root / LOCK
+    if key in _LOCKS:
+        try:
+            if os.stat(path).st_ino == os.fstat(_LOCKS[key]).st_ino:
+                return
+        except OSError:
+            pass
+        os.close(_LOCKS.pop(key))  # the folder was removed and made again: lock the new one
     try:
         fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
     except OSError as exc:
