@@ -150,7 +150,8 @@ def read_npz(path: str | os.PathLike, keys: tuple[str, ...], max_bytes: int = 8 
         raise NpzError(f"{path} does not exist") from None
     except NpzError:
         raise
-    except (OSError, EOFError, ValueError, zipfile.BadZipFile, zlib.error, NotImplementedError) as exc:
+    except (OSError, EOFError, ValueError, zipfile.BadZipFile, zlib.error, NotImplementedError, RuntimeError) as exc:
+        # RuntimeError: a flipped flag bit marks a member encrypted
         raise NpzError(f"{path} is truncated or corrupted: {exc}") from None
     return out
 

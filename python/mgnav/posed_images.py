@@ -20,6 +20,7 @@ from mgnav.errors import InvalidInputError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 QUAT_NORM_TOLERANCE = 0.01  # pose files print 4-8 decimals; a larger error is a wrong value, not rounding
+MAX_COORDINATE = 1e6  # metres; beyond it float32 positions lose centimetres (and overflow far beyond)
 MIN_SIDE = 8  # pixels; the encoders resize to 64-224 and a 1 x 1 view holds no place
 MAX_PIXELS = 40_000_000  # per image, checked in the header before decoding (a 60000 x 60000 PNG is 10 GB)
 # Camera convention change: OpenCV (y down, z forward) -> OpenGL/Habitat (y up, -z forward).
@@ -353,7 +354,14 @@ def load_posed_images(images: str | os.PathLike, poses: str | os.PathLike, fmt: 
             raise InvalidInputError(f"pose of {name} is not finite")
         pos.append(world @ centre)
         rot.append(matrix_to_quat(world @ quat_to_matrix(q) @ _CV_TO_GL))
-    return PosedImages([files[n] for n in names], np.asarray(pos, np.float32), np.asarray(rot, np.float32))
+    with np.errstate(over="ignore", invalid="ignore"):
+        positions, rotations = np.asarray(pos, np.float32), np.asarray(rot, np.float32)
+    bad = ~np.all(np.isfinite(positions), axis=1) | (np.abs(positions).max(axis=1, initial=0) > MAX_COORDINATE)
+    if bad.any():
+        name = names[int(np.flatnonzero(bad)[0])]
+        raise InvalidInputError(f"pose of {name} lies {np.abs(np.asarray(pos)[bad][0]).max():.3g} m out, beyond the "
+                                f"{MAX_COORDINATE:g} m a scene can span")
+    return PosedImages([files[n] for n in names], positions, rotations)
 
 
 def write_posed_images(folder: str | os.PathLike, rgbs, positions: np.ndarray, rotations: np.ndarray) -> None:

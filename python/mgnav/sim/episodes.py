@@ -189,7 +189,7 @@ class Episode:
             )
         except EpisodeError:
             raise
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
+        except (KeyError, TypeError, ValueError, IndexError, OverflowError) as exc:
             raise EpisodeError(f"malformed episode {d.get('episode_id', '?') if isinstance(d, dict) else '?'}: {exc!r}") from exc
         ep.validate()
         return ep
@@ -237,7 +237,8 @@ def load_episodes(path: str | os.PathLike[str]) -> list[Episode]:
         data = json.loads(gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw)
     except FileNotFoundError as exc:
         raise EpisodeError(f"episode file {str(path)!r} does not exist") from exc
-    except (OSError, EOFError, UnicodeDecodeError, json.JSONDecodeError, gzip.BadGzipFile) as exc:
+    except (OSError, EOFError, UnicodeDecodeError, json.JSONDecodeError, gzip.BadGzipFile, zlib.error,
+            RecursionError) as exc:
         raise EpisodeError(f"episode file {str(path)!r} does not parse: {exc}") from exc
     if not isinstance(data, dict) or "episodes" not in data or not isinstance(data["episodes"], list):
         raise EpisodeError(f"episode file {str(path)!r} has no 'episodes' list")
