@@ -18,10 +18,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import cv2
-
-    from mgnav.errors import GraphFileError, InvalidInputError
+    from mgnav.errors import GraphFileError
     from mgnav.memory import SceneMemory
+    from mgnav.posed_images import read_image
     from mgnav.perception import load_encoder
 
     memory = SceneMemory.load(args.graph)
@@ -31,10 +30,7 @@ def run(args: argparse.Namespace) -> int:
         raise GraphFileError(
             f"{args.graph} was built with encoder {built_with!r}, not {encoder.name!r}: embeddings would not compare"
         )
-    image = cv2.imread(args.image, cv2.IMREAD_COLOR)
-    if image is None:
-        raise InvalidInputError(f"query image {args.image} cannot be read")
-    rgb = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    rgb = read_image(args.image)  # header checked first: a 60000 x 60000 PNG is refused, not decoded
     cls = encoder.encode(rgb[None]).cls[0]
     loc = memory.graph.localize(cls, mode=args.mode)
     p = memory.graph.positions[loc.node]

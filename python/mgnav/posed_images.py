@@ -252,6 +252,20 @@ def image_size(path: Path) -> tuple[int, int]:
     raise InvalidInputError(f"image {path} is not a readable PNG or JPEG (no size in its header)")
 
 
+def read_image(path: str | os.PathLike, max_pixels: int = MAX_PIXELS) -> np.ndarray:
+    """An RGB image, its size checked in the header before any pixel is decoded."""
+    path = Path(path)
+    if not path.is_file():
+        raise InvalidInputError(f"image {path} does not exist")
+    w, h = image_size(path)
+    if w * h > max_pixels or w < 1 or h < 1:
+        raise InvalidInputError(f"image {path} declares {w} x {h} px; expected 1 to {max_pixels} pixels")
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise InvalidInputError(f"image {path} cannot be read (damaged or not an image)")
+    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+
+
 def _match_timestamps(files: dict[str, Path], table: dict[str, tuple], max_dt: float) -> dict[str, str] | None:
     """Image key -> pose key by nearest timestamp within `max_dt` seconds, each pose used once, closest pairs
     first (the way TUM's association tool pairs two streams); None when the names are not timestamps."""
