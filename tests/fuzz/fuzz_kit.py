@@ -87,6 +87,7 @@ class Target:
     check: Callable[[object], None]  # raises WrongData for a value a checked file cannot hold
     prepare: Callable[[Path], None] = lambda folder: None  # what else the folder needs (images, a graph)
     xfail: str | None = None  # why "wrong data" is still expected (work in another branch)
+    mutator: Callable[[bytes, np.random.Generator], bytes] | None = None  # default: `mutate`
 
 
 def _alarm(signum, frame):
@@ -132,7 +133,7 @@ def fuzz(target: Target, n: int, seed: int, work: Path, keep: bool = True) -> tu
     counts: Counter = Counter()
     findings, kinds = [], set()
     for _ in range(n):
-        data = mutate(target.seed, rng)
+        data = (target.mutator or mutate)(target.seed, rng)
         outcome, detail = classify(target, data, work / "case")
         counts[outcome] += 1
         if outcome not in ("accepted", "clean error"):
@@ -192,7 +193,21 @@ def graph_target(work: Path) -> Target:
     reference = _graph_summary(SparseMemoryGraph.load(path))
     return Target("graph", path.read_bytes(), "graph.smg",
                   lambda f: _graph_summary(SparseMemoryGraph.load(f / "graph.smg")),
-                  _same_as(reference, "graph.smg"),
+                  _same_as(reference, "graph.smg"))
+
+
+def header_flip(data: bytes, rng: np.random.Generator) -> bytes:
+    """One bit flipped inside a graph file's JSON header (u64 length, then the header)."""
+    (length,) = struct.unpack_from("<Q", data, 0)
+    buf = bytearray(data)
+    i = 8 + int(rng.integers(length))
+    buf[i] ^= 1 << int(rng.integers(8))
+    return bytes(buf)
+
+
+def graph_header_target(work: Path) -> Target:
+    base = graph_target(work)
+    return Target("graph header (1-bit flips)", base.seed, base.file_name, base.load, base.check, mutator=header_flip,
                   xfail="the header's config and metadata are not covered by the checksum yet (helper rust's branch)")
 
 
@@ -336,4 +351,4 @@ def results_target() -> Target:
 
 def all_targets(work: Path) -> list[Target]:
     work.mkdir(parents=True, exist_ok=True)
-    return [graph_target(work), keyframes_target(work), *episodes_targets(), *pose_targets(work), results_target()]
+    return [graph_target(work), graph_header_target(work), keyframes_target(work), *episodes_targets(), *pose_targets(work), results_target()]

@@ -5,7 +5,7 @@ Longer: MGNAV_FUZZ_ITERATIONS=20000 python -m pytest tests/fuzz"""
 import pytest
 from fuzz_kit import CORPUS, all_targets, classify, fuzz, iterations
 
-TARGETS = ["graph", "keyframes.npz", "episodes.json", "episodes.json.gz", "TUM poses", "COLMAP images.txt",
+TARGETS = ["graph", "graph header (1-bit flips)", "keyframes.npz", "episodes.json", "episodes.json.gz", "TUM poses", "COLMAP images.txt",
            "COLMAP images.bin", "results episodes.jsonl"]
 
 
@@ -17,7 +17,7 @@ def targets(tmp_path_factory):
 def _params():
     for name in TARGETS:
         marks = []
-        if name == "graph":
+        if name == "graph header (1-bit flips)":
             marks.append(pytest.mark.xfail(reason="header config/metadata flips load as wrong data until the header "
                                                   "checksum of helper rust's branch is merged", strict=False))
         yield pytest.param(name, marks=marks, id=name)
