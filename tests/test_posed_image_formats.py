@@ -127,3 +127,22 @@ def test_rotation_round_trip_still_holds(tmp_path):
     _, rot = _export(tmp_path)
     loaded = load_posed_images(tmp_path / "images", tmp_path / "images.txt")
     assert all(np.allclose(quat_to_matrix(a), quat_to_matrix(b), atol=1e-5) for a, b in zip(loaded.rotations, rot))
+
+
+def test_a_query_image_is_checked_before_decoding(tmp_path):
+    import zlib
+
+    from mgnav.posed_images import read_image
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    (tmp_path / "bomb.png").write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", 60000, 60000, 8, 2,
+                                                                                          0, 0, 0)))
+    with pytest.raises(InvalidInputError, match="declares 60000 x 60000 px"):
+        read_image(tmp_path / "bomb.png")
+    (tmp_path / "text.png").write_text("not an image")
+    with pytest.raises(InvalidInputError, match="not a readable PNG or JPEG"):
+        read_image(tmp_path / "text.png")
+    cv2.imwrite(str(tmp_path / "ok.jpg"), np.full((10, 12, 3), 128, np.uint8))
+    assert read_image(tmp_path / "ok.jpg").shape == (10, 12, 3)
