@@ -80,7 +80,10 @@ def episode_video(folder: str | Path, scene_id: str, episode_id: str, cache: str
     config = EvalConfig.from_json(config_json)
     worker = EpisodeWorker(config, Path(cache))
     seed = scene_seed(scene_id)
-    index = next(i for i, e in enumerate(worker._load_scene(seed)["episodes"]) if e.episode_id == episode_id)
+    index = next((i for i, e in enumerate(worker._load_scene(seed)["episodes"]) if e.episode_id == episode_id), None)
+    if index is None:
+        raise ResultsError(f"episode {scene_id}:{episode_id} is in {folder} but not among the episodes its "
+                           "configuration makes (was --episodes-file changed?)")
     recorder = EpisodeRecorder("imagegoal" if config.task == "imagenav" else "instance_imagegoal")
     worker.run(seed, index, recorder=recorder)
     return recorder.write(out)
