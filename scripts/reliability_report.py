@@ -32,10 +32,12 @@ def fuzz_table(n: int, seed: int, work: Path) -> list[str]:
     for target in all_targets(work / "seeds"):
         t0 = time.perf_counter()
         counts, findings = fuzz(target, n, seed, work / "fuzz", keep=False)
-        note = f" (expected until: {target.xfail})" if target.xfail and counts["wrong data"] else ""
+        note = " (†)" if target.xfail and counts["wrong data"] else ""
         rows.append(f"| {target.name}{note} | {n} | " + " | ".join(str(counts[o]) for o in OUTCOMES) + " |")
         print(f"  {target.name}: {dict(counts)} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
-    return rows
+    from fuzz_kit import HEADER_XFAIL
+
+    return rows + ["", f"(†) wrong data expected until {HEADER_XFAIL}."]
 
 
 def fault_table(kills: int, work: Path) -> list[str]:

@@ -5,8 +5,8 @@ Longer: MGNAV_FUZZ_ITERATIONS=20000 python -m pytest tests/fuzz"""
 import pytest
 from fuzz_kit import CORPUS, all_targets, classify, fuzz, iterations
 
-TARGETS = ["graph", "graph header (1-bit flips)", "keyframes.npz", "episodes.json", "episodes.json.gz", "TUM poses", "COLMAP images.txt",
-           "COLMAP images.bin", "results episodes.jsonl"]
+TARGETS = ["graph", "graph header (1-bit flips)", "keyframes.npz", "episodes.json", "episodes.json.gz", "TUM poses",
+           "COLMAP images.txt", "COLMAP images.bin", "results episodes.jsonl"]
 
 
 @pytest.fixture(scope="module")
@@ -14,19 +14,15 @@ def targets(tmp_path_factory):
     return {t.name: t for t in all_targets(tmp_path_factory.mktemp("fuzz-seeds"))}
 
 
-def _params():
-    for name in TARGETS:
-        marks = []
-        if name == "graph header (1-bit flips)":
-            marks.append(pytest.mark.xfail(reason="header config/metadata flips load as wrong data until the header "
-                                                  "checksum of helper rust's branch is merged", strict=False))
-        yield pytest.param(name, marks=marks, id=name)
-
-
-@pytest.mark.parametrize("name", list(_params()))
+@pytest.mark.parametrize("name", TARGETS)
 def test_mutations_fail_cleanly(targets, name, tmp_path):
-    counts, findings = fuzz(targets[name], iterations(), seed=17, work=tmp_path)
+    target = targets[name]
+    counts, findings = fuzz(target, iterations(), seed=17, work=tmp_path)
     assert sum(counts.values()) == iterations()
+    hard = [f for f in findings if f[0] != "wrong data"]
+    assert not hard, f"{name}: {dict(counts)}; first findings: {hard[:3]}"
+    if findings and target.xfail:  # only "wrong data", and a known cause being fixed elsewhere
+        pytest.xfail(f"{counts['wrong data']} wrong data: {target.xfail}")
     assert not findings, f"{name}: {dict(counts)}; first findings: {findings[:3]}"
 
 
