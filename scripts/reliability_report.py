@@ -37,7 +37,7 @@ def fuzz_table(n: int, seed: int, work: Path) -> list[str]:
         print(f"  {target.name}: {dict(counts)} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     from fuzz_kit import HEADER_XFAIL
 
-    return rows + ["", f"(†) wrong data expected until {HEADER_XFAIL}."]
+    return rows + ["", f"(†) wrong data is expected while {HEADER_XFAIL}."]
 
 
 def fault_table(kills: int, work: Path) -> list[str]:
