@@ -269,6 +269,9 @@ def read_image(path: str | os.PathLike, max_pixels: int = MAX_PIXELS) -> np.ndar
 def _match_timestamps(files: dict[str, Path], table: dict[str, tuple], max_dt: float) -> dict[str, str] | None:
     """Image key -> pose key by nearest timestamp within `max_dt` seconds, each pose used once, closest pairs
     first (the way TUM's association tool pairs two streams); None when the names are not timestamps."""
+    stems = [PurePosixPath(k).name for k in (*files, *table)]
+    if not all("." in n for n in stems):  # TUM timestamps are seconds with decimals; '000001' is a frame number
+        return None
     try:
         image_t = {k: float(PurePosixPath(k).name) for k in files}
         pose_t = {k: float(PurePosixPath(k).name) for k in table}
