@@ -22,7 +22,7 @@ from typing import Any
 from mgnav.errors import ResultsError
 from mgnav import faults
 from mgnav.faults import point
-from mgnav.io_utils import atomic_write_bytes, atomic_write_json
+from mgnav.io_utils import atomic_write_bytes, atomic_write_json, clean_stale_temps
 
 EPISODES = "episodes.jsonl"
 QUARANTINE = "episodes.bad.jsonl"
@@ -161,6 +161,7 @@ class ResultsFolder:
         if not os.access(root, os.W_OK | os.X_OK):
             raise ResultsError(f"results folder {root} is not writable")
         _lock(root)
+        clean_stale_temps(root, max_age_s=3600.0)  # the folder is ours now: temp files of killed runs go
         config_path = root / CONFIG
         if config_path.exists():
             try:

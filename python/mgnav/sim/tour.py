@@ -29,7 +29,7 @@ import numpy as np
 from tqdm import tqdm
 
 from mgnav.errors import InvalidInputError, SceneError
-from mgnav.io_utils import clean_stale_temps, current_umask
+from mgnav.io_utils import clean_stale_temps, current_umask, replace_dir
 from mgnav.sim.render import yaw_quaternion
 from mgnav.sim.world import AgentState, World, wrap_angle
 
@@ -177,13 +177,7 @@ def record_tour(world: World, out: str | os.PathLike[str], config: TourConfig | 
 
 
 def _replace_dir(tmp: Path, out: Path) -> None:
-    if out.exists():
-        trash = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".old"))
-        os.replace(out, trash / "tour")
-        os.replace(tmp, out)
-        shutil.rmtree(trash, ignore_errors=True)
-    else:
-        os.replace(tmp, out)
+    replace_dir(tmp, out, fault="tour.replace")  # one-step swap: a kill never leaves the cache without a tour
 
 
 class Tour:
