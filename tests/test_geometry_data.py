@@ -9,7 +9,7 @@ import pytest
 
 from mgnav.errors import ConfigError
 from mgnav.frames import relative
-from mgnav.policy.geometry_data import (
+from mgnav.lab.geometry_data import (
     PairConfig,
     PairShards,
     parse_seeds,

@@ -9,7 +9,7 @@ import torch
 
 from mgnav.cli import main
 from mgnav.errors import CheckpointError, ConfigError
-from mgnav.policy import train_geometry
+from mgnav.lab import train_geometry
 from mgnav.policy.vggt_loading import load_geometry
 from test_geometry_data import BoxRoom
 
@@ -74,7 +74,7 @@ def test_augmentations_are_what_the_geometry_says():
 
     import numpy as np
 
-    from mgnav.policy.geometry_data import relative_pose_target
+    from mgnav.lab.geometry_data import relative_pose_target
 
     room = BoxRoom(width=6.0, depth=5.0, size=16)
     (pa, ya), (pb, yb) = (np.array([2.0, 0.88, 1.5]), 0.4), (np.array([3.1, 0.88, 2.7]), -0.3)

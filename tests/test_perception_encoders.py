@@ -195,8 +195,8 @@ def test_conv_stem_vit_keeps_the_token_grid_and_round_trips(tmp_path):
 
 
 def test_place_rule_and_loss():
-    from mgnav.perception.place_data import PositiveRule
-    from mgnav.perception.train_encoder import multi_positive_infonce
+    from mgnav.lab.place_data import PositiveRule
+    from mgnav.lab.train_encoder import multi_positive_infonce
 
     rule = PositiveRule()
     pos = np.array([[0, 0, 0], [0.5, 0, 0], [2.0, 0, 0], [6.0, 0, 0], [0, 0, 0]], float)

@@ -4,7 +4,7 @@ import numpy as np
 import torch
 
 from mgnav.perception import ClassicalEncoder, GroundTruthSegmenter, RealismProfile, load_encoder
-from mgnav.perception.recall import Queries, SceneResult, correct_nodes, scene_recall
+from mgnav.lab.recall import Queries, SceneResult, correct_nodes, scene_recall
 from mgnav.smg import SmgConfig
 
 torch.set_num_threads(1)

@@ -16,7 +16,7 @@ from mgnav.policy.critic import (
     robot_to_local_xyz,
     select_sample,
 )
-from mgnav.policy.policy_data import arc_trajectory
+from mgnav.lab.policy_data import arc_trajectory
 from mgnav.policy.tracking import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
 
 

@@ -10,7 +10,7 @@ import torch
 
 from mgnav.errors import ConfigError
 from mgnav.policy import NavDPNetwork, PolicyConfig
-from mgnav.policy.policy_data import (
+from mgnav.lab.policy_data import (
     IMAGE,
     POINT,
     ExpertDataConfig,
@@ -23,7 +23,7 @@ from mgnav.policy.policy_data import (
     world_to_robot_batch,
     write_shard,
 )
-from mgnav.policy.train_policy import TrainConfig, displacements, generate_data, parse_range, train
+from mgnav.lab.train_policy import TrainConfig, displacements, generate_data, parse_range, train
 
 torch.set_num_threads(1)
 
@@ -153,7 +153,7 @@ class PairGeometry:
 
 
 def test_geometry_tokens_are_cached_and_train_the_adapter(tmp_path):
-    from mgnav.policy.train_policy import attach_geometry
+    from mgnav.lab.train_policy import attach_geometry
 
     data = generate_scene_samples(SquareRoom(), 0, ExpertDataConfig(horizon=6, image_size=16, samples_per_scene=16, critic_candidates=3))
     geo = PairGeometry()
@@ -177,7 +177,7 @@ def test_geometry_tokens_are_cached_and_train_the_adapter(tmp_path):
 def test_stop_threshold_calibration_prefers_precise_stops(tmp_path):
     from mgnav.policy import save_checkpoint
     from mgnav.policy.navpolicy import calibrated_stop_threshold
-    from mgnav.policy.train_policy import calibrate_stop_threshold
+    from mgnav.lab.train_policy import calibrate_stop_threshold
 
     rng = np.random.default_rng(0)
     labels = rng.random(400) < 0.3

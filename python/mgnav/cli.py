@@ -23,8 +23,8 @@ COMMANDS: dict[str, str] = {
     "table": "mgnav.eval.cli_table",
     "compare": "mgnav.eval.cli_compare",
     "viz": "mgnav.viz.cli_viz",
-    "recall": "mgnav.perception.cli_recall",
-    "policy-eval": "mgnav.policy.cli_policy_eval",
+    "recall": "mgnav.lab.cli_recall",
+    "policy-eval": "mgnav.lab.cli_policy_eval",
 }
 
 # Commands with sub-commands: `mgnav train encoder`, `mgnav bench core`, ...
@@ -32,10 +32,10 @@ GROUPS: dict[str, tuple[str, dict[str, str]]] = {
     "train": (
         "train the compact models of the embedded default",
         {
-            "encoder": "mgnav.perception.train_encoder",
-            "geometry": "mgnav.policy.train_geometry",
-            "depth": "mgnav.perception.train_depth",
-            "policy": "mgnav.policy.train_policy",
+            "encoder": "mgnav.lab.train_encoder",
+            "geometry": "mgnav.lab.train_geometry",
+            "depth": "mgnav.lab.train_depth",
+            "policy": "mgnav.lab.train_policy",
         },
     ),
     "bench": (

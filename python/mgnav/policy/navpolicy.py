@@ -276,6 +276,17 @@ def save_checkpoint(network: NavDPNetwork, path: str | Path, extra: dict[str, An
     return atomic_write(path, lambda p: save_file(tensors, str(p), metadata=metadata))
 
 
+def file_digest(path: str | Path) -> str:
+    """The first 16 hex digits of a file's sha256: how a policy checkpoint names the geometry it was trained on."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()[:16]
+
+
 def read_checkpoint(path: str | Path) -> tuple[PolicyConfig, dict[str, torch.Tensor], dict[str, str]]:
     from safetensors import safe_open
 
@@ -357,8 +368,6 @@ def _matching_geometry(path: Path, device: str) -> GeometrySource:
         raise CheckpointError(
             f"{path} was trained without geometry tokens, so its adapter is untrained: load it with adapter=False"
         )
-    from mgnav.policy.train_policy import file_digest
-
     shipped = SHIPPED_DIR / WEIGHTS_NAME
     digest = file_digest(shipped) if shipped.is_file() else None
     if digest is not None and not recorded.endswith(f":{digest}"):

@@ -22,7 +22,7 @@ from torch import Tensor
 
 from mgnav.errors import CheckpointError, ConfigError
 from mgnav.io_utils import atomic_write, atomic_write_json
-from mgnav.policy.geometry import GeometryConfig, GeometryModel
+from mgnav.policy.geometry_model import GeometryConfig, GeometryModel
 
 FORMAT = "mgnav-geometry/1"
 WEIGHTS_NAME = "model.safetensors"

@@ -24,7 +24,7 @@ from mgnav.errors import CheckpointError, ConfigError
 from mgnav.io_utils import atomic_write, atomic_write_json
 from mgnav.perception.compact import SHIPPED_WEIGHTS, save_vit
 from mgnav.perception.images import IMAGENET_MEAN, IMAGENET_STD
-from mgnav.perception.place_data import PairConfig, PlaceFrames, PositiveRule, load_place_frames
+from mgnav.lab.place_data import PairConfig, PlaceFrames, PositiveRule, load_place_frames
 from mgnav.perception.vit import COMPACT_SPEC, build_vit
 
 HELP = "train the compact encoder (place recognition on training-split scenes)"

@@ -27,7 +27,7 @@ from mgnav.errors import ConfigError
 from mgnav.io_utils import atomic_write, atomic_write_json, atomic_write_npz, atomic_write_text
 from mgnav.perception.depth import SHIPPED_DIR, WEIGHTS_NAME, DepthConfig, MonoDepth, save_depth, to_input
 from mgnav.sim.seeds import parse_seeds
-from mgnav.training import add_run_arguments, check_seed_split, resume, save_checkpoint, warmup_cosine_lr
+from mgnav.lab.training import add_run_arguments, check_seed_split, resume, save_checkpoint, warmup_cosine_lr
 
 HELP = "train the monocular depth network that places goal images on the scan map"
 SEEDS_PER_SHARD = 10
@@ -56,7 +56,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def scene_views(seed: int, count: int, config: DepthConfig) -> dict[str, np.ndarray]:
     """`count` views of scene `seed`: RGB at the model's input size, depth at its output size (area mean)."""
-    from mgnav.policy.geometry_data import area_resize, world_source
+    from mgnav.lab.geometry_data import area_resize, world_source
 
     rng = np.random.default_rng([seed, 104729])  # views depend only on the scene seed
     source = world_source(seed, config.image_size)

@@ -26,8 +26,8 @@ import torch.nn.functional as F
 from mgnav.errors import ConfigError
 from mgnav.io_utils import atomic_write, atomic_write_json
 from mgnav.policy.navdp import NavDPNetwork, PolicyConfig
-from mgnav.policy.navpolicy import DEFAULT_CHECKPOINT, save_checkpoint
-from mgnav.policy.policy_data import IMAGE, POINT, ExpertDataConfig, generate_scene_samples, load_shards, shard_path, write_shard
+from mgnav.policy.navpolicy import DEFAULT_CHECKPOINT, file_digest, save_checkpoint
+from mgnav.lab.policy_data import IMAGE, POINT, ExpertDataConfig, generate_scene_samples, load_shards, shard_path, write_shard
 
 HELP = "generate expert data on training scenes and train the local diffusion policy (resumable)"
 
@@ -69,7 +69,7 @@ def generate_data(folder: Path, seeds: range, config: ExpertDataConfig, make_wor
     if not todo:
         return
     if make_world is None:
-        from mgnav.policy.sim_expert import SimExpertWorld
+        from mgnav.lab.sim_expert import SimExpertWorld
 
         make_world = SimExpertWorld.from_seed
     threads = torch.get_num_threads()
@@ -111,16 +111,6 @@ class Batches:
             "stop": torch.from_numpy(d["stop"][idx].astype(np.float32)),
             **({"geometry": torch.from_numpy(d["geometry"][idx].astype(np.float32))} if "geometry" in d else {}),
         }
-
-
-def file_digest(path: Path) -> str:
-    import hashlib
-
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()[:16]
 
 
 def attach_geometry(data: dict[str, np.ndarray], geometry: Any, cache: Path, batch: int = 32) -> None:

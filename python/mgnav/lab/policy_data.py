@@ -33,7 +33,7 @@ TRAIN_SEEDS = range(0, 1000)
 
 
 class ExpertWorld(Protocol):
-    """What the generator needs from a scene; `mgnav.policy.sim_expert.SimExpertWorld` wraps `mgnav.sim`."""
+    """What the generator needs from a scene; `mgnav.lab.sim_expert.SimExpertWorld` wraps `mgnav.sim`."""
 
     agent_radius: float
 

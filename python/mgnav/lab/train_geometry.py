@@ -26,9 +26,9 @@ from tqdm import tqdm
 from mgnav.errors import ConfigError
 from mgnav.io_utils import atomic_write, atomic_write_json, atomic_write_text
 from mgnav.policy.geometry import GeometryConfig, GeometryModel
-from mgnav.policy.geometry_data import PairConfig, PairShards, parse_seeds, swap_pose, world_source
+from mgnav.lab.geometry_data import PairConfig, PairShards, parse_seeds, swap_pose, world_source
 from mgnav.policy.vggt_loading import SHIPPED_DIR, save_geometry
-from mgnav.training import add_run_arguments, check_seed_split, resume, save_checkpoint, warmup_cosine_lr
+from mgnav.lab.training import add_run_arguments, check_seed_split, resume, save_checkpoint, warmup_cosine_lr
 
 HELP = "pre-train the compact VGGT-style geometry model on simulator view pairs (pose + depth)"
 

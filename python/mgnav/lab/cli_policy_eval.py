@@ -80,7 +80,7 @@ def draw_episode(world, rng: np.random.Generator, lo: float, hi: float):
 
 
 def run_pointgoal(world, policy, start, yaw, goal, max_steps: int, success_m: float):
-    from mgnav.policy.policy_data import world_to_robot_batch
+    from mgnav.lab.policy_data import world_to_robot_batch
     from mgnav.policy.tracking import waypoints_to_action
 
     x, z = float(start[0]), float(start[1])
@@ -102,7 +102,7 @@ def run_imagegoal(world, policy, start, yaw, goal, goal_rgb, max_steps: int, suc
     """The final approach; with a `GoalViewWatch`, a confirmed goal camera becomes a point-goal hop (as the
     agent's last leg does). The pose the watch is given is the simulator's, which GPS and compass would give."""
     from mgnav.agent import AgentConfig
-    from mgnav.policy.policy_data import world_to_robot_batch
+    from mgnav.lab.policy_data import world_to_robot_batch
     from mgnav.policy.tracking import waypoints_to_action
 
     every, stop_radius = AgentConfig.view_every, AgentConfig.goal_stop_radius
@@ -185,8 +185,8 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from mgnav.policy.navpolicy import DEFAULT_CHECKPOINT, NavPolicy, load_network
-    from mgnav.policy.policy_data import wrap
-    from mgnav.policy.sim_expert import SimExpertWorld
+    from mgnav.lab.policy_data import wrap
+    from mgnav.lab.sim_expert import SimExpertWorld
 
     torch.set_num_threads(args.threads)
     seeds = parse_seeds(args.scene_seeds, args.validation)

@@ -4,7 +4,7 @@
 
 For every scene: tour it, build one SMG per encoder (same tour, same segmenter), localize random observations
 and object goal images, count a hit when the retrieved node's region contains the query camera (see
-`mgnav.perception.recall`). Prints a table and writes `recall.json` to --out.
+`mgnav.lab.recall`). Prints a table and writes `recall.json` to --out.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from tqdm import tqdm
 
 from mgnav.errors import ConfigError
 from mgnav.io_utils import atomic_write_json
-from mgnav.perception.recall import MODES, SceneResult, goal_queries, observation_queries, scene_recall
+from mgnav.lab.recall import MODES, SceneResult, goal_queries, observation_queries, scene_recall
 
 HELP = "localization recall@1 of encoders x retrieval modes on evaluation scenes"
 
