@@ -13,7 +13,7 @@ from mgnav.lab import train_geometry
 from mgnav.policy.vggt_loading import load_geometry
 from test_geometry_data import BoxRoom
 
-ARGS = ["--train-seeds", "0-1", "--eval-seeds", "1000", "--pairs-per-scene", "4", "--steps", "4",
+ARGS = ["--scene-seeds", "0-1", "--eval-seeds", "1000", "--pairs-per-scene", "4", "--steps", "4",
         "--batch-size", "4", "--checkpoint-every", "2"]
 
 
@@ -41,12 +41,12 @@ def test_trains_evaluates_and_resumes(tmp_path, capsys):
     metrics = json.loads((tmp_path / "metrics.json").read_text())
     assert metrics["steps"] == 4 and metrics["train_pairs"] > 0 and metrics["eval_pairs"] > 0
     assert set(metrics["model"]) == set(metrics["mean_baseline"]) and "yaw_mean_deg" in metrics["model"]
-    model = load_geometry(tmp_path / "model")
+    model = load_geometry(tmp_path)
     assert model.heads_trained and model.config.image_size == 64
     log = [json.loads(line) for line in (tmp_path / "log.jsonl").read_text().splitlines()]
     assert [r["step"] for r in log] == [2, 4]
     capsys.readouterr()
-    _run(tmp_path)  # same run again: resumes at its last step, trains nothing more
+    _run(tmp_path, "--resume")  # same run again: resumes at its last step, trains nothing more
     assert "resuming from step 4" in capsys.readouterr().out
     assert len((tmp_path / "log.jsonl").read_text().splitlines()) == 2
 
@@ -54,17 +54,16 @@ def test_trains_evaluates_and_resumes(tmp_path, capsys):
 def test_a_different_run_in_the_same_folder_is_refused(tmp_path):
     _run(tmp_path)
     with pytest.raises(CheckpointError, match="another run"):
+        _run(tmp_path, "--lr", "1e-3", "--resume")
+    with pytest.raises(ConfigError, match="pass --resume"):
         _run(tmp_path, "--lr", "1e-3")
-    _run(tmp_path, "--lr", "1e-3", "--restart")
-    steps = [json.loads(line)["step"] for line in (tmp_path / "log.jsonl").read_text().splitlines()]
-    assert steps == [2, 4]  # the log describes the restarted run only
 
 
 def test_training_and_evaluation_seeds_never_mix(tmp_path):
     base = ["--out", str(tmp_path), "--pairs-per-scene", "2", "--steps", "1"]
-    assert main(["train", "geometry", *base, "--train-seeds", "990-1001", "--eval-seeds", "1000"]) == 2
+    assert main(["train", "geometry", *base, "--scene-seeds", "990-1001", "--eval-seeds", "1000"]) == 2
     with pytest.raises(ConfigError, match="eval-seeds"):
-        train_geometry.run(train_geometry_parser().parse_args([*base, "--train-seeds", "0", "--eval-seeds", "5"]))
+        train_geometry.run(train_geometry_parser().parse_args([*base, "--scene-seeds", "0", "--eval-seeds", "5"]))
 
 
 def test_augmentations_are_what_the_geometry_says():

@@ -50,17 +50,20 @@ def test_bad_input_and_bad_files(tmp_path):
 
 
 def test_train_depth_writes_a_model_and_resumes(tmp_path, capsys):
-    """A tiny training run; the same command again resumes from its checkpoint; another one is refused."""
+    """A tiny training run; --resume continues it; the same folder without --resume, or another run's
+    settings with it, are refused."""
     from mgnav.cli import main
 
-    args = ["train", "depth", "--out", str(tmp_path / "run"), "--train-seeds", "0", "--eval-seeds", "1000",
+    args = ["train", "depth", "--out", str(tmp_path / "run"), "--scene-seeds", "0", "--eval-seeds", "1000",
             "--views-per-scene", "6", "--batch-size", "4", "--threads", "1"]
     assert main([*args, "--steps", "4", "--checkpoint-every", "2"]) == 0
     metrics = __import__("json").loads((tmp_path / "run" / "metrics.json").read_text())
     assert metrics["eval_views"] == 6 and set(metrics["model"]) == {"abs_rel", "delta1"}
-    assert load_depth(tmp_path / "run" / "model").config == DepthConfig()
+    assert load_depth(tmp_path / "run").config == DepthConfig()
     capsys.readouterr()
-    assert main([*args, "--steps", "4", "--checkpoint-every", "2"]) == 0
+    assert main([*args, "--steps", "4", "--checkpoint-every", "2", "--resume"]) == 0
     assert "resuming from step 4" in capsys.readouterr().out
-    assert main([*args, "--steps", "6"]) != 0
+    assert main([*args, "--steps", "4"]) == 2
+    assert "pass --resume" in capsys.readouterr().err
+    assert main([*args, "--steps", "6", "--batch-size", "8", "--resume"]) == 2
     assert "belongs to another run" in capsys.readouterr().err

@@ -133,10 +133,10 @@ def test_displacements_invert_cumsum():
 
 
 def test_scene_range_rejects_evaluation_seeds():
-    assert parse_range("3-5") == range(3, 6)
+    assert parse_range("3-5") == [3, 4, 5]
     with pytest.raises(ConfigError, match="0-999"):
         parse_range("990-1004")
-    with pytest.raises(ConfigError, match="A-B"):
+    with pytest.raises(ConfigError, match="bad scene seed range"):
         parse_range("x")
 
 

@@ -13,7 +13,9 @@ Two tasks, each with and without the geometry adapter:
   depth from the shipped depth model): every third view and every policy stop is aligned with the goal view, and
   a confirmed alignment turns the rest into a point-goal hop to the goal camera that stops on arrival.
 
-Episodes are drawn from `--seed` and the scene seed, so every variant sees the same episodes.
+Episodes are drawn from `--seed` and the scene seed, so every variant sees the same episodes, by the sampler
+expert data uses (`mgnav.lab.sim_expert.sample_start_goal`, the expert's paths on a `mgnav.sim.World`); the
+agent moves in that World, and success distances are the World's geodesics, as `mgnav eval` measures them.
 """
 
 from __future__ import annotations
@@ -63,20 +65,6 @@ def parse_seeds(text: str, validation: bool = False) -> list[int]:
 
 def _yaw_of(d: np.ndarray) -> float:
     return math.atan2(-float(d[0]), -float(d[1]))
-
-
-def draw_episode(world, rng: np.random.Generator, lo: float, hi: float):
-    """(start (2,), start_yaw, goal (2,), path) with geodesic length in [lo, hi]."""
-    for _ in range(200):
-        start = world.random_free_point(rng)
-        goal = world.random_free_point(rng)
-        path = world.shortest_path(start, goal)
-        if path is None or len(path) < 2:
-            continue
-        length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-        if lo <= length <= hi:
-            return start, path
-    return None
 
 
 def run_pointgoal(world, policy, start, yaw, goal, max_steps: int, success_m: float):
@@ -186,7 +174,7 @@ def run(args: argparse.Namespace) -> int:
 
     from mgnav.policy.navpolicy import DEFAULT_CHECKPOINT, NavPolicy, load_network
     from mgnav.lab.policy_data import wrap
-    from mgnav.lab.sim_expert import SimExpertWorld
+    from mgnav.lab.sim_expert import WorldExpert, sample_start_goal
 
     torch.set_num_threads(args.threads)
     seeds = parse_seeds(args.scene_seeds, args.validation)
@@ -228,19 +216,19 @@ def run(args: argparse.Namespace) -> int:
         from mgnav.perception.depth import load_depth
 
         depth_model = load_depth()
-    worlds: dict[int, SimExpertWorld] = {}
+    worlds: dict[int, WorldExpert] = {}
     results: list[EpisodeResult] = []
     per_episode = sum(len(variants) if t == "imagegoal" else 1 for t in tasks)
     bar = tqdm(total=args.episodes * per_episode, desc="policy-eval", unit="episode")
     for task in tasks:
         for i in range(args.episodes):
             seed = seeds[i % len(seeds)]
-            world = worlds.get(seed) or worlds.setdefault(seed, SimExpertWorld.from_seed(seed))
+            world = worlds.get(seed) or worlds.setdefault(seed, WorldExpert.from_seed(seed))
             rng = np.random.default_rng([args.seed, seed, i, 0 if task == "pointgoal" else 1])
-            drawn = draw_episode(world, rng, 1.0, 3.0)
+            drawn = sample_start_goal(world, rng, 1.0, 3.0)
             if drawn is None:
                 raise ConfigError(f"scene {seed}: no start/goal pair 1-3 m apart")
-            start, path = drawn
+            start, path = drawn.start, drawn.path
             goal = path[-1]
             if task == "pointgoal":
                 yaw = float(rng.uniform(-math.pi, math.pi))

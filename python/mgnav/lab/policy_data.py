@@ -18,7 +18,6 @@ import math
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Protocol
 
 import numpy as np
 import torch
@@ -26,26 +25,11 @@ import torch
 from mgnav.errors import ConfigError, EpisodeError
 from mgnav.io_utils import atomic_write
 from mgnav.policy.critic import critic_labels
+from mgnav.lab.sim_expert import ExpertWorld, sample_start_goal
 from mgnav.policy.navpolicy import depth_tensor, rgb_tensor
 
 POINT, IMAGE = 0, 1
 TRAIN_SEEDS = range(0, 1000)
-
-
-class ExpertWorld(Protocol):
-    """What the generator needs from a scene; `mgnav.lab.sim_expert.SimExpertWorld` wraps `mgnav.sim`."""
-
-    agent_radius: float
-
-    def random_free_point(self, rng: np.random.Generator) -> np.ndarray: ...  # (x, z), agent fits there
-
-    def shortest_path(self, start: np.ndarray, goal: np.ndarray) -> np.ndarray | None: ...  # (N, 2) or None
-
-    def clearance(self, points: np.ndarray) -> np.ndarray: ...  # (N,) metres, agent centre to obstacle
-
-    def is_free(self, point: np.ndarray) -> bool: ...
-
-    def render(self, x: float, z: float, yaw: float) -> tuple[np.ndarray, np.ndarray]: ...  # rgb, depth
 
 
 @dataclass(frozen=True)
@@ -160,14 +144,10 @@ def make_sample(
     """One expert sample in `mode`, or None when no valid start/goal pair was found in `tries`."""
     lo, hi = config.image_goal_range_m if mode == IMAGE else config.point_goal_range_m
     for _ in range(tries):
-        goal = world.random_free_point(rng)
-        anchor = world.random_free_point(rng)
-        path = world.shortest_path(anchor, goal)
-        if path is None or len(path) < 2:
+        drawn = sample_start_goal(world, rng, lo, tries=1)  # the episode sampler policy-eval uses too
+        if drawn is None:
             continue
-        length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-        if length < lo:
-            continue
+        anchor, goal, path, length = drawn.start, drawn.goal, drawn.path, drawn.length
         # The agent stands on the path at a geodesic distance in [lo, hi] from the goal (near the goal for a
         # share of image-goal samples: the stop head needs positives and near misses).
         near = mode == IMAGE and rng.random() < config.near_goal_fraction

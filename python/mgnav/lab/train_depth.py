@@ -1,10 +1,10 @@
 """`mgnav train depth`: train the monocular depth network on simulator views.
 
 Views are rendered at the agent's camera (128 px, hfov 90) from free floor positions of training scenes
-(seeds 0-999) at random headings, and cached in shards of ten scenes (written atomically, so an interrupted
-generation resumes). Training minimises the L1 error of log-depth with left-right mirroring; checkpoints are
-written atomically and a re-run into the same `--out` resumes. The final evaluation is on views of held-out
-evaluation scenes (seeds >= 1000), against the training-mean depth image.
+(`--scene-seeds`, within 0-999) at random headings, and cached in shards of ten scenes under `--data` (written
+atomically, so an interrupted generation resumes). Training minimises the L1 error of log-depth with left-right
+mirroring; the run folder is `mgnav.lab.training`'s and `--resume` continues it. The final evaluation is on
+views of held-out evaluation scenes (`--eval-seeds`, >= 1000), against the training-mean depth image.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import argparse
 import json
 import math
 import platform
-import shutil
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -23,11 +22,21 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from mgnav.errors import ConfigError
-from mgnav.io_utils import atomic_write, atomic_write_json, atomic_write_npz, atomic_write_text
-from mgnav.perception.depth import SHIPPED_DIR, WEIGHTS_NAME, DepthConfig, MonoDepth, save_depth, to_input
-from mgnav.sim.seeds import parse_seeds
-from mgnav.lab.training import add_run_arguments, check_seed_split, resume, save_checkpoint, warmup_cosine_lr
+from mgnav.io_utils import atomic_write_npz
+from mgnav.lab.training import (
+    WEIGHTS,
+    RunFolder,
+    add_train_arguments,
+    check_positive,
+    command_of,
+    parse_held_out_seeds,
+    parse_train_seeds,
+    resolve_device,
+    resume,
+    save_checkpoint,
+    warmup_cosine_lr,
+)
+from mgnav.perception.depth import WEIGHTS_NAME, DepthConfig, MonoDepth, save_depth, to_input
 
 HELP = "train the monocular depth network that places goal images on the scan map"
 SEEDS_PER_SHARD = 10
@@ -45,9 +54,13 @@ class TrainSettings:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_run_arguments(parser, TrainSettings(), out="runs/depth", data="view shards", train_seeds="0-149",
-                      eval_seeds="1000-1019", threads=2, shipped_dir=SHIPPED_DIR)
-    parser.add_argument("--views-per-scene", type=int, default=TrainSettings.views_per_scene)
+    s = TrainSettings()
+    add_train_arguments(parser, "depth", scene_seeds="0-149", steps=s.steps, seed=s.seed, threads=2)
+    parser.add_argument("--eval-seeds", default="1000-1019", help="held-out evaluation scene seeds, >= 1000")
+    parser.add_argument("--views-per-scene", type=int, default=s.views_per_scene)
+    parser.add_argument("--batch-size", type=int, default=s.batch_size)
+    parser.add_argument("--lr", type=float, default=s.lr)
+    parser.add_argument("--checkpoint-every", type=int, default=200, help="steps between training states")
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -128,45 +141,40 @@ def evaluate(model: MonoDepth, data: dict[str, np.ndarray], mean_depth: np.ndarr
     return {"model": scores(pred), "mean_baseline": scores(np.broadcast_to(mean_depth, target.shape))}
 
 
-def _check(args: argparse.Namespace, train: list[int], held_out: list[int]) -> None:
-    check_seed_split(train, held_out)
-    for name in ("steps", "batch_size", "views_per_scene"):
-        if getattr(args, name) < 1:
-            raise ConfigError(f"--{name.replace('_', '-')} must be positive, got {getattr(args, name)}")
-
-
 def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     torch.set_num_threads(max(1, args.threads))
-    train_seeds, eval_seeds = parse_seeds(args.train_seeds), parse_seeds(args.eval_seeds)
-    _check(args, train_seeds, eval_seeds)
+    train_seeds, eval_seeds = parse_train_seeds(args.scene_seeds), parse_held_out_seeds(args.eval_seeds)
+    check_positive(args, "steps", "batch_size", "views_per_scene", "checkpoint_every")
+    device = resolve_device(args.device)
+    run_dir = RunFolder.open(args, "depth")
     s = TrainSettings(steps=args.steps, batch_size=args.batch_size, lr=args.lr, views_per_scene=args.views_per_scene, seed=args.seed)
     config = DepthConfig()
-    out = Path(args.out)
-    train = ensure_views(out / "views", train_seeds, s.views_per_scene, config, "train views")
-    held_out = ensure_views(out / "views", eval_seeds, s.views_per_scene, config, "eval views")
+    train = ensure_views(run_dir.data, train_seeds, s.views_per_scene, config, "train views")
+    held_out = ensure_views(run_dir.data, eval_seeds, s.views_per_scene, config, "eval views")
     views_s = time.perf_counter() - started
     print(f"views: {len(train['rgb'])} training ({len(train_seeds)} scenes), {len(held_out['rgb'])} held-out")
 
-    signature = {"config": asdict(config), "settings": asdict(s), "train_seeds": args.train_seeds}
+    # What must match to resume: all but the step count (a larger --steps trains on).
+    settings = {k: v for k, v in asdict(s).items() if k != "steps"}
+    signature = {"config": asdict(config), "settings": settings, "train_seeds": args.scene_seeds}
     torch.manual_seed(s.seed)
-    model = MonoDepth(config)
+    model = MonoDepth(config).to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=s.lr, weight_decay=s.weight_decay)
     rng = np.random.default_rng(s.seed)
-    ckpt = out / "checkpoint.pt"
-    step, elapsed_before = resume(ckpt, signature, model, opt, rng, restart=args.restart)
+    step, elapsed_before = resume(run_dir.state, signature, model, opt, rng, args.resume)
 
     def elapsed() -> float:
         return elapsed_before + time.perf_counter() - started
 
-    log_path = out / "log.jsonl"
+    log_path = run_dir.path / "log.jsonl"
     model.train()
     with tqdm(total=s.steps, initial=step, desc="train depth", unit="step") as bar:
         while step < s.steps:
             for group in opt.param_groups:
                 group["lr"] = warmup_cosine_lr(step, s.lr, s.warmup, s.steps, floor=0.05)
             x, target = _batch(train, rng.integers(0, len(train["rgb"]), s.batch_size), config, rng)
-            loss = F.l1_loss(model(x), target)
+            loss = F.l1_loss(model(x.to(device)), target.to(device))
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -174,35 +182,33 @@ def run(args: argparse.Namespace) -> int:
             bar.update(1)
             bar.set_postfix(loss=f"{loss.item():.3f}")
             if step % args.checkpoint_every == 0 or step == s.steps:
-                save_checkpoint(ckpt, model, opt, step, elapsed(), signature, rng)
+                save_checkpoint(run_dir.state, model, opt, step, elapsed(), signature, rng)
                 with open(log_path, "a") as fh:
                     fh.write(json.dumps({"step": step, "elapsed_s": round(elapsed(), 1), "loss": loss.item()}) + "\n")
 
+    model = model.cpu()
     mean_depth = train["depth"].astype(np.float32).mean(axis=0)
     metrics = evaluate(model, held_out, mean_depth)
     report = {"steps": s.steps, "wall_s_total": round(elapsed(), 1), "wall_s_views_this_invocation": round(views_s, 1),
               "train_views": int(len(train["rgb"])), "eval_views": int(len(held_out["rgb"])),
-              "train_seeds": args.train_seeds, "eval_seeds": args.eval_seeds, "settings": asdict(s), **metrics}
-    atomic_write_json(out / "metrics.json", report)
-    save_depth(model, out / "model", extra={"steps": str(s.steps)})
+              "train_seeds": args.scene_seeds, "eval_seeds": args.eval_seeds, "settings": asdict(s), **metrics}
+    save_depth(model, run_dir.path, extra={"steps": str(s.steps)}, name=WEIGHTS)
+    run_dir.write_results(report, _card(args, report, config, run_dir.weights),
+                          {"format": "mgnav-depth", "config": asdict(config), "steps": s.steps})
     print(f"{'held-out views':<16} {'model':>8} {'mean baseline':>14}")
     for k in metrics["model"]:
         print(f"{k:<16} {metrics['model'][k]:>8.3f} {metrics['mean_baseline'][k]:>14.3f}")
-    if args.ship:
-        SHIPPED_DIR.mkdir(parents=True, exist_ok=True)
-        atomic_write(SHIPPED_DIR / WEIGHTS_NAME, lambda p: shutil.copyfile(out / "model" / WEIGHTS_NAME, p))
-        atomic_write_text(SHIPPED_DIR / "CARD.md", _card(args, report, config))
-        print(f"shipped to {SHIPPED_DIR}")
+    print(f"run folder: {run_dir.path}")
+    if args.export_to_assets:
+        run_dir.export_to_assets({WEIGHTS: WEIGHTS_NAME, "card.md": "CARD.md"})
     return 0
 
 
-def _card(args: argparse.Namespace, report: dict, config: DepthConfig) -> str:
+def _card(args: argparse.Namespace, report: dict, config: DepthConfig, weights: Path) -> str:
     m, b = report["model"], report["mean_baseline"]
     rows = "\n".join(f"| {k} | {m[k]:.3f} | {b[k]:.3f} |" for k in m)
-    size_kb = (SHIPPED_DIR / WEIGHTS_NAME).stat().st_size / 1024
-    command = (f"mgnav train depth --out {args.out} --train-seeds {args.train_seeds} --eval-seeds {args.eval_seeds} "
-               f"--views-per-scene {args.views_per_scene} --steps {args.steps} --batch-size {args.batch_size} "
-               f"--lr {args.lr} --seed {args.seed} --threads {args.threads} --ship")
+    size_kb = weights.stat().st_size / 1024
+    command = command_of(args, "depth")
     return f"""# Monocular depth network (goal placement)
 
 Trained by this project on its own simulator; no pretrained weights were used.
@@ -218,7 +224,8 @@ Trained by this project on its own simulator; no pretrained weights were used.
 - Architecture: U-Net, strided 3x3 convolutions with batch norm to 1/32 (channels {list(config.widths)}),
   bilinear upsampling with skip connections back to 1/2; input {config.image_size} px, output
   {config.output_size} px log-depth.
-- File: `{WEIGHTS_NAME}` (fp16, {size_kb:.0f} KB); load with `mgnav.perception.depth.load_depth()`.
+- File: `{WEIGHTS_NAME}` when shipped, `model.safetensors` in the run folder (fp16, {size_kb:.0f} KB); load with
+  `mgnav.perception.depth.load_depth()` (the shipped one) or `load_depth(RUN_DIR)`.
 
 ## Held-out depth error
 

@@ -4,7 +4,7 @@ Frames come in pairs of nearby, overlapping views (see `place_data`); every batc
 scenes, so most negatives are other places of the same scene - the ones localization must tell apart. The
 loss is the multi-positive InfoNCE on the CLS token (the descriptor the SMG stores), with the positive set of
 each frame given by `PositiveRule` over all pairs of the batch and its grey zone (close, not positive) left out
-of the softmax. Checkpoints are atomic and the run resumes.
+of the softmax. The run folder is `mgnav.lab.training`'s; `--resume` continues it.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import argparse
 import math
 import time
 from dataclasses import asdict, dataclass, replace
-from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -21,19 +21,29 @@ import torch.nn.functional as F
 from tqdm import tqdm
 
 from mgnav.errors import CheckpointError, ConfigError
-from mgnav.io_utils import atomic_write, atomic_write_json
-from mgnav.perception.compact import SHIPPED_WEIGHTS, save_vit
-from mgnav.perception.images import IMAGENET_MEAN, IMAGENET_STD
 from mgnav.lab.place_data import PairConfig, PlaceFrames, PositiveRule, load_place_frames
+from mgnav.lab.training import (
+    WEIGHTS,
+    RunFolder,
+    add_train_arguments,
+    command_of,
+    load_train_state,
+    parse_train_seeds,
+    resolve_device,
+    save_train_state,
+)
+from mgnav.perception.compact import save_vit
+from mgnav.perception.images import IMAGENET_MEAN, IMAGENET_STD
 from mgnav.perception.vit import COMPACT_SPEC, build_vit
 
 HELP = "train the compact encoder (place recognition on training-split scenes)"
-VAL_SEEDS = tuple(range(990, 1000))  # held out of training, still in the training split (0-999)
+VAL_SEEDS = "990-999"  # held out of training, still in the training split (0-999)
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    scenes: int = 200  # training scenes: seeds 0 .. scenes-1
+    scene_seeds: str = "0-199"  # training scenes
+    val_seeds: str = VAL_SEEDS
     places: int = 24  # places per scene (two views each)
     steps: int = 360
     batch_scenes: int = 4
@@ -49,10 +59,13 @@ class TrainConfig:
     grey_zone: bool = True  # leave close-but-not-positive pairs out of the loss
 
     def __post_init__(self) -> None:
-        if not 1 <= self.scenes <= VAL_SEEDS[0]:
-            raise ConfigError(f"--scenes {self.scenes}: expected 1..{VAL_SEEDS[0]} (seeds {VAL_SEEDS[0]}+ are held out for validation)")
-        if self.batch_places > self.places or self.batch_scenes > self.scenes:
-            raise ConfigError(f"batch of {self.batch_scenes} scenes x {self.batch_places} places exceeds the data ({self.scenes} x {self.places})")
+        train = parse_train_seeds(self.scene_seeds)
+        val = parse_train_seeds(self.val_seeds, "--val-seeds")
+        if set(train) & set(val):
+            raise ConfigError(f"--scene-seeds {self.scene_seeds} and --val-seeds {self.val_seeds} overlap: "
+                              "validation scenes are held out of training")
+        if self.batch_places > self.places or self.batch_scenes > len(train):
+            raise ConfigError(f"batch of {self.batch_scenes} scenes x {self.batch_places} places exceeds the data ({len(train)} x {self.places})")
         if self.stem not in ("conv", "patch"):
             raise ConfigError(f"--stem {self.stem!r}: expected 'conv' or 'patch'")
         if self.steps <= 0 or self.lr <= 0 or self.temperature <= 0:
@@ -61,16 +74,16 @@ class TrainConfig:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     d = TrainConfig()
-    p.add_argument("--out", default="runs/encoder", help="run folder: frame cache, checkpoint, metrics (default %(default)s)")
-    p.add_argument("--export", default=str(SHIPPED_WEIGHTS), help="where the final fp16 safetensors go (default: the shipped asset)")
-    for name in ("scenes", "places", "steps", "batch_scenes", "batch_places", "seed", "val_every", "checkpoint_every", "warmup"):
+    add_train_arguments(p, "encoder", scene_seeds=d.scene_seeds, steps=d.steps, seed=d.seed, threads=2)
+    p.add_argument("--val-seeds", default=d.val_seeds, help="validation scenes, held out of training but in the "
+                   "training split (default %(default)s)")
+    for name in ("places", "batch_scenes", "batch_places", "val_every", "checkpoint_every", "warmup"):
         p.add_argument("--" + name.replace("_", "-"), type=int, default=getattr(d, name))
     for name in ("lr", "weight_decay", "temperature"):
         p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(d, name))
     p.add_argument("--stem", choices=("conv", "patch"), default=d.stem, help="patch embedding of the compact ViT")
     p.add_argument("--no-grey-zone", dest="grey_zone", action="store_false", help="push every non-positive pair apart")
-    p.add_argument("--max-minutes", type=float, default=None, help="stop (and export) after this much training wall time")
-    p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    p.add_argument("--max-minutes", type=float, default=None, help="stop (and write the model) after this much training wall time")
 
 
 # ---- data ------------------------------------------------------------------------------------------------------
@@ -150,9 +163,10 @@ def place_recall_at_1(emb: np.ndarray, frames: PlaceFrames, rule: PositiveRule) 
 
 
 @torch.no_grad()
-def embed(model: torch.nn.Module, rgb: np.ndarray, size: int, batch: int = 128) -> np.ndarray:
+def embed(model: torch.nn.Module, rgb: np.ndarray, size: int, batch: int = 128, device: Any = "cpu") -> np.ndarray:
     model.eval()
-    out = [F.normalize(model.forward_features(prepare(rgb[i : i + batch], size, None))[:, 0], dim=-1) for i in range(0, len(rgb), batch)]
+    out = [F.normalize(model.forward_features(prepare(rgb[i : i + batch], size, None).to(device))[:, 0], dim=-1).cpu()
+           for i in range(0, len(rgb), batch)]
     return torch.cat(out).numpy()
 
 
@@ -160,8 +174,8 @@ def embed(model: torch.nn.Module, rgb: np.ndarray, size: int, batch: int = 128) 
 
 
 def _resume_key(config: dict) -> dict:
-    """What must match to resume: everything but how often to validate and checkpoint."""
-    return {k: v for k, v in config.items() if k not in ("val_every", "checkpoint_every")}
+    """What must match to resume: everything but how often to validate and checkpoint, and how long to train."""
+    return {k: v for k, v in config.items() if k not in ("val_every", "checkpoint_every", "steps")}
 
 
 def lr_at(step: int, cfg: TrainConfig) -> float:
@@ -173,41 +187,39 @@ def lr_at(step: int, cfg: TrainConfig) -> float:
 
 def run(args: argparse.Namespace) -> int:
     cfg = TrainConfig(**{k: getattr(args, k) for k in TrainConfig.__dataclass_fields__})
-    if args.threads:
-        torch.set_num_threads(args.threads)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(max(1, args.threads))
+    device = resolve_device(args.device)
+    run_dir = RunFolder.open(args, "encoder")
     pairs = PairConfig(places=cfg.places)
     rule = PositiveRule()
-    train = load_place_frames(list(range(cfg.scenes)), out / "frames", pairs, desc="training scenes")
-    val = load_place_frames(list(VAL_SEEDS), out / "frames", pairs, desc="validation scenes")
+    train = load_place_frames(parse_train_seeds(cfg.scene_seeds), run_dir.data, pairs, desc="training scenes")
+    val = load_place_frames(parse_train_seeds(cfg.val_seeds), run_dir.data, pairs, desc="validation scenes")
     by_scene = {int(s): np.flatnonzero(train.scene == s) for s in np.unique(train.scene)}
     spec = replace(COMPACT_SPEC, stem=cfg.stem)
     size = spec.image_size
 
     torch.manual_seed(cfg.seed)
-    model = build_vit(spec)
+    model = build_vit(spec).to(device)
     decay = [p for n, p in model.named_parameters() if p.ndim >= 2 and "pos_embed" not in n]
     no_decay = [p for n, p in model.named_parameters() if not (p.ndim >= 2 and "pos_embed" not in n)]
     opt = torch.optim.AdamW([{"params": decay, "weight_decay": cfg.weight_decay}, {"params": no_decay, "weight_decay": 0.0}], lr=cfg.lr)
     state = {"step": 0, "elapsed_s": 0.0, "history": []}
-    ckpt = out / "checkpoint.pt"
-    if ckpt.is_file():
-        saved = torch.load(ckpt, map_location="cpu", weights_only=False)
+    if args.resume:
+        saved = load_train_state(run_dir.state)
         if _resume_key(saved.get("config", {})) != _resume_key(asdict(cfg)):
-            raise CheckpointError(f"{ckpt} was made with another configuration {saved.get('config')}; use another --out")
+            raise CheckpointError(f"{run_dir.state} belongs to another run {saved.get('config')}; use another --out")
         model.load_state_dict(saved["model"])
         opt.load_state_dict(saved["optimizer"])
         state = saved["state"]
-        print(f"resuming at step {state['step']}")
+        print(f"resuming from step {state['step']}")
     else:
-        r0 = place_recall_at_1(embed(model, val.rgb, size), val, rule)
+        r0 = place_recall_at_1(embed(model, val.rgb, size, device=device), val, rule)
         state["history"].append({"step": 0, "val_recall_at_1": r0})
         print(f"untrained: validation place recall@1 = {100 * r0:.1f}%")
 
     def save_checkpoint() -> None:
-        blob = {"config": asdict(cfg), "model": model.state_dict(), "optimizer": opt.state_dict(), "state": state}
-        atomic_write(ckpt, lambda p: torch.save(blob, p))
+        save_train_state(run_dir.state, {"config": asdict(cfg), "model": model.state_dict(),
+                                         "optimizer": opt.state_dict(), "state": state})
 
     rng = np.random.default_rng([cfg.seed, state["step"]])  # a resumed run draws fresh batches
     g = torch.Generator().manual_seed(cfg.seed * 100003 + state["step"])
@@ -221,9 +233,9 @@ def run(args: argparse.Namespace) -> int:
         model.train()
         idx = sample_batch(train, by_scene, cfg, rng)
         pose = (train.positions[idx], train.yaws[idx], train.scene[idx])
-        positive = torch.from_numpy(rule.mask(*pose))
-        ignore = torch.from_numpy(rule.ignore_mask(*pose)) if cfg.grey_zone else None
-        z = F.normalize(model.forward_features(prepare(train.rgb[idx], size, g))[:, 0], dim=-1)
+        positive = torch.from_numpy(rule.mask(*pose)).to(device)
+        ignore = torch.from_numpy(rule.ignore_mask(*pose)).to(device) if cfg.grey_zone else None
+        z = F.normalize(model.forward_features(prepare(train.rgb[idx], size, g).to(device))[:, 0], dim=-1)
         loss = multi_positive_infonce(z, positive, cfg.temperature, ignore)
         for group in opt.param_groups:
             group["lr"] = lr_at(state["step"], cfg)
@@ -237,29 +249,48 @@ def run(args: argparse.Namespace) -> int:
         bar.update(1)
         bar.set_postfix(loss=f"{loss_ema:.3f}")
         if state["step"] % cfg.val_every == 0 or state["step"] == cfg.steps:
-            r = place_recall_at_1(embed(model, val.rgb, size), val, rule)
+            r = place_recall_at_1(embed(model, val.rgb, size, device=device), val, rule)
             state["history"].append({"step": state["step"], "loss_ema": loss_ema, "val_recall_at_1": r})
             tqdm.write(f"step {state['step']}: loss {loss_ema:.3f}, validation place recall@1 {100 * r:.1f}%")
         if state["step"] % cfg.checkpoint_every == 0:
             save_checkpoint()
     bar.close()
     save_checkpoint()
-    final = place_recall_at_1(embed(model, val.rgb, size), val, rule)
+    final = place_recall_at_1(embed(model, val.rgb, size, device=device), val, rule)
     metrics = {
         "config": asdict(cfg),
         "steps_done": state["step"],
         "train_wall_s": round(state["elapsed_s"], 1),
         "train_frames": len(train),
-        "val_seeds": list(VAL_SEEDS),
+        "val_seeds": cfg.val_seeds,
         "val_frames": len(val),
         "val_place_recall_at_1": final,
         "val_place_recall_at_1_untrained": state["history"][0]["val_recall_at_1"],
         "history": state["history"],
         "positive_rule": asdict(rule),
     }
-    atomic_write_json(out / "metrics.json", metrics)
-    meta = {"steps": state["step"], "seed": cfg.seed, "val_place_recall_at_1": f"{final:.4f}", "train_scenes": f"0-{cfg.scenes - 1}"}
-    path = save_vit(model, spec, args.export, meta)
+    meta = {"steps": state["step"], "seed": cfg.seed, "val_place_recall_at_1": f"{final:.4f}", "train_scenes": cfg.scene_seeds}
+    path = save_vit(model, spec, run_dir.weights, meta)
+    run_dir.write_results(metrics, _card(args, metrics), {"format": "mgnav-vit", "spec": spec.to_dict()})
     print(f"validation place recall@1 {100 * final:.1f}% (untrained {100 * metrics['val_place_recall_at_1_untrained']:.1f}%)")
-    print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB) and {out / 'metrics.json'}")
+    print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB) and {run_dir.path / 'metrics.json'}")
+    if args.export_to_assets:
+        run_dir.export_to_assets({WEIGHTS: "compact.safetensors", "card.md": "CARD.md"})
     return 0
+
+
+def _card(args: argparse.Namespace, m: dict) -> str:
+    return f"""# Compact encoder (`load_encoder("compact")`)
+
+A DINOv2-style ViT trained by this project from scratch on its own simulator for place recognition; its CLS
+token is the keyframe descriptor of the SMG. Written by `mgnav train encoder`.
+
+- Command: `{command_of(args, "encoder")}`
+- Seed: {args.seed}; {m['steps_done']} steps; {m['train_wall_s'] / 60:.1f} min of training wall time.
+- Data: {m['train_frames']} frames of training scenes {args.scene_seeds} ({args.places} places per scene, two views
+  each); validation on {m['val_frames']} frames of scenes {m['val_seeds']} (held out of training, in the training
+  split). No evaluation scene (>= 1000) was seen.
+- Metrics: validation place recall@1 {100 * m['val_place_recall_at_1']:.1f} % (untrained
+  {100 * m['val_place_recall_at_1_untrained']:.1f} %); localization recall on evaluation scenes comes from
+  `mgnav recall`.
+"""

@@ -1,10 +1,10 @@
 """`mgnav train geometry`: pre-train the compact geometry model on simulator view pairs.
 
-Pairs of overlapping views from training scenes (seeds 0-999) teach the aggregator the relative camera pose
-of the goal view in the observation's robot frame and coarse depth of both views. Pairs are cached in shards,
-training checkpoints are written atomically every `--checkpoint-every` steps, and a re-run into the same
-`--out` resumes. The final evaluation is on pairs from evaluation scenes (seeds >= 1000) against the trivial
-baseline that predicts the training mean.
+Pairs of overlapping views from training scenes (`--scene-seeds`, within 0-999) teach the aggregator the
+relative camera pose of the goal view in the observation's robot frame and coarse depth of both views. Pairs
+are cached in shards under `--data`, the training state is written atomically every `--checkpoint-every` steps
+into the run folder (`mgnav.lab.training`), and `--resume` continues it. The final evaluation is on pairs from
+evaluation scenes (`--eval-seeds`, >= 1000) against the trivial baseline that predicts the training mean.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import argparse
 import json
 import math
 import platform
-import shutil
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -23,12 +22,24 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from mgnav.errors import ConfigError
-from mgnav.io_utils import atomic_write, atomic_write_json, atomic_write_text
+from mgnav.io_utils import atomic_write_text
+from mgnav.lab.geometry_data import PairConfig, PairShards, swap_pose, world_source
+from mgnav.lab.training import (
+    CONFIG,
+    WEIGHTS,
+    RunFolder,
+    add_train_arguments,
+    check_positive,
+    command_of,
+    parse_held_out_seeds,
+    parse_train_seeds,
+    resolve_device,
+    resume,
+    save_checkpoint,
+    warmup_cosine_lr,
+)
 from mgnav.policy.geometry import GeometryConfig, GeometryModel
-from mgnav.lab.geometry_data import PairConfig, PairShards, parse_seeds, swap_pose, world_source
-from mgnav.policy.vggt_loading import SHIPPED_DIR, save_geometry
-from mgnav.lab.training import add_run_arguments, check_seed_split, resume, save_checkpoint, warmup_cosine_lr
+from mgnav.policy.vggt_loading import save_geometry
 
 HELP = "pre-train the compact VGGT-style geometry model on simulator view pairs (pose + depth)"
 
@@ -46,9 +57,13 @@ class TrainSettings:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    add_run_arguments(parser, TrainSettings(), out="runs/geometry", data="pair shards", train_seeds="0-299",
-                      eval_seeds="1000-1039", threads=1, shipped_dir=SHIPPED_DIR)
+    s = TrainSettings()
+    add_train_arguments(parser, "geometry", scene_seeds="0-299", steps=s.steps, seed=s.seed, threads=1)
+    parser.add_argument("--eval-seeds", default="1000-1039", help="held-out evaluation scene seeds, >= 1000")
     parser.add_argument("--pairs-per-scene", type=int, default=24)
+    parser.add_argument("--batch-size", type=int, default=s.batch_size)
+    parser.add_argument("--lr", type=float, default=s.lr)
+    parser.add_argument("--checkpoint-every", type=int, default=200, help="steps between training states")
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -185,48 +200,47 @@ def _trim_log(path: Path, step: int) -> None:
 def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     torch.set_num_threads(max(1, args.threads))
-    train_seeds, eval_seeds = parse_seeds(args.train_seeds), parse_seeds(args.eval_seeds)
-    check_seed_split(train_seeds, eval_seeds)
-    if args.steps < 1 or args.batch_size < 1:
-        raise ConfigError(f"--steps ({args.steps}) and --batch-size ({args.batch_size}) must be positive")
+    train_seeds, eval_seeds = parse_train_seeds(args.scene_seeds), parse_held_out_seeds(args.eval_seeds)
+    check_positive(args, "steps", "batch_size", "pairs_per_scene", "checkpoint_every")
+    device = resolve_device(args.device)
+    run_dir = RunFolder.open(args, "geometry")
     settings = TrainSettings(steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
     config = GeometryConfig()
     pair_cfg = PairConfig(image_size=config.image_size, depth_size=config.grid * config.depth_upsample, pairs_per_scene=args.pairs_per_scene)
-    out = Path(args.out)
 
-    shards = PairShards(out / "pairs", pair_cfg)
+    shards = PairShards(run_dir.data, pair_cfg)
     make = lambda seed: world_source(seed, config.image_size)  # noqa: E731
     train = shards.ensure(train_seeds, make, desc="train pairs")
     held_out = shards.ensure(eval_seeds, make, desc="eval pairs")
     pairs_s = time.perf_counter() - started  # ~0 when every shard was already cached
     print(f"pairs: {len(train['pose'])} training ({len(train_seeds)} scenes), {len(held_out['pose'])} held-out ({len(eval_seeds)} scenes)")
 
-    signature = {
+    signature = {  # what must match to resume: all but the step count (a larger --steps trains on)
         "config": config.to_dict(),
         "pairs": asdict(pair_cfg),
-        "settings": asdict(settings),
-        "train_seeds": args.train_seeds,
+        "settings": {k: v for k, v in asdict(settings).items() if k != "steps"},
+        "train_seeds": args.scene_seeds,
     }
     torch.manual_seed(settings.seed)
     model = GeometryModel(config)
     model.source = "mgnav train geometry"
+    model.to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=settings.lr, weight_decay=settings.weight_decay)
     rng = np.random.default_rng(settings.seed)
-    ckpt_path = out / "checkpoint.pt"
-    step, elapsed_before = resume(ckpt_path, signature, model, opt, rng, restart=args.restart)
+    step, elapsed_before = resume(run_dir.state, signature, model, opt, rng, args.resume)
 
     def elapsed() -> float:
         return elapsed_before + time.perf_counter() - started
 
     n = len(train["pose"])
-    log_path = out / "log.jsonl"
+    log_path = run_dir.path / "log.jsonl"
     _trim_log(log_path, step)
     model.train()
     with tqdm(total=settings.steps, initial=step, desc="train geometry", unit="step") as bar:
         while step < settings.steps:
             for group in opt.param_groups:
                 group["lr"] = warmup_cosine_lr(step, settings.lr, settings.warmup, settings.steps, floor=0.1)
-            batch = _batch(train, rng.integers(0, n, settings.batch_size), rng)
+            batch = {k: v.to(device) for k, v in _batch(train, rng.integers(0, n, settings.batch_size), rng).items()}
             loss, parts = _loss(model, batch, settings)
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -236,10 +250,11 @@ def run(args: argparse.Namespace) -> int:
             bar.update(1)
             bar.set_postfix({k: f"{v:.3f}" for k, v in parts.items()})
             if step % args.checkpoint_every == 0 or step == settings.steps:
-                save_checkpoint(ckpt_path, model, opt, step, elapsed(), signature, rng)
+                save_checkpoint(run_dir.state, model, opt, step, elapsed(), signature, rng)
                 with open(log_path, "a") as fh:
                     fh.write(json.dumps({"step": step, "elapsed_s": round(elapsed(), 1), **parts}) + "\n")
 
+    model.cpu()
     metrics = evaluate(model, held_out, train)
     train_s = elapsed()
     report = {
@@ -248,20 +263,17 @@ def run(args: argparse.Namespace) -> int:
         "wall_s_pairs_this_invocation": round(pairs_s, 1),
         "train_pairs": int(n),
         "eval_pairs": int(len(held_out["pose"])),
-        "train_seeds": args.train_seeds,
+        "train_seeds": args.scene_seeds,
         "eval_seeds": args.eval_seeds,
         "settings": asdict(settings),
         **metrics,
     }
-    atomic_write_json(out / "metrics.json", report)
-    save_geometry(model, out / "model", half=True, extra={"steps": str(settings.steps)})
+    save_geometry(model, run_dir.path, half=True, extra={"steps": str(settings.steps)})  # model.safetensors, config.json
+    run_dir.write_results(report, _card(args, report, config, run_dir.weights))
     _print_metrics(metrics)
-    if args.ship:
-        SHIPPED_DIR.mkdir(parents=True, exist_ok=True)
-        for name in ("model.safetensors", "config.json"):
-            atomic_write(SHIPPED_DIR / name, lambda p, name=name: shutil.copyfile(out / "model" / name, p))
-        atomic_write_text(SHIPPED_DIR / "CARD.md", _card(args, report, config))
-        print(f"shipped to {SHIPPED_DIR}")
+    print(f"run folder: {run_dir.path}")
+    if args.export_to_assets:
+        run_dir.export_to_assets({WEIGHTS: "model.safetensors", CONFIG: "config.json", "card.md": "CARD.md"})
     return 0
 
 
@@ -272,15 +284,11 @@ def _print_metrics(metrics: dict[str, dict[str, float]]) -> None:
         print(f"{k:<20} {metrics['model'][k]:>10.3f} {metrics['mean_baseline'][k]:>14.3f}")
 
 
-def _card(args: argparse.Namespace, report: dict, config: GeometryConfig) -> str:
+def _card(args: argparse.Namespace, report: dict, config: GeometryConfig, weights: Path) -> str:
     m, b = report["model"], report["mean_baseline"]
     rows = "\n".join(f"| {k} | {m[k]:.3f} | {b[k]:.3f} |" for k in m)
-    size_kb = (SHIPPED_DIR / "model.safetensors").stat().st_size / 1024 if (SHIPPED_DIR / "model.safetensors").exists() else 0
-    command = (
-        f"nice -n 10 mgnav train geometry --out {args.out} --train-seeds {args.train_seeds} --eval-seeds {args.eval_seeds} "
-        f"--pairs-per-scene {args.pairs_per_scene} --steps {args.steps} --batch-size {args.batch_size} --lr {args.lr} "
-        f"--seed {args.seed} --threads {args.threads} --ship"
-    )
+    size_kb = weights.stat().st_size / 1024
+    command = command_of(args, "geometry")
     return f"""# Compact geometry model (VGGT-style aggregator + pose / depth heads)
 
 Trained by this project on its own simulator; no pretrained weights were used.

@@ -1,8 +1,9 @@
 """`mgnav train policy`: expert data on training scenes, then the diffusion policy, critic and stop head.
 
-Both stages resume: data shards that exist are kept, and the training state (weights, optimiser, step, RNG) is
-checkpointed atomically every `--save-every` steps under `--work`; re-running the same command continues. The
-shipped weights are written (fp16 safetensors) at the end or on `--export-only`.
+Both stages resume: data shards that exist under `--data` are kept, and the training state (weights, optimiser,
+step, RNG) is written atomically every `--checkpoint-every` steps into the run folder (`mgnav.lab.training`);
+`--resume` continues it. The weights (fp16 safetensors) are written into the run folder at the end, and replace
+the shipped policy only with `--export-to-assets`.
 
 One network covers the adapter ablation: on image-goal samples the geometry tokens are dropped with probability
 `--adapter-dropout` (replaced by the adapter's learned 'absent' tokens), so `load_policy(adapter=False)` runs
@@ -24,10 +25,20 @@ import torch
 import torch.nn.functional as F
 
 from mgnav.errors import ConfigError
-from mgnav.io_utils import atomic_write, atomic_write_json
-from mgnav.policy.navdp import NavDPNetwork, PolicyConfig
-from mgnav.policy.navpolicy import DEFAULT_CHECKPOINT, file_digest, save_checkpoint
+from mgnav.io_utils import atomic_write
 from mgnav.lab.policy_data import IMAGE, POINT, ExpertDataConfig, generate_scene_samples, load_shards, shard_path, write_shard
+from mgnav.lab.training import (
+    WEIGHTS,
+    RunFolder,
+    add_train_arguments,
+    command_of,
+    load_train_state,
+    parse_train_seeds,
+    resolve_device,
+    save_train_state,
+)
+from mgnav.policy.navdp import NavDPNetwork, PolicyConfig
+from mgnav.policy.navpolicy import file_digest, save_checkpoint
 
 HELP = "generate expert data on training scenes and train the local diffusion policy (resumable)"
 
@@ -48,30 +59,24 @@ class TrainConfig:
     minutes: float = 0.0  # wall budget for the training stage; 0 = no limit
 
 
-def parse_range(text: str) -> range:
-    try:
-        a, _, b = text.partition("-")
-        lo, hi = int(a), int(b or a)
-    except ValueError:
-        raise ConfigError(f"scene range must look like A-B (e.g. 0-199), got {text!r}") from None
-    if not 0 <= lo <= hi <= 999:
-        raise ConfigError(f"training scenes are seeds 0-999 (evaluation scenes start at 1000), got {text!r}")
-    return range(lo, hi + 1)
+def parse_range(text: str) -> list[int]:
+    """Training scene seeds (within 0-999)."""
+    return parse_train_seeds(text)
 
 
 # --- data -------------------------------------------------------------------------------------------------------
 
 
-def generate_data(folder: Path, seeds: range, config: ExpertDataConfig, make_world: Any = None) -> None:
+def generate_data(folder: Path, seeds: list[int] | range, config: ExpertDataConfig, make_world: Any = None) -> None:
     from tqdm import tqdm
 
     todo = [s for s in seeds if not shard_path(folder, s).is_file()]
     if not todo:
         return
     if make_world is None:
-        from mgnav.lab.sim_expert import SimExpertWorld
+        from mgnav.lab.sim_expert import WorldExpert
 
-        make_world = SimExpertWorld.from_seed
+        make_world = WorldExpert.from_seed
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # the resizes are tiny: extra threads only spin on a shared box
     try:
@@ -163,6 +168,7 @@ def losses(
 ) -> dict[str, torch.Tensor]:
     c = net.config
     b = batch["rgb"].shape[0]
+    dev = batch["rgb"].device  # random draws come from the CPU generator `gen`, then move (same draws on any device)
     enc = net.rgbd_encoder
     rgb_tokens = enc.rgb_tokens(batch["rgb"])
     if c.memory_size > 1:  # training frames have no history: older slots hold the blank-frame tokens, as at reset
@@ -174,26 +180,26 @@ def losses(
     is_image = batch["mode"] == IMAGE
     point_tok = net.point_goal_token(batch["goal_fl"])
     image_tok = net.image_goal_token(batch["goal_rgb"], batch["rgb"])
-    nogoal = (~is_image) & (torch.rand(b, generator=gen) < train.nogoal_fraction)
+    nogoal = (~is_image) & (torch.rand(b, generator=gen).to(dev) < train.nogoal_fraction)
     goal_tok = torch.where(is_image[:, None], image_tok, point_tok)
     goal_tok = torch.where(nogoal[:, None], net.no_goal_token(b), goal_tok)
     geo, present = None, None
     if net.adapter is not None and "geometry" in batch and bool(is_image.any()):
         geo = batch["geometry"]
-        present = is_image & (torch.rand(b, generator=gen) >= train.adapter_dropout)
+        present = is_image & (torch.rand(b, generator=gen).to(dev) >= train.adapter_dropout)
     cond = net.condition(memory, goal_tok, geo, present)
 
     x0 = displacements(batch["expert"], c.step_scale)
     if c.waypoint_dim > 2:
         x0 = F.pad(x0, (0, c.waypoint_dim - 2))
-    t = torch.randint(0, sampler.steps, (b,), generator=gen)
-    noise = torch.randn(x0.shape, generator=gen)
+    t = torch.randint(0, sampler.steps, (b,), generator=gen).to(dev)
+    noise = torch.randn(x0.shape, generator=gen).to(dev)
     eps = net.predict_noise(sampler.add_noise(x0, noise, t), t, cond)
     loss_noise = F.mse_loss(eps, noise)
 
     # Two candidates per sample (the expert and one other, drawn at random) keep the critic's batch small.
-    pick = torch.randint(1, batch["candidates"].shape[1], (b,), generator=gen)
-    rows = torch.arange(b)
+    pick = torch.randint(1, batch["candidates"].shape[1], (b,), generator=gen).to(dev)
+    rows = torch.arange(b, device=dev)
     cands = torch.stack([batch["candidates"][:, 0], batch["candidates"][rows, pick]], dim=1)
     labels = torch.stack([batch["labels"][:, 0], batch["labels"][rows, pick]], dim=1)
     m = 2
@@ -221,7 +227,7 @@ def _save_state(path: Path, net: NavDPNetwork, opt: torch.optim.Optimizer, step:
         "model": net.state_dict(), "optim": opt.state_dict(), "step": step, "np_rng": rng.bit_generator.state,
         "torch_gen": gen.get_state(), "log": log, "wall_s": wall, "config": net.config.to_dict(),
     }
-    atomic_write(path, lambda p: torch.save(state, p))
+    save_train_state(path, state)
 
 
 def train(
@@ -230,7 +236,9 @@ def train(
     train_config: TrainConfig,
     work: Path,
     progress: bool = True,
+    device: Any = "cpu",
 ) -> tuple[NavDPNetwork, dict[str, Any]]:
+    """Trains in `work`, continuing the training state there when there is one."""
     from tqdm import tqdm
 
     from mgnav.policy.diffusion import DiffusionSampler
@@ -243,7 +251,7 @@ def train(
     step, log, wall_before = 0, [], 0.0
     state_path = work / "train_state.pt"
     if state_path.is_file():
-        state = torch.load(state_path, map_location="cpu", weights_only=False)
+        state = load_train_state(state_path)
         if state["config"] != policy_config.to_dict():
             raise ConfigError(f"{state_path} belongs to another policy configuration; use another --work folder")
         net.load_state_dict(state["model"])
@@ -251,6 +259,8 @@ def train(
         step, log, wall_before = state["step"], state["log"], state["wall_s"]
         rng.bit_generator.state = state["np_rng"]
         gen.set_state(state["torch_gen"])
+        print(f"resuming from step {step}")
+    net.to(device)
     sampler = DiffusionSampler(policy_config.diffusion_steps)
     batches = Batches(data, rng)
     t0 = time.perf_counter()
@@ -267,7 +277,8 @@ def train(
         lr = train_config.lr * 0.5 * (1 + math.cos(math.pi * min(progress, 1.0)))
         for g in opt.param_groups:
             g["lr"] = lr
-        out = losses(net, batches.sample(train_config.batch), train_config, gen, sampler)
+        batch = {k: v.to(device) for k, v in batches.sample(train_config.batch).items()}
+        out = losses(net, batch, train_config, gen, sampler)
         opt.zero_grad(set_to_none=True)
         out["total"].backward()
         torch.nn.utils.clip_grad_norm_(net.parameters(), 1.0)
@@ -289,7 +300,7 @@ def train(
         if out_of_time:
             break
     bar.close()
-    net.eval()
+    net.cpu().eval()
     summary = {"steps": step, "wall_s": round(wall_before + time.perf_counter() - t0, 1), "log": log,
                "samples": int(batches.n), "train": asdict(train_config)}
     return net, summary
@@ -338,29 +349,33 @@ def calibrate_stop_threshold(probs: np.ndarray, labels: np.ndarray, precision: f
     return best, stats
 
 
-def calibrate(args: argparse.Namespace, policy_config: PolicyConfig, data_config: ExpertDataConfig) -> dict[str, Any]:
+def calibrate(args: argparse.Namespace, run_dir: RunFolder, policy_config: PolicyConfig,
+              data_config: ExpertDataConfig) -> dict[str, Any]:
     """Held-out training scenes (never seen in training, never evaluation scenes) -> stop thresholds per variant,
-    written into the shipped checkpoint's metadata."""
+    written into the run's checkpoint metadata."""
     from mgnav.policy.navpolicy import load_network, read_checkpoint
 
-    seeds = parse_range(args.calib_scenes)
-    folder = args.data.parent / (args.data.name + "_calibration")
+    seeds = parse_train_seeds(args.calibration_seeds, "--calibration-seeds")
+    if set(seeds) & set(parse_train_seeds(args.scene_seeds)):
+        raise ConfigError(f"--calibration-seeds {args.calibration_seeds} overlap --scene-seeds {args.scene_seeds}: "
+                          "the stop threshold is calibrated on scenes held out of training")
+    folder = run_dir.data.parent / (run_dir.data.name + "_calibration")
     generate_data(folder, seeds, data_config)
     data = load_shards(folder, seeds, data_config)
-    net = load_network(args.out)
-    result: dict[str, Any] = {"scenes": args.calib_scenes}
+    net = load_network(run_dir.weights)
+    result: dict[str, Any] = {"scenes": args.calibration_seeds}
     # A stop is right when the agent is within the success distance (the facing condition of the training label
     # is stricter than the task's success test).
     correct = data["goal_distance"][data["mode"] == IMAGE] < data_config.stop_distance_m
     if net.adapter is not None:
-        geometry_id = _attach_geometry_or_skip(data, policy_config, args)
+        geometry_id = _attach_geometry_or_skip(data, policy_config, args, run_dir)
         if geometry_id is not None:
             result["adapter"] = calibrate_stop_threshold(stop_probabilities(net, data, True), correct)[1]
     result["no-adapter"] = calibrate_stop_threshold(stop_probabilities(net, data, False), correct)[1]
-    _, _, metadata = read_checkpoint(args.out)
+    _, _, metadata = read_checkpoint(run_dir.weights)
     extra = {k: json.loads(v) for k, v in metadata.items() if k not in ("format", "version", "config")}
     extra["stop_calibration"] = result
-    save_checkpoint(net, args.out, extra=extra)
+    save_checkpoint(net, run_dir.weights, extra=extra)
     return result
 
 
@@ -368,26 +383,26 @@ def calibrate(args: argparse.Namespace, policy_config: PolicyConfig, data_config
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenes", default="0-199", help="training scene seeds A-B (within 0-999)")
+    add_train_arguments(parser, "policy", scene_seeds="0-199", steps=TrainConfig.steps, seed=TrainConfig.seed,
+                        threads=1)
     parser.add_argument("--samples-per-scene", type=int, default=80)
-    parser.add_argument("--data", type=Path, default=Path("runs/policy_data"), help="expert-data shard folder")
-    parser.add_argument("--work", type=Path, default=Path("runs/policy_train"), help="resumable training state")
-    parser.add_argument("--out", type=Path, default=DEFAULT_CHECKPOINT, help="shipped fp16 safetensors")
-    parser.add_argument("--steps", type=int, default=TrainConfig.steps)
-    parser.add_argument("--batch", type=int, default=TrainConfig.batch)
+    parser.add_argument("--batch-size", type=int, default=TrainConfig.batch)
     parser.add_argument("--lr", type=float, default=TrainConfig.lr)
     parser.add_argument("--adapter-dropout", type=float, default=TrainConfig.adapter_dropout)
     parser.add_argument("--no-adapter", action="store_true", help="train a network without the geometry adapter")
     parser.add_argument("--geometry", default=None, help="geometry checkpoint (default: the shipped one)")
     parser.add_argument("--minutes", type=float, default=0.0, help="wall budget of the training stage (0: none)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--threads", type=int, default=1, help="torch threads (1 is fastest on a shared box)")
+    parser.add_argument("--checkpoint-every", type=int, default=TrainConfig.save_every,
+                        help="steps between training states")
     parser.add_argument("--data-only", action="store_true", help="only generate the expert data")
-    parser.add_argument("--calib-scenes", default="900-915", help="held-out training scenes for the stop threshold")
-    parser.add_argument("--calibrate-only", action="store_true", help="only calibrate the stop threshold of --out")
+    parser.add_argument("--calibration-seeds", default="900-915",
+                        help="held-out training scenes for the stop threshold (default %(default)s)")
+    parser.add_argument("--calibrate-only", action="store_true",
+                        help="only calibrate the stop threshold of the model in --out")
 
 
-def _attach_geometry_or_skip(data: dict[str, np.ndarray], policy_config: PolicyConfig, args: argparse.Namespace) -> str | None:
+def _attach_geometry_or_skip(data: dict[str, np.ndarray], policy_config: PolicyConfig, args: argparse.Namespace,
+                             run_dir: RunFolder) -> str | None:
     """Geometry tokens from the frozen geometry model when one is available; without one the adapter trains on
     its 'absent' tokens only, and a later run (more --steps) continues with geometry once it ships."""
     from mgnav.errors import CheckpointError
@@ -411,43 +426,70 @@ def _attach_geometry_or_skip(data: dict[str, np.ndarray], policy_config: PolicyC
     if weights.is_dir():
         weights = weights / WEIGHTS_NAME
     digest = file_digest(weights)
-    attach_geometry(data, geometry, args.work / f"geometry_tokens_{digest}_{len(data['mode'])}.npy")
+    run_dir.data.mkdir(parents=True, exist_ok=True)
+    attach_geometry(data, geometry, run_dir.data / f"geometry_tokens_{digest}_{len(data['mode'])}.npy")
     return f"{weights.name}:{digest}"
 
 
 def run(args: argparse.Namespace) -> int:
-    seeds = parse_range(args.scenes)
+    seeds = parse_train_seeds(args.scene_seeds)
+    device = resolve_device(args.device)
+    if args.calibrate_only and args.out is None:
+        raise ConfigError("--calibrate-only needs --out RUN_DIR: the run whose model to calibrate")
+    torch.set_num_threads(max(1, args.threads))
+    run_dir = RunFolder.open(args, "policy", training=not (args.data_only or args.calibrate_only))
     policy_config = PolicyConfig(adapter=not args.no_adapter)
     data_config = ExpertDataConfig(
         horizon=policy_config.horizon, step_m=policy_config.step_scale, image_size=policy_config.image_size,
         samples_per_scene=args.samples_per_scene,
     )
     if args.calibrate_only:
-        torch.set_num_threads(args.threads)
-        args.work.mkdir(parents=True, exist_ok=True)
-        print(json.dumps(calibrate(args, policy_config, data_config)))
+        print(json.dumps(calibrate(args, run_dir, policy_config, data_config)))
         return 0
     t0 = time.perf_counter()
-    generate_data(args.data, seeds, data_config)
+    generate_data(run_dir.data, seeds, data_config)
     data_wall = time.perf_counter() - t0
     if args.data_only:
         return 0
-    torch.set_num_threads(args.threads)
-    data = load_shards(args.data, seeds, data_config)
-    args.work.mkdir(parents=True, exist_ok=True)
+    data = load_shards(run_dir.data, seeds, data_config)
     geometry_id = None
     if policy_config.adapter:
-        geometry_id = _attach_geometry_or_skip(data, policy_config, args)
-    train_config = TrainConfig(steps=args.steps, batch=args.batch, lr=args.lr, adapter_dropout=args.adapter_dropout,
-                               seed=args.seed, minutes=args.minutes)
-    net, summary = train(data, policy_config, train_config, args.work)
+        geometry_id = _attach_geometry_or_skip(data, policy_config, args, run_dir)
+    train_config = TrainConfig(steps=args.steps, batch=args.batch_size, lr=args.lr, adapter_dropout=args.adapter_dropout,
+                               seed=args.seed, minutes=args.minutes, save_every=args.checkpoint_every)
+    net, summary = train(data, policy_config, train_config, run_dir.path, device=device)
     summary["geometry"] = geometry_id
-    summary.update({"scenes": args.scenes, "samples_per_scene": args.samples_per_scene,
+    summary.update({"scenes": args.scene_seeds, "samples_per_scene": args.samples_per_scene,
                     "data_wall_s": round(data_wall, 1), "image_goal_samples": int((data["mode"] == IMAGE).sum()),
                     "point_goal_samples": int((data["mode"] == POINT).sum()),
                     "stop_positives": int(data["stop"].sum())})
-    save_checkpoint(net, args.out, extra={"train": {k: v for k, v in summary.items() if k != "log"}})
-    atomic_write_json(args.out.with_suffix(".json"), summary)
-    print(f"policy: {summary['steps']} steps in {summary['wall_s']} s on {summary['samples']} samples -> {args.out}")
-    print(f"stop calibration: {json.dumps(calibrate(args, policy_config, data_config))}")
+    save_checkpoint(net, run_dir.weights, extra={"train": {k: v for k, v in summary.items() if k != "log"}})
+    print(f"policy: {summary['steps']} steps in {summary['wall_s']} s on {summary['samples']} samples -> {run_dir.weights}")
+    summary["stop_calibration"] = calibrate(args, run_dir, policy_config, data_config)
+    print(f"stop calibration: {json.dumps(summary['stop_calibration'])}")
+    run_dir.write_results(summary, _card(args, summary), {"format": "mgnav-policy", "config": policy_config.to_dict()})
+    print(f"run folder: {run_dir.path}")
+    if args.export_to_assets:
+        run_dir.export_to_assets({WEIGHTS: "policy.safetensors", "metrics.json": "policy.json", "card.md": "CARD.md"})
     return 0
+
+
+def _card(args: argparse.Namespace, summary: dict[str, Any]) -> str:
+    last = summary["log"][-1] if summary["log"] else {}
+    losses_text = ", ".join(f"{k} {v}" for k, v in last.items() if k not in ("step", "wall_s")) or "none logged"
+    return f"""# Local diffusion policy (NavDP-style, with critic, stop head and geometry adapter)
+
+Trained by this project on its own simulator's expert (`mgnav train policy`); no pretrained weights were used.
+
+- Command: `{command_of(args, "policy")}`
+- Seed: {args.seed}; {summary['steps']} steps of batch {args.batch_size}; {summary['wall_s'] / 60:.1f} min of
+  training wall time, {summary['data_wall_s'] / 60:.1f} min of expert data in the last invocation.
+- Data: {summary['samples']} expert samples of training scenes {args.scene_seeds} ({summary['point_goal_samples']}
+  point-goal, {summary['image_goal_samples']} image-goal, {summary['stop_positives']} stop positives); geometry
+  tokens from {summary['geometry']}.
+- Metrics: losses over the last logged window: {losses_text}. Stop thresholds calibrated on held-out training
+  scenes {args.calibration_seeds}: {json.dumps(summary.get('stop_calibration', {}))}. Navigation figures come
+  from `mgnav policy-eval` and `mgnav eval`.
+- File: `model.safetensors` in the run folder (`policy.safetensors` when shipped); load with
+  `mgnav.policy.load_policy(path)`.
+"""

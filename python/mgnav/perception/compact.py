@@ -61,8 +61,11 @@ def file_digest(path: str | os.PathLike, n: int = 10) -> str:
 
 
 def load_compact(path: str | os.PathLike | None = None, **kwargs) -> VitEncoder:
-    """The trained compact encoder (the shipped file by default). Its name carries the weights' digest."""
+    """The trained compact encoder (the shipped file by default, or a `mgnav train encoder` run folder's
+    `model.safetensors`). Its name carries the weights' digest."""
     path = SHIPPED_WEIGHTS if path is None else Path(path)
+    if path.is_dir():
+        path = path / "model.safetensors"
     model, spec, _ = read_vit(path)
     return VitEncoder(model, spec, name=f"compact-{file_digest(path)}", **kwargs)
 

@@ -26,6 +26,7 @@ from mgnav.perception.images import IMAGENET_MEAN, IMAGENET_STD
 
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "assets" / "depth"
 WEIGHTS_NAME = "depth.safetensors"
+RUN_WEIGHTS_NAME = "model.safetensors"  # the weights of a training run folder (mgnav.lab.training)
 FORMAT = "mgnav-depth-v1"
 
 
@@ -110,26 +111,28 @@ def to_input(rgb: np.ndarray, size: int) -> Tensor:
     return x
 
 
-def save_depth(model: MonoDepth, folder: str | os.PathLike, half: bool = True, extra: dict[str, str] | None = None) -> Path:
-    """`folder/depth.safetensors` (fp16 when `half`), with the config in its metadata; written atomically."""
+def save_depth(model: MonoDepth, folder: str | os.PathLike, half: bool = True, extra: dict[str, str] | None = None,
+               name: str = WEIGHTS_NAME) -> Path:
+    """`folder/name` (fp16 when `half`), with the config in its metadata; written atomically."""
     from safetensors.torch import save_file
 
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     if half:
         state = {k: v.half() if v.is_floating_point() else v for k, v in state.items()}
     metadata = {"format": FORMAT, "config": json.dumps(asdict(model.config)), **(extra or {})}
-    path = Path(folder) / WEIGHTS_NAME
+    path = Path(folder) / name
     atomic_write(path, lambda p: save_file(state, str(p), metadata=metadata))
     return path
 
 
 def load_depth(path: str | os.PathLike | None = None) -> MonoDepth:
-    """The shipped model (None), or a file / folder written by `save_depth`. Returns it in eval mode."""
+    """The shipped model (None), a file written by `save_depth`, or a folder holding one (a `mgnav train depth`
+    run folder's `model.safetensors`, or the shipped layout's `depth.safetensors`). Returns it in eval mode."""
     from safetensors import safe_open
 
     p = SHIPPED_DIR / WEIGHTS_NAME if path is None else Path(path)
     if p.is_dir():
-        p = p / WEIGHTS_NAME
+        p = p / RUN_WEIGHTS_NAME if (p / RUN_WEIGHTS_NAME).is_file() else p / WEIGHTS_NAME
     if not p.is_file():
         hint = "; train one with `mgnav train depth`" if path is None else ""
         raise CheckpointError(f"depth checkpoint not found at {str(p)!r}{hint}")

@@ -291,6 +291,8 @@ def read_checkpoint(path: str | Path) -> tuple[PolicyConfig, dict[str, torch.Ten
     from safetensors import safe_open
 
     path = Path(path)
+    if path.is_dir():  # a `mgnav train policy` run folder
+        path = path / "model.safetensors"
     if not path.is_file():
         raise CheckpointError(f"no policy checkpoint at {path}; train one with `mgnav train policy`")
     try:
