@@ -253,7 +253,7 @@ def train(
     if state_path.is_file():
         state = load_train_state(state_path)
         if state["config"] != policy_config.to_dict():
-            raise ConfigError(f"{state_path} belongs to another policy configuration; use another --work folder")
+            raise ConfigError(f"{state_path} belongs to another policy configuration; use another --out")
         net.load_state_dict(state["model"])
         opt.load_state_dict(state["optim"])
         step, log, wall_before = state["step"], state["log"], state["wall_s"]
@@ -368,7 +368,7 @@ def calibrate(args: argparse.Namespace, run_dir: RunFolder, policy_config: Polic
     # is stricter than the task's success test).
     correct = data["goal_distance"][data["mode"] == IMAGE] < data_config.stop_distance_m
     if net.adapter is not None:
-        geometry_id = _attach_geometry_or_skip(data, policy_config, args, run_dir)
+        geometry_id = _attach_geometry_or_skip(data, policy_config, args, folder)  # tokens cached beside their data
         if geometry_id is not None:
             result["adapter"] = calibrate_stop_threshold(stop_probabilities(net, data, True), correct)[1]
     result["no-adapter"] = calibrate_stop_threshold(stop_probabilities(net, data, False), correct)[1]
@@ -402,7 +402,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _attach_geometry_or_skip(data: dict[str, np.ndarray], policy_config: PolicyConfig, args: argparse.Namespace,
-                             run_dir: RunFolder) -> str | None:
+                             cache_dir: Path) -> str | None:
     """Geometry tokens from the frozen geometry model when one is available; without one the adapter trains on
     its 'absent' tokens only, and a later run (more --steps) continues with geometry once it ships."""
     from mgnav.errors import CheckpointError
@@ -426,8 +426,8 @@ def _attach_geometry_or_skip(data: dict[str, np.ndarray], policy_config: PolicyC
     if weights.is_dir():
         weights = weights / WEIGHTS_NAME
     digest = file_digest(weights)
-    run_dir.data.mkdir(parents=True, exist_ok=True)
-    attach_geometry(data, geometry, run_dir.data / f"geometry_tokens_{digest}_{len(data['mode'])}.npy")
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    attach_geometry(data, geometry, cache_dir / f"geometry_tokens_{digest}_{len(data['mode'])}.npy")
     return f"{weights.name}:{digest}"
 
 
@@ -445,6 +445,9 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.calibrate_only:
         print(json.dumps(calibrate(args, run_dir, policy_config, data_config)))
+        if args.export_to_assets:
+            names = {WEIGHTS: "policy.safetensors", "metrics.json": "policy.json", "card.md": "CARD.md"}
+            run_dir.export_to_assets({k: v for k, v in names.items() if (run_dir.path / k).is_file()})
         return 0
     t0 = time.perf_counter()
     generate_data(run_dir.data, seeds, data_config)
@@ -454,7 +457,7 @@ def run(args: argparse.Namespace) -> int:
     data = load_shards(run_dir.data, seeds, data_config)
     geometry_id = None
     if policy_config.adapter:
-        geometry_id = _attach_geometry_or_skip(data, policy_config, args, run_dir)
+        geometry_id = _attach_geometry_or_skip(data, policy_config, args, run_dir.data)
     train_config = TrainConfig(steps=args.steps, batch=args.batch_size, lr=args.lr, adapter_dropout=args.adapter_dropout,
                                seed=args.seed, minutes=args.minutes, save_every=args.checkpoint_every)
     net, summary = train(data, policy_config, train_config, run_dir.path, device=device)
