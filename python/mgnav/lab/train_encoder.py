@@ -134,7 +134,7 @@ def multi_positive_infonce(z: torch.Tensor, positive: torch.Tensor, temperature:
     """Mean over anchors with a positive of -mean_p log softmax_j(z_a . z_j / t)[p], over j neither the anchor
     nor in its ignored (grey-zone) set."""
     sim = z @ z.T / temperature
-    skip = torch.eye(len(z), dtype=torch.bool) if ignore is None else ignore
+    skip = torch.eye(len(z), dtype=torch.bool, device=z.device) if ignore is None else ignore
     log_prob = sim.masked_fill(skip, -1e9).log_softmax(dim=1)
     pos = positive.float()
     has = pos.sum(1) > 0

@@ -62,12 +62,8 @@ def add_train_arguments(parser: argparse.ArgumentParser, model: str, *, scene_se
     parser.add_argument("--threads", type=int, default=threads,
                         help=f"torch CPU threads (default {threads}; 1 is fastest on a shared box)")
     parser.add_argument("--export-to-assets", action="store_true",
-                        help=f"also replace the shipped model in mgnav/assets/{_asset_dir_name(model)}/ "
+                        help=f"also replace the shipped model in mgnav/assets/{model}/ "
                              "with this run's (the only way a trainer writes there)")
-
-
-def _asset_dir_name(model: str) -> str:
-    return model
 
 
 def parse_train_seeds(text: str, flag: str = "--scene-seeds") -> list[int]:
@@ -184,7 +180,7 @@ class RunFolder:
     def export_to_assets(self, files: dict[str, str]) -> Path:
         """Copies run files (run-folder name -> shipped name) into the model's asset folder, each atomically."""
         root = Path(os.environ[EXPORT_ENV]) if os.environ.get(EXPORT_ENV) else PACKAGE_DIR / "assets"
-        target = root / _asset_dir_name(self.model)
+        target = root / self.model
         target.mkdir(parents=True, exist_ok=True)
         for source, name in files.items():
             atomic_write(target / name, lambda p, source=source: shutil.copyfile(self.path / source, p))
@@ -234,16 +230,12 @@ def load_train_state(path: Path, signature: dict[str, Any] | None = None) -> dic
     return state
 
 
-def numpy_rng_state(rng) -> dict[str, Any]:
-    return rng.bit_generator.state
-
-
 def save_checkpoint(path: Path, model, optimizer, step: int, elapsed_s: float, signature: dict, rng) -> None:
     """Model, optimiser, progress and both random generators (the depth and geometry trainers' state)."""
     import torch
 
     state = {"model": model.state_dict(), "optimizer": optimizer.state_dict(), "step": step, "elapsed_s": elapsed_s,
-             "signature": signature, "numpy_rng": numpy_rng_state(rng), "torch_rng": torch.get_rng_state()}
+             "signature": signature, "numpy_rng": rng.bit_generator.state, "torch_rng": torch.get_rng_state()}
     save_train_state(path, state)
 
 
