@@ -30,13 +30,13 @@ REPO = PACKAGE_DIR.parent.parent
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("base", ("mgnav", "mgnav.errors", "mgnav.frames", "mgnav.io_utils", "mgnav._core")),
     ("core", ("mgnav.smg",)),
-    ("sim", ("mgnav.sim", "mgnav.posed_images", "mgnav.embodiment")),
+    ("sim", ("mgnav.sim", "mgnav.posed_images", "mgnav.embodiment", "mgnav.habitat")),
     ("perception", ("mgnav.perception",)),
     ("policy", ("mgnav.policy",)),
     ("agent", ("mgnav.memory", "mgnav.agent", "mgnav.scan_match", "mgnav.view_align", "mgnav.goal_object",
                "mgnav.detour")),
     ("apps", ("mgnav.eval", "mgnav.viz", "mgnav.bench", "mgnav.cli_build", "mgnav.cli_localize", "mgnav.cli_demo",
-              "mgnav.serve", "mgnav.client", "mgnav.habitat")),
+              "mgnav.serve", "mgnav.client")),
     ("lab", ("mgnav.lab",)),
     ("cli", ("mgnav.cli",)),
 ]
