@@ -9,7 +9,6 @@ descriptor (pooled features) and the patch grid (the last feature map); the grap
 from __future__ import annotations
 
 import argparse
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +17,7 @@ import torchvision
 
 from mgnav.memory import build_memory
 from mgnav.perception import Encoded, l2_normalise
-from mgnav.sim import World, generate_scene, record_tour
+from mgnav.scene_setup import prepare_scene
 from mgnav.smg import SmgConfig
 
 
@@ -44,24 +43,26 @@ class ResNetEncoder:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--tiny", action="store_true")
+    parser.add_argument("--tiny", action="store_true", help="query 5 tour frames instead of 20 (what CI runs)")
     parser.add_argument("--weights", help="a resnet18 state_dict to load")
     args = parser.parse_args()
     torch.set_num_threads(2)
-    world = World(generate_scene(1001), resolution=64 if args.tiny else 128)
-    tour = record_tour(world, Path(tempfile.mkdtemp()) / "tour", progress=not args.tiny)
+    # The scene and its tour as `mgnav eval` caches them; the graph is built here, not cached: the name of a
+    # randomly initialised encoder does not say which weights it has.
+    scene = prepare_scene(1000, memory=False)
+    tour = scene.tour
     encoder = ResNetEncoder(args.weights)
     memory = build_memory(tour, encoder, segmenter=None, config=SmgConfig(spacing=1.0, radius=0.5))
     graph = memory.graph
     print(f"{encoder.name}: graph of {graph.num_nodes} nodes, {graph.dim}-d keyframes")
     # Query with tour frames: each should land on a node whose region contains its camera.
     hits = 0
-    frames = range(0, len(tour), max(1, len(tour) // 10))
+    frames = range(0, len(tour), max(1, len(tour) // (5 if args.tiny else 20)))
     for i in frames:
         loc = graph.localize(encoder.encode(tour.rgb(i)[None]).cls[0], mode="keyframe")
         hits += np.linalg.norm(graph.positions[loc.node] - tour.positions[i]) <= graph.config.radius + 1e-6
     print(f"tour frames localized within r of their node: {hits}/{len(frames)}")
-    world.close()
+    scene.close()
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 """Bring your own scene: a Scene is plain data (rooms, doors, walls, objects made of boxes and cylinders) that
 both the renderer and the Rust collision world are built from. Here: a two-room flat written by hand, saved as
-JSON, toured, turned into a graph, and one ImageNav episode generated on it.
+JSON, and set up as the built-in scenes are (`mgnav.scene_setup.prepare_scene`): toured, turned into a graph,
+and one ImageNav episode generated on it.
 
     python examples/custom_scene.py [--tiny]
 """
@@ -11,12 +12,10 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from mgnav.memory import build_memory
-from mgnav.perception import load_encoder
-from mgnav.sim import Door, Material, Room, Scene, SceneObject, World, generate_episodes, record_tour
+from mgnav.scene_setup import prepare_scene
+from mgnav.sim import Door, Material, Room, Scene, SceneObject
 from mgnav.sim.furniture import bed, sofa, plant
 from mgnav.sim.layout import Rect, floor_and_ceiling, room_walls
-from mgnav.smg import SmgConfig
 
 import numpy as np
 
@@ -53,13 +52,12 @@ def main() -> None:
     scene = two_room_flat()
     scene.save(out / "two_room_flat.json")
     scene = Scene.load(out / "two_room_flat.json")  # what a user with their own JSON starts from
-    world = World(scene, resolution=64 if args.tiny else 128)
-    tour = record_tour(world, out / "tour", progress=not args.tiny)
-    memory = build_memory(tour, load_encoder("classical" if args.tiny else "compact"), None, SmgConfig())
-    episodes = generate_episodes("imagenav", [world], 1, seed=0, progress=False)
-    print(f"{scene.scene_id}: {len(tour)} tour frames -> {memory.graph.num_nodes} nodes, "
-          f"{memory.graph.num_edges} edges; episode start {np.round(episodes[0].start_position, 2).tolist()}")
-    world.close()
+    # Tour, graph (keyframes only: no segmenter) and one episode, cached under the scene's name and contents.
+    with prepare_scene(scene, task="imagenav", episodes=1, encoder="classical" if args.tiny else "compact",
+                       segmenter="none", resolution=64 if args.tiny else 128, cache=out / "cache") as prepared:
+        memory, episodes = prepared.memory, prepared.episodes
+        print(f"{scene.scene_id}: {len(prepared.tour)} tour frames -> {memory.graph.num_nodes} nodes, "
+              f"{memory.graph.num_edges} edges; episode start {np.round(episodes[0].start_position, 2).tolist()}")
 
 
 if __name__ == "__main__":

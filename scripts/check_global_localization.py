@@ -13,8 +13,8 @@ import time
 import numpy as np
 
 from mgnav.eval.config import EvalConfig
-from mgnav.eval.episode import EpisodeWorker
-from mgnav.eval.runner import default_cache
+from mgnav.eval.worker import EpisodeWorker
+from mgnav.scene_setup import default_cache
 from mgnav.scan_match import ScanLocalizer
 from mgnav.sim.seeds import parse_seeds
 
@@ -27,10 +27,10 @@ def main() -> None:
     for task in ("instance-imagenav", "imagenav"):
         worker = EpisodeWorker(EvalConfig(task=task, scene_seeds=tuple(seeds), episodes=10 * len(seeds)), default_cache())
         for seed in seeds:
-            scene = worker._load_scene(seed)
-            memory, world = scene["memory"], scene["world"]
+            scene = worker.scene(seed)
+            memory, world = scene.memory, scene.world
             localizer = ScanLocalizer(memory.scan_map, memory.scan_seeds)
-            for episode in scene["episodes"][:per_task]:
+            for episode in scene.episodes[:per_task]:
                 p, yaw0 = np.asarray(episode.start_position), episode.start_yaw
                 views = [(world.render(p, yaw0 + k * turn)["depth"], (0.0, 0.0, math.remainder(k * turn, 2 * math.pi)))
                          for k in range(12)]

@@ -8,16 +8,17 @@ import pytest
 from mgnav.cli import main
 
 
-def _eval(root, *extra):
+def _eval(root, cache, *extra):
     return main(["eval", "--task", "imagenav", "--scene-seeds", "1000", "--max-steps", "16", "--encoder", "classical",
-                 "--out", str(root / "res"), "--cache", str(root / "cache"), "--no-progress", *extra])
+                 "--out", str(root / "res"), "--cache", str(cache), "--no-progress", *extra])
 
 
 @pytest.fixture(scope="module")
-def run_dir(tmp_path_factory):
-    """A results folder with 2 finished episodes, made once: each test below also runs on its own (-k)."""
+def run_dir(tmp_path_factory, scene_cache):
+    """A results folder with 2 finished episodes, made once: each test below also runs on its own (-k). The
+    cache is the session's (conftest.py), so the scene's tour and graph are built once per session."""
     root = tmp_path_factory.mktemp("eval")
-    assert _eval(root, "--episodes", "2") == 0
+    assert _eval(root, scene_cache, "--episodes", "2") == 0
     return root
 
 
@@ -25,39 +26,39 @@ def _lines(root):
     return [json.loads(l) for l in (root / "res" / "episodes.jsonl").read_text().splitlines()]
 
 
-def test_eval_resumes_and_never_repeats(run_dir, capsys):
+def test_eval_resumes_and_never_repeats(run_dir, scene_cache, capsys):
     first = _lines(run_dir)[:2]
     assert {r["episode_id"] for r in first} == {"0", "1"}
     assert all(r["steps"] <= 16 and set(r["time_s"]) >= {"encoder", "pose", "world"} for r in first)
     summary = json.loads((run_dir / "res" / "summary.json").read_text())
     assert summary["episodes"] >= 2 and 0.0 <= summary["sr"] <= 100.0
-    assert _eval(run_dir, "--episodes", "3") == 0
+    assert _eval(run_dir, scene_cache, "--episodes", "3") == 0
     again = _lines(run_dir)
     assert len(again) == 3 and again[:2] == first  # the finished episodes were kept, not re-run
     ran = json.loads((run_dir / "res" / "summary.json").read_text())
     assert ran["episodes_this_run"] == 1 and ran["episodes_per_hour_this_run"] > 0
-    assert _eval(run_dir, "--episodes", "3") == 0  # nothing left to do: the last run's figures stay on record
+    assert _eval(run_dir, scene_cache, "--episodes", "3") == 0  # nothing left to do: the last run's figures stay on record
     kept = json.loads((run_dir / "res" / "summary.json").read_text())
     assert kept["episodes_this_run"] == 1 and kept["episodes_per_hour_this_run"] == ran["episodes_per_hour_this_run"]
     capsys.readouterr()
 
 
-def test_eval_refuses_another_configuration(run_dir, capsys):
+def test_eval_refuses_another_configuration(run_dir, scene_cache, capsys):
     before = _lines(run_dir)
-    assert _eval(run_dir, "--episodes", "3", "--variant", "keyframe-only") == 2
+    assert _eval(run_dir, scene_cache, "--episodes", "3", "--variant", "keyframe-only") == 2
     err = capsys.readouterr().err
     assert "another configuration" in err and "variant" in err
     assert _lines(run_dir) == before
 
 
-def test_table_and_pictures_from_the_folder(run_dir, capsys):
+def test_table_and_pictures_from_the_folder(run_dir, scene_cache, capsys):
     assert main(["table", str(run_dir / "res"), "--tables", "main"]) == 0
     assert "| ImageNav | MG-Nav | SMG (RGB) |" in capsys.readouterr().out
-    assert main(["viz", "episodes", "--results", str(run_dir / "res"), "--cache", str(run_dir / "cache"),
+    assert main(["viz", "episodes", "--results", str(run_dir / "res"), "--cache", str(scene_cache),
                  "--limit", "1"]) == 0
     assert len(list((run_dir / "res" / "pictures").glob("*.png"))) == 1
     video = run_dir / "episode.mp4"
-    assert main(["viz", "video", "--results", str(run_dir / "res"), "--cache", str(run_dir / "cache"),
+    assert main(["viz", "video", "--results", str(run_dir / "res"), "--cache", str(scene_cache),
                  "--out", str(video)]) == 0
     assert video.stat().st_size > 1000
 

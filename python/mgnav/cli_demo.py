@@ -23,9 +23,8 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from mgnav.eval.config import TASKS, EvalConfig
-    from mgnav.eval.episode import EpisodeWorker
     from mgnav.eval.runner import evaluate
-    from mgnav.sim import generate_scene
+    from mgnav.scene_setup import prepare_scene
     from mgnav.viz.graph_picture import write_graph_picture
     from mgnav.viz.results import episode_pictures, episode_video, read_results
 
@@ -37,9 +36,10 @@ def run(args: argparse.Namespace) -> int:
         summary = evaluate(config, out / task, cache=cache)
         rows.append((task, summary))
         episode_pictures(out / task, cache, progress=False)
-    worker = EpisodeWorker(EvalConfig(scene_seeds=(args.scene_seed,)), cache)
-    memory = worker._load_scene(args.scene_seed)["memory"]
-    write_graph_picture(memory, out / "graph.png", generate_scene(args.scene_seed))
+    # the memory the runs above used (eval's default encoder, segmenter and graph settings), from the cache
+    with prepare_scene(args.scene_seed, encoder=EvalConfig().encoder, cache=cache) as prepared:
+        memory = prepared.memory
+        write_graph_picture(memory, out / "graph.png", prepared.scene)
     print()
     print("| task | episodes | SR | SPL | SoftSPL |")
     print("|---|---|---|---|---|")

@@ -3,15 +3,21 @@ is fed the same way whether the episodes run on this machine or on a cluster (`-
 
 Each actor keeps its models and scenes between episodes, like a local worker process; on a cluster, each node
 gets as many actors as `--workers` asks in all, and throughput scales with them because episodes are
-independent and the only shared state (the cache of tours and graphs) is written atomically."""
+independent and the only shared state (the cache of tours and graphs) is written atomically.
+
+Without `--ray-address` (or with `local`) a Ray is started on this machine for the run, listening on loopback
+only: nothing outside the machine can reach its servers."""
 
 from __future__ import annotations
 
+import ipaddress
 import socket
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 from mgnav.errors import ConfigError
+
+LOOPBACK = "127.0.0.1"
 
 
 def check_address(address: str, timeout: float = 3.0) -> None:
@@ -29,6 +35,30 @@ def check_address(address: str, timeout: float = 3.0) -> None:
         raise ConfigError(f"Ray address {address!r} does not answer ({exc.strerror or exc})") from None
 
 
+def start_local_ray(workers: int) -> None:
+    """Starts a Ray on this machine whose servers (GCS, raylet, object manager, workers) listen on loopback only.
+
+    Ray binds them to loopback when the node's IP is a loopback address, but `ray.init` replaces a loopback
+    `_node_ip_address` by the machine's outward address unless Ray clusters are switched off on this machine
+    (`RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0`, read once when Ray is imported). The switch is turned off for the
+    start only, so it also holds when Ray was imported before; the node's IP is checked afterwards."""
+    import ray
+    from ray._private import ray_constants
+
+    saved = ray_constants.ENABLE_RAY_CLUSTER
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        ray.init(num_cpus=max(1, workers), include_dashboard=False, dashboard_host=LOOPBACK,
+                 _node_ip_address=LOOPBACK, log_to_driver=False)
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = saved
+    node_ip = ray.util.get_node_ip_address()
+    if not ipaddress.ip_address(node_ip).is_loopback:
+        ray.shutdown()
+        raise ConfigError(f"the local Ray came up on {node_ip}, not on loopback {LOOPBACK}; refusing to run it "
+                          "reachable from the network (start one with `ray start --head` and pass --ray-address)")
+
+
 @contextmanager
 def ray_pool(workers: int, init_args: tuple, address: str | None = None) -> Iterator[Callable]:
     try:
@@ -40,17 +70,17 @@ def ray_pool(workers: int, init_args: tuple, address: str | None = None) -> Iter
         check_address(address)
     started = not ray.is_initialized()
     if started:
-        if address:
+        if address and address != "local":
             ray.init(address=address, log_to_driver=False)
         else:
-            ray.init(num_cpus=max(1, workers), include_dashboard=False, log_to_driver=False)
+            start_local_ray(workers)
 
     @ray.remote(num_cpus=1)
     class EpisodeActor:
         def __init__(self, *args):
-            from mgnav.eval import runner
+            from mgnav.eval import worker
 
-            runner._worker_init(*args)
+            worker.init(*args)
 
         def call(self, fn, item):
             return fn(item)

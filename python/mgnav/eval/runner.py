@@ -1,43 +1,27 @@
-"""Runs an evaluation: prepares each scene once (tour, embeddings, graph; cached on disk), then runs the
-episodes on a pool of workers (local processes or Ray) and streams each finished episode into the results
-folder, so a killed run loses only the episodes in flight and a rerun resumes where it stopped."""
+"""Runs an evaluation: schedules its episodes over a backend's workers (local processes or Ray actors), first
+preparing each scene once (tour, embeddings, graph; cached on disk), and streams each finished episode into the
+results folder, so a killed run loses only the episodes in flight and a rerun resumes where it stopped.
+
+The layers, each importing only those below it: `runner` -> backends (`local_backend`, `ray_backend`) ->
+`worker` (a process holding models and a prepared scene) -> `episode` (one episode, its record) ->
+`mgnav.scene_setup`; `tasks` (what runs) and `results` (the folder) beside them."""
 
 from __future__ import annotations
 
-import os
 import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from tqdm import tqdm
 
+from mgnav.eval import worker
 from mgnav.eval.config import EvalConfig
+from mgnav.eval.local_backend import local_pool
 from mgnav.eval.results import ResultsFolder
+from mgnav.eval.tasks import EpisodeTask, plan_tasks
+from mgnav.scene_setup import default_cache
 
-
-@dataclass(frozen=True)
-class EpisodeTask:
-    scene_seed: int
-    episode_index: int
-
-    @property
-    def key(self) -> tuple[str, str]:
-        from mgnav.eval.episode import scene_id, episode_id
-
-        return (scene_id(self.scene_seed), episode_id(self.episode_index))
-
-
-def plan_tasks(config: EvalConfig) -> list[EpisodeTask]:
-    """`config.episodes` episodes spread evenly over the scenes (the first scenes take the remainder)."""
-    seeds = list(config.scene_seeds)
-    per, extra = divmod(config.episodes, len(seeds))
-    tasks = []
-    for i, seed in enumerate(seeds):
-        tasks += [EpisodeTask(seed, k) for k in range(per + (1 if i < extra else 0))]
-    return tasks
+__all__ = ["default_cache", "evaluate", "model_fingerprint", "plan_tasks"]
 
 
 def model_fingerprint(config: EvalConfig) -> dict[str, str]:
@@ -68,50 +52,6 @@ def model_fingerprint(config: EvalConfig) -> dict[str, str]:
     return out
 
 
-def default_cache() -> Path:
-    return Path(os.environ.get("MGNAV_CACHE", Path.home() / ".cache" / "mgnav"))
-
-
-# Worker side ------------------------------------------------------------------------------------------
-_WORKER: dict[str, Any] = {}
-
-
-def _worker_init(config_json: dict, cache: str, threads: int) -> None:
-    if _WORKER.get("args") == (config_json, cache, threads):
-        return  # in-process runs call this once per phase
-    import torch
-
-    torch.set_num_threads(max(1, threads))
-    from mgnav.eval.episode import EpisodeWorker
-
-    config = EvalConfig.from_json(config_json)
-    _WORKER["worker"] = EpisodeWorker(config, Path(cache))
-    _WORKER["args"] = (config_json, cache, threads)
-
-
-def _prepare(seed: int) -> int:
-    _WORKER["worker"].prepare(seed)
-    return seed
-
-
-def _run(task: EpisodeTask) -> dict[str, Any]:
-    return _WORKER["worker"].run(task.scene_seed, task.episode_index)
-
-
-@contextmanager
-def _local_pool(workers: int, init_args: tuple) -> Iterator[Callable[[Callable, list], Iterator]]:
-    """A `map(fn, items)` over `workers` processes that keep their models and scenes between items."""
-    if workers <= 1:
-        _worker_init(*init_args)
-        yield lambda fn, items: map(fn, items)
-        return
-    import multiprocessing as mp
-
-    ctx = mp.get_context("spawn")  # torch and pybullet are not fork-safe
-    with ctx.Pool(workers, initializer=_worker_init, initargs=init_args) as pool:
-        yield lambda fn, items: pool.imap_unordered(fn, items, chunksize=1)
-
-
 def evaluate(
     config: EvalConfig,
     out: str | Path,
@@ -136,7 +76,7 @@ def evaluate(
 
             pool = ray_pool(workers, init_args, ray_address)
         else:
-            pool = _local_pool(workers, init_args)
+            pool = local_pool(workers, init_args)
         with pool as mapper:
             _drive(mapper, tasks, folder, config, progress)
     if not tasks:  # nothing was left to run: the figures of the run that did the work stay on record
@@ -148,10 +88,10 @@ def evaluate(
 
 def _drive(mapper, tasks: list[EpisodeTask], folder: ResultsFolder, config: EvalConfig, progress: bool) -> None:
     scenes = sorted({t.scene_seed for t in tasks})
-    for _ in tqdm(mapper(_prepare, scenes), total=len(scenes), desc="preparing scenes", disable=not progress):
+    for _ in tqdm(mapper(worker.prepare, scenes), total=len(scenes), desc="preparing scenes", disable=not progress):
         pass
     bar = tqdm(total=len(tasks), desc=f"{config.task} {config.variant}", disable=not progress)
-    for record in mapper(_run, tasks):
+    for record in mapper(worker.run, tasks):
         folder.append(record)
         summary = folder.write_summary()
         bar.set_postfix(SR=f"{summary['sr']:.1f}", SPL=f"{summary['spl']:.1f}")

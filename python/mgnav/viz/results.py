@@ -46,7 +46,7 @@ def episode_pictures(folder: str | Path, cache: str | Path, out: str | Path | No
 def episode_video(folder: str | Path, scene_id: str, episode_id: str, cache: str | Path, out: str | Path) -> Path:
     """Re-runs one finished episode (runs are deterministic) with a recorder and writes its MP4."""
     from mgnav.eval.config import EvalConfig
-    from mgnav.eval.episode import EpisodeWorker
+    from mgnav.eval.worker import EpisodeWorker
     from mgnav.viz.video import EpisodeRecorder
 
     config_json, records = read_results(folder)
@@ -55,7 +55,7 @@ def episode_video(folder: str | Path, scene_id: str, episode_id: str, cache: str
     config = EvalConfig.from_json(config_json)
     worker = EpisodeWorker(config, Path(cache))
     seed = int(scene_id.rsplit("_", 1)[-1])
-    index = next(i for i, e in enumerate(worker._load_scene(seed)["episodes"]) if e.episode_id == episode_id)
+    index = next(i for i, e in enumerate(worker.scene(seed).episodes) if e.episode_id == episode_id)
     recorder = EpisodeRecorder("imagegoal" if config.task == "imagenav" else "instance_imagegoal")
     worker.run(seed, index, recorder=recorder)
     return recorder.write(out)

@@ -1,0 +1,237 @@
+"""Scene set-up: for a scene (a built-in seed or a hand-made `Scene`), its world, its tour, its memory and its
+episodes, each built once and cached on disk under keys that name everything that changes it.
+
+    from mgnav.scene_setup import prepare_scene
+
+    with prepare_scene(1000, task="imagenav", episodes=3, encoder="classical") as prepared:
+        prepared.memory.graph.num_nodes, prepared.episodes[0], prepared.world.render(...)
+
+`mgnav eval`, `mgnav demo` and the examples set scenes up through this module, so they all read and write the
+same cache (default `~/.cache/mgnav`, or `$MGNAV_CACHE`):
+
+    tours/<scene>-v<TOUR_VERSION>/                        the recorded tour (`mgnav.sim.record_tour`)
+    embeddings/                                           tour embeddings per encoder and segmenter
+    memory/<scene>/<encoder>-<segmenter>-d<d>-r<r>/       graph.smg + keyframes.npz (`mgnav.memory`)
+    episodes/<task>-<scene>-seed<s>-n<count>.json         generated episodes, Habitat layout
+
+`<scene>` is `mgnav_01000` for seed 1000; a hand-made scene adds a digest of its contents to its name, so two
+scenes of one name never share entries. A resolution other than the default 128 px adds `-px<N>` to the tour,
+memory and episode keys (the default keys are those `mgnav eval` has always used). Writers publish atomically, so
+many processes may prepare the same scene at once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import zlib
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+from mgnav.errors import ConfigError
+
+DEFAULT_RESOLUTION = 128
+
+
+def default_cache() -> Path:
+    """The cache of tours, embeddings, memories and episodes: `$MGNAV_CACHE`, else `~/.cache/mgnav`."""
+    return Path(os.environ.get("MGNAV_CACHE", Path.home() / ".cache" / "mgnav"))
+
+
+def scene_id(seed: int) -> str:
+    """The simulator's id of a generated scene (`Scene.name`), known without generating it."""
+    return f"mgnav_{seed:05d}"
+
+
+@dataclass(frozen=True)
+class SceneSetup:
+    """Everything but the encoder that decides what a prepared scene holds."""
+
+    task: str = "instance-imagenav"
+    episodes: int = 0  # episodes generated for the scene (0: none); ignored with `episodes_file`
+    episode_seed: int = 0  # seed of episode sampling
+    episodes_file: str | None = None  # a Habitat-layout file: its episodes of this scene instead of generated ones
+    resolution: int = DEFAULT_RESOLUTION  # camera side in pixels (tour, episodes and the world the agent sees)
+    segmenter: str = "gt"  # spec of `mgnav.perception.make_segmenter`
+    spacing: float = 1.0  # SMG node spacing d (m)
+    radius: float = 0.5  # SMG region radius r (m)
+    memory: bool = True  # False: no tour and no memory (the policy-only row needs none)
+
+    def __post_init__(self) -> None:
+        from mgnav.sim.episodes import TASKS
+
+        if self.task not in TASKS:
+            raise ConfigError(f"unknown task {self.task!r}; expected one of {', '.join(TASKS)}")
+        if not isinstance(self.episodes, int) or self.episodes < 0:
+            raise ConfigError(f"episodes must be a whole number >= 0, got {self.episodes!r}")
+        if not isinstance(self.resolution, int) or self.resolution < 1:
+            raise ConfigError(f"resolution must be a positive number of pixels, got {self.resolution!r}")
+        if not isinstance(self.segmenter, str) or not self.segmenter:
+            raise ConfigError(f"segmenter must be a segmenter spec such as 'gt', got {self.segmenter!r}")
+
+
+@dataclass
+class PreparedScene:
+    """A scene ready to run episodes on. `close()` (or a `with` block) frees the world's renderer."""
+
+    world: Any  # mgnav.sim.World
+    segmenter: Any  # what perceives objects in this world's views (None for the spec "none")
+    memory: Any  # mgnav.memory.SceneMemory, or None when the set-up asked for none
+    episodes: list  # mgnav.sim.Episode, in file order
+    setup: SceneSetup
+    cache: Path
+    tour_dir: Path
+    memory_dir: Path | None
+    _tour: Any = field(default=None, repr=False)
+
+    @property
+    def scene(self):
+        return self.world.scene
+
+    @property
+    def tour(self):
+        """The scene's tour: read from the cache, recorded there first when missing (a cached memory does not
+        need it, so it is only read when asked for)."""
+        if self._tour is None:
+            from mgnav.sim import Tour, record_tour
+
+            self._tour = (Tour.load(self.tour_dir) if (self.tour_dir / "meta.json").exists()
+                          else record_tour(self.world, self.tour_dir, progress=False))
+        return self._tour
+
+    @cached_property
+    def localizer(self):
+        """The agent's scan-map localizer of this memory (built once per scene; None without a usable map)."""
+        from mgnav.scan_match import ScanLocalizer
+
+        return ScanLocalizer.for_memory(self.memory)
+
+    @property
+    def memory_key(self) -> str | None:
+        """The memory folder relative to the cache (what results records name), None without a memory."""
+        if self.memory is None or self.memory_dir is None:
+            return None
+        return str(self.memory_dir.relative_to(self.cache))
+
+    def close(self) -> None:
+        self.world.close()
+
+    def __enter__(self) -> PreparedScene:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def prepare_scene(
+    scene,
+    setup: SceneSetup | None = None,
+    *,
+    encoder="compact",
+    cache: str | os.PathLike | None = None,
+    **settings: Any,
+) -> PreparedScene:
+    """The world, memory and episodes of `scene` (a seed or a `mgnav.sim.Scene`), from the cache or built there.
+
+    `setup` holds the settings (a default `SceneSetup` when None); keyword `settings` override its fields.
+    `encoder` is an encoder spec (`mgnav.perception.load_encoder`) or a loaded encoder (callers that prepare
+    many scenes load it once); it is only loaded when the set-up asks for a memory. `cache` defaults to `default_cache()`.
+    """
+    from mgnav.sim import Scene, World, generate_scene
+
+    setup = setup or SceneSetup()
+    if settings:
+        unknown = sorted(set(settings) - {f.name for f in dataclasses.fields(SceneSetup)})
+        if unknown:
+            raise ConfigError(f"unknown scene setting(s) {', '.join(unknown)}; expected fields of SceneSetup")
+        setup = dataclasses.replace(setup, **settings)
+    if isinstance(scene, bool) or not isinstance(scene, (int, Scene)):
+        raise ConfigError(f"scene must be a scene seed (int) or a mgnav.sim.Scene, got {scene!r}")
+    if isinstance(scene, int):
+        if scene < 0:
+            raise ConfigError(f"scene seed must be >= 0, got {scene}")
+        scene = generate_scene(scene)
+    cache = Path(cache) if cache is not None else default_cache()
+    if setup.memory and isinstance(encoder, str):
+        from mgnav.perception import load_encoder
+
+        encoder = load_encoder(encoder)
+    key = _scene_key(scene)
+    px = "" if setup.resolution == DEFAULT_RESOLUTION else f"-px{setup.resolution}"
+    tour_dir = cache / "tours" / f"{key}{px}-v{_tour_version()}"
+
+    world = World(scene, resolution=setup.resolution)
+    try:
+        from mgnav.perception import make_segmenter
+
+        segmenter = make_segmenter(setup.segmenter, categories=world.instance_categories, seed=_stream_key(scene))
+        memory, memory_dir, tour = None, None, None
+        if setup.memory:
+            name = f"{encoder.name}-{setup.segmenter}-d{setup.spacing:g}-r{setup.radius:g}".replace("/", "_")
+            memory_dir = cache / "memory" / key / f"{name}{px}"
+            memory, tour = _memory(world, tour_dir, memory_dir, encoder, segmenter, setup, cache)
+        episodes = _episodes(world, key + px, setup, cache)
+    except BaseException:
+        world.close()
+        raise
+    return PreparedScene(world=world, segmenter=segmenter, memory=memory, episodes=episodes, setup=setup,
+                         cache=cache, tour_dir=tour_dir, memory_dir=memory_dir, _tour=tour)
+
+
+def tour_dir(cache: str | os.PathLike, seed: int) -> Path:
+    """Where the tour of built-in scene `seed` (at the default resolution) is cached."""
+    return Path(cache) / "tours" / f"{scene_id(seed)}-v{_tour_version()}"
+
+
+def _tour_version() -> int:
+    from mgnav.sim.tour import TOUR_VERSION
+
+    return TOUR_VERSION
+
+
+def _scene_key(scene) -> str:
+    """A generated scene is named by its seed; a hand-made one also by its contents (names are not unique)."""
+    if scene.seed >= 0 and scene.scene_id == scene_id(scene.seed):
+        return scene.scene_id
+    digest = hashlib.sha256(json.dumps(scene.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
+    return f"{scene.scene_id}-{digest}".replace("/", "_")
+
+
+def _stream_key(scene) -> int:
+    # hand-made scenes have seed -1: their name seeds the segmenter's noise, as it seeds their episodes
+    return scene.seed if scene.seed >= 0 else zlib.crc32(scene.scene_id.encode())
+
+
+def _memory(world, tour_dir: Path, memory_dir: Path, encoder, segmenter, setup: SceneSetup, cache: Path):
+    """(memory, tour or None): the cached memory, else one built from the cached (or a new) tour and saved."""
+    from mgnav.memory import GRAPH_FILE, SceneMemory, build_memory
+    from mgnav.sim import Tour, record_tour
+    from mgnav.smg import SmgConfig
+
+    if (memory_dir / GRAPH_FILE).exists():
+        return SceneMemory.load(memory_dir), None
+    tour = Tour.load(tour_dir) if (tour_dir / "meta.json").exists() else record_tour(world, tour_dir, progress=False)
+    memory = build_memory(tour, encoder, segmenter, SmgConfig(spacing=setup.spacing, radius=setup.radius),
+                          cache_dir=cache / "embeddings", metadata={"scene_id": world.scene.scene_id})
+    memory.save(memory_dir)
+    return memory, tour
+
+
+def _episodes(world, key: str, setup: SceneSetup, cache: Path) -> list:
+    """The scene's episodes: those of `episodes_file`, else `episodes` generated from fixed seeds and cached."""
+    from mgnav.sim import generate_episodes, load_episodes, save_episodes
+
+    if setup.episodes_file:
+        return [e for e in load_episodes(setup.episodes_file) if e.scene_id == world.scene.scene_id]
+    if setup.episodes == 0:
+        return []
+    path = cache / "episodes" / f"{setup.task}-{key}-seed{setup.episode_seed}-n{setup.episodes}.json"
+    if path.exists():
+        return load_episodes(path)
+    episodes = generate_episodes(setup.task, [world], setup.episodes, seed=setup.episode_seed, progress=False)
+    save_episodes(path, episodes)
+    return episodes

@@ -1,0 +1,73 @@
+"""Scene set-up (`mgnav.scene_setup`): the cache keys `mgnav eval` has always used, a second set-up read from the
+cache, the evaluation worker's set-up being the same one, hand-made scenes and bad settings."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from mgnav.errors import ConfigError
+from mgnav.scene_setup import SceneSetup, prepare_scene, scene_id, tour_dir
+from mgnav.sim import SceneConfig, generate_scene
+
+
+def test_cache_layout_is_the_one_eval_results_name(prepared_scene, scene_cache):
+    p = prepared_scene
+    assert p.tour_dir == tour_dir(scene_cache, 1000) == scene_cache / "tours" / "mgnav_01000-v1"
+    assert p.memory_key == "memory/mgnav_01000/classical-gt-d1-r0.5"
+    assert (scene_cache / "episodes" / "imagenav-mgnav_01000-seed0-n3.json").is_file()
+    assert p.scene.scene_id == scene_id(1000) and len(p.episodes) == 3
+    assert len(p.tour) > 0 and p.memory.graph.num_nodes > 1 and p.localizer is not None
+
+
+def test_a_second_set_up_reads_the_cache(prepared_scene, scene_cache):
+    before = sorted(f for f in scene_cache.rglob("*") if f.is_file())
+    with prepare_scene(1000, prepared_scene.setup, encoder="classical", cache=scene_cache) as again:
+        assert sorted(f for f in scene_cache.rglob("*") if f.is_file()) == before  # nothing rebuilt
+        assert again._tour is None  # a cached memory does not read the tour
+        a, b = prepared_scene.memory, again.memory
+        assert np.array_equal(a.graph.positions, b.graph.positions)
+        assert np.array_equal(a.keyframe_images, b.keyframe_images) and np.array_equal(a.scan_map, b.scan_map)
+        assert [e.to_dict() for e in again.episodes] == [e.to_dict() for e in prepared_scene.episodes]
+
+
+def test_the_eval_worker_sets_scenes_up_the_same_way(prepared_scene, scene_cache):
+    from mgnav.eval.config import EvalConfig
+    from mgnav.eval.worker import EpisodeWorker
+
+    config = EvalConfig(task="imagenav", episodes=3, scene_seeds=(1000,), encoder="classical", goal_placement="none")
+    worker = EpisodeWorker(config, scene_cache)
+    assert worker.setup(1000) == prepared_scene.setup
+    assert worker.scene(1000).memory_key == prepared_scene.memory_key
+    worker.scene(1000).close()
+
+
+def test_hand_made_scenes_and_other_resolutions_get_their_own_keys(tmp_path):
+    small = generate_scene(5, SceneConfig(min_rooms=2, max_rooms=2))
+    one = dataclasses.replace(small, seed=-1, name="flat")
+    other = dataclasses.replace(one, objects=one.objects[:-1])
+    keys = []
+    for scene in (one, other):
+        with prepare_scene(scene, memory=False, resolution=32, cache=tmp_path) as p:
+            assert p.memory is None and p.episodes == [] and p.memory_key is None
+            keys.append(p.tour_dir.name)
+    assert keys[0] != keys[1] and all(k.startswith("flat-") and k.endswith("-px32-v1") for k in keys)
+
+
+@pytest.mark.parametrize("scene, settings, message", [
+    ("1000", {}, "scene seed"),
+    (-3, {}, "seed must be >= 0"),
+    (1000, {"task": "objectnav"}, "unknown task"),
+    (1000, {"episodes": -1}, "episodes"),
+    (1000, {"resoluton": 64}, "unknown scene setting"),
+])
+def test_bad_settings_are_clear_errors(scene, settings, message, tmp_path):
+    with pytest.raises(ConfigError, match=message):
+        prepare_scene(scene, cache=tmp_path, **settings)
+
+
+def test_setup_refuses_a_bad_resolution():
+    with pytest.raises(ConfigError, match="resolution"):
+        SceneSetup(resolution=0)
