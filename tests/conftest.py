@@ -2,8 +2,8 @@
 tour, memory and episodes; `mgnav.scene_setup`), in a session cache that the tests driving `mgnav eval`,
 `mgnav viz` or an example pass as their cache, so the suite records the scene's tour and builds its graph once.
 
-Tests marked `slow` (registered in pyproject.toml) take ten seconds or more each on a CPU; `pytest -m "not slow"`
-leaves them out for a quick check."""
+Tests marked `slow` (registered in pyproject.toml) are the suite's slowest: they record tours, build graphs, run
+whole episodes or start processes; `pytest -m "not slow"` leaves them out for a quick check."""
 
 from __future__ import annotations
 

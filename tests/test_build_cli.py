@@ -21,6 +21,7 @@ def tour(tmp_path_factory):
     return root, t
 
 
+@pytest.mark.slow
 def test_build_from_tour_and_localize(tour, capsys):
     root, t = tour
     out = root / "graph"
@@ -35,6 +36,7 @@ def test_build_from_tour_and_localize(tour, capsys):
     assert np.linalg.norm(np.array(result["position"]) - t.positions[0]) < 1.5
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("pose_file", ["poses.txt", "images.txt"])
 def test_build_from_posed_images(tour, pose_file, capsys):
     root, t = tour

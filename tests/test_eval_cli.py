@@ -26,6 +26,7 @@ def _lines(root):
     return [json.loads(l) for l in (root / "res" / "episodes.jsonl").read_text().splitlines()]
 
 
+@pytest.mark.slow
 def test_eval_resumes_and_never_repeats(run_dir, scene_cache, capsys):
     first = _lines(run_dir)[:2]
     assert {r["episode_id"] for r in first} == {"0", "1"}
@@ -43,6 +44,7 @@ def test_eval_resumes_and_never_repeats(run_dir, scene_cache, capsys):
     capsys.readouterr()
 
 
+@pytest.mark.slow
 def test_eval_refuses_another_configuration(run_dir, scene_cache, capsys):
     before = _lines(run_dir)
     assert _eval(run_dir, scene_cache, "--episodes", "3", "--variant", "keyframe-only") == 2
@@ -51,6 +53,7 @@ def test_eval_refuses_another_configuration(run_dir, scene_cache, capsys):
     assert _lines(run_dir) == before
 
 
+@pytest.mark.slow
 def test_table_and_pictures_from_the_folder(run_dir, scene_cache, capsys):
     assert main(["table", str(run_dir / "res"), "--tables", "main"]) == 0
     assert "| ImageNav | MG-Nav | SMG (RGB) |" in capsys.readouterr().out

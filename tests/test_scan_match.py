@@ -25,6 +25,7 @@ def _map(world, rng, n=60):
     return build_scan_map(depths, [(p[0], p[2], y) for p, y in poses]), np.array([[p[0], p[2]] for p, _ in poses])
 
 
+@pytest.mark.slow
 def test_global_localization_from_a_spin_recovers_the_pose(world):
     rng = np.random.default_rng(3)
     scan_map, seeds = _map(world, rng)

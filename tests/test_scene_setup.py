@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from mgnav.errors import ConfigError
+from mgnav.perception import load_encoder
 from mgnav.scene_setup import SceneSetup, prepare_scene, scene_id, tour_dir
 from mgnav.sim import SceneConfig, generate_scene
 
@@ -16,7 +17,7 @@ from mgnav.sim import SceneConfig, generate_scene
 def test_cache_layout_is_the_one_eval_results_name(prepared_scene, scene_cache):
     p = prepared_scene
     assert p.tour_dir == tour_dir(scene_cache, 1000) == scene_cache / "tours" / "mgnav_01000-v1"
-    assert p.memory_key == "memory/mgnav_01000/classical-gt-d1-r0.5"
+    assert p.memory_key == f"memory/mgnav_01000/{load_encoder('classical').name}-gt-d1-r0.5"
     assert (scene_cache / "episodes" / "imagenav-mgnav_01000-seed0-n3.json").is_file()
     assert p.scene.scene_id == scene_id(1000) and len(p.episodes) == 3
     assert len(p.tour) > 0 and p.memory.graph.num_nodes > 1 and p.localizer is not None
@@ -45,7 +46,7 @@ def test_the_eval_worker_sets_scenes_up_the_same_way(prepared_scene, scene_cache
 
 
 def test_hand_made_scenes_and_other_resolutions_get_their_own_keys(tmp_path):
-    small = generate_scene(5, SceneConfig(min_rooms=2, max_rooms=2))
+    small = generate_scene(5, SceneConfig(min_rooms=3, max_rooms=3))
     one = dataclasses.replace(small, seed=-1, name="flat")
     other = dataclasses.replace(one, objects=one.objects[:-1])
     keys = []
