@@ -14,13 +14,15 @@ from mgnav.scene_setup import SceneSetup, prepare_scene, scene_id, tour_dir
 from mgnav.sim import SceneConfig, generate_scene
 
 
-def test_cache_layout_is_the_one_eval_results_name(prepared_scene, scene_cache):
+def test_cache_layout_is_the_one_eval_results_name(prepared_scene, scene_cache, scene_tour, scene_memory,
+                                                   scene_episodes):
     p = prepared_scene
     assert p.tour_dir == tour_dir(scene_cache, 1000) == scene_cache / "tours" / "mgnav_01000-v1"
+    assert scene_tour.root == p.tour_dir and scene_tour.meta["scene_id"] == scene_id(1000)
     assert p.memory_key == f"memory/mgnav_01000/{load_encoder('classical').name}-gt-d1-r0.5"
+    assert scene_memory.graph.num_nodes > 1 and p.localizer is not None
     assert (scene_cache / "episodes" / "imagenav-mgnav_01000-seed0-n3.json").is_file()
-    assert p.scene.scene_id == scene_id(1000) and len(p.episodes) == 3
-    assert len(p.tour) > 0 and p.memory.graph.num_nodes > 1 and p.localizer is not None
+    assert len(scene_episodes) == 3 and {e.scene_id for e in scene_episodes} == {scene_id(1000)}
 
 
 def test_a_second_set_up_reads_the_cache(prepared_scene, scene_cache):
