@@ -38,7 +38,8 @@ def test_eval_resumes_and_never_repeats(run_dir, scene_cache, capsys):
     assert len(again) == 3 and again[:2] == first  # the finished episodes were kept, not re-run
     ran = json.loads((run_dir / "res" / "summary.json").read_text())
     assert ran["episodes_this_run"] == 1 and ran["episodes_per_hour_this_run"] > 0
-    assert _eval(run_dir, scene_cache, "--episodes", "3") == 0  # nothing left to do: the last run's figures stay on record
+    # nothing left to do: the last run's figures stay on record
+    assert _eval(run_dir, scene_cache, "--episodes", "3") == 0
     kept = json.loads((run_dir / "res" / "summary.json").read_text())
     assert kept["episodes_this_run"] == 1 and kept["episodes_per_hour_this_run"] == ran["episodes_per_hour_this_run"]
     capsys.readouterr()

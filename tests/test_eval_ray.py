@@ -87,5 +87,6 @@ def test_ray_resumes_a_local_folder_on_a_loopback_only_ray(tmp_path, scene_cache
 
 
 def test_an_address_that_does_not_answer_is_a_clear_error(tmp_path, capsys):
-    assert _eval(tmp_path, tmp_path / "cache", "--episodes", "1", "--backend", "ray", "--ray-address", "127.0.0.1:9") == 2
+    assert _eval(tmp_path, tmp_path / "cache", "--episodes", "1", "--backend", "ray",
+                 "--ray-address", "127.0.0.1:9") == 2
     assert "does not answer" in capsys.readouterr().err

@@ -139,7 +139,8 @@ def prepare_scene(
 
     `setup` holds the settings (a default `SceneSetup` when None); keyword `settings` override its fields.
     `encoder` is an encoder spec (`mgnav.perception.load_encoder`) or a loaded encoder (callers that prepare
-    many scenes load it once); it is only loaded when the set-up asks for a memory. `cache` defaults to `default_cache()`.
+    many scenes load it once); a spec is only loaded when the set-up asks for a memory. `cache` defaults to
+    `default_cache()`.
     """
     from mgnav.sim import Scene, World, generate_scene
 
@@ -162,7 +163,7 @@ def prepare_scene(
         encoder = load_encoder(encoder)
     key = _scene_key(scene)
     px = "" if setup.resolution == DEFAULT_RESOLUTION else f"-px{setup.resolution}"
-    tour_dir = cache / "tours" / f"{key}{px}-v{_tour_version()}"
+    tours = cache / "tours" / f"{key}{px}-v{_tour_version()}"
 
     world = World(scene, resolution=setup.resolution)
     try:
@@ -173,13 +174,13 @@ def prepare_scene(
         if setup.memory:
             name = f"{encoder.name}-{setup.segmenter}-d{setup.spacing:g}-r{setup.radius:g}".replace("/", "_")
             memory_dir = cache / "memory" / key / f"{name}{px}"
-            memory, tour = _memory(world, tour_dir, memory_dir, encoder, segmenter, setup, cache)
+            memory, tour = _memory(world, tours, memory_dir, encoder, segmenter, setup, cache)
         episodes = _episodes(world, key + px, setup, cache)
     except BaseException:
         world.close()
         raise
     return PreparedScene(world=world, segmenter=segmenter, memory=memory, episodes=episodes, setup=setup,
-                         cache=cache, tour_dir=tour_dir, memory_dir=memory_dir, _tour=tour)
+                         cache=cache, tour_dir=tours, memory_dir=memory_dir, _tour=tour)
 
 
 def tour_dir(cache: str | os.PathLike, seed: int) -> Path:
