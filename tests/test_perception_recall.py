@@ -1,7 +1,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import torch
 
 from mgnav.perception import ClassicalEncoder, GroundTruthSegmenter, RealismProfile, load_encoder
@@ -49,7 +48,6 @@ class _CorridorTour:
         return self._ids[i]
 
 
-@pytest.mark.slow
 def test_scene_recall_counts_hits_per_encoder_mode_and_query_set(tmp_path):
     tour = _CorridorTour()
     queries = Queries(rgb=np.stack(tour._images[1::2]), instance=np.stack(tour._ids[1::2]),
