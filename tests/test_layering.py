@@ -33,7 +33,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("sim", ("mgnav.sim", "mgnav.posed_images", "mgnav.embodiment", "mgnav.habitat")),
     ("perception", ("mgnav.perception",)),
     ("policy", ("mgnav.policy",)),
-    ("agent", ("mgnav.memory", "mgnav.agent", "mgnav.scan_match", "mgnav.view_align", "mgnav.goal_object",
+    ("agent", ("mgnav.memory", "mgnav.scene_setup", "mgnav.agent", "mgnav.scan_match", "mgnav.view_align", "mgnav.goal_object",
                "mgnav.detour")),
     ("apps", ("mgnav.eval", "mgnav.viz", "mgnav.bench", "mgnav.cli_build", "mgnav.cli_localize", "mgnav.cli_demo",
               "mgnav.serve", "mgnav.client")),
@@ -41,11 +41,6 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("cli", ("mgnav.cli",)),
 ]
 RANK = {name: i for i, (name, _) in enumerate(LAYERS)}
-
-# The eval loop's cycle is being broken by the `scenes` work (issue 16, item 3); until then it is reported by
-# its own expected-to-fail test, and only there.
-EVAL_LOOP = frozenset({"mgnav.eval.episode", "mgnav.eval.runner", "mgnav.eval.ray_backend"})
-
 
 @dataclass(frozen=True)
 class Arrow:
@@ -225,14 +220,7 @@ def test_no_runtime_module_imports_the_lab():
 
 
 def test_no_import_cycles():
-    found = [c for c in _cycles() if not set(c) <= EVAL_LOOP]
-    assert not found, "\n".join(_describe(c, graph()) for c in found)
-
-
-@pytest.mark.xfail(reason="eval/episode.py <-> runner.py <-> ray_backend.py: the `scenes` helper's work on issue 16 "
-                          "(item 3) breaks this loop", strict=False)
-def test_no_import_cycle_in_the_eval_loop():
-    found = [c for c in _cycles() if set(c) & EVAL_LOOP]
+    found = _cycles()
     assert not found, "\n".join(_describe(c, graph()) for c in found)
 
 

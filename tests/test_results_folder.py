@@ -112,14 +112,14 @@ def test_episodes_file_ids_resume(tmp_path, monkeypatch):
     """Records of an episodes file carry the file's ids: a rerun must see them as finished."""
     from types import SimpleNamespace
 
-    import mgnav.sim
+    import mgnav.habitat.datasets
     from mgnav.eval import runner
     from mgnav.eval.config import EvalConfig
 
     config = EvalConfig(task="imagenav", episodes=3, scene_seeds=(1000,), episodes_file="eps.json")
     episodes = [SimpleNamespace(scene_id=s, episode_id=e) for s, e in
                 [("mgnav_01000", "ep-a"), ("mgnav_01001", "other"), ("mgnav_01000", "ep-b"), ("mgnav_01000", "ep-c")]]
-    monkeypatch.setattr(mgnav.sim, "load_episodes", lambda path: episodes)
+    monkeypatch.setattr(mgnav.habitat.datasets, "load_episode_file", lambda path: episodes)
     keys = [t.key for t in runner.plan_tasks(config)]
     assert keys == [("mgnav_01000", "ep-a"), ("mgnav_01000", "ep-b"), ("mgnav_01000", "ep-c")]
     assert [t.key for t in runner.plan_tasks(EvalConfig(task="imagenav", episodes=2, scene_seeds=(1000,)))] == \

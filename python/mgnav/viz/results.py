@@ -71,7 +71,7 @@ def episode_pictures(folder: str | Path, cache: str | Path, out: str | Path | No
 def episode_video(folder: str | Path, scene_id: str, episode_id: str, cache: str | Path, out: str | Path) -> Path:
     """Re-runs one finished episode (runs are deterministic) with a recorder and writes its MP4."""
     from mgnav.eval.config import EvalConfig
-    from mgnav.eval.episode import EpisodeWorker
+    from mgnav.eval.worker import EpisodeWorker
     from mgnav.viz.video import EpisodeRecorder
 
     config_json, records = read_results(folder)
@@ -80,7 +80,7 @@ def episode_video(folder: str | Path, scene_id: str, episode_id: str, cache: str
     config = EvalConfig.from_json(config_json)
     worker = EpisodeWorker(config, Path(cache))
     seed = scene_seed(scene_id)
-    index = next((i for i, e in enumerate(worker._load_scene(seed)["episodes"]) if e.episode_id == episode_id), None)
+    index = next((i for i, e in enumerate(worker.scene(seed).episodes) if e.episode_id == episode_id), None)
     if index is None:
         raise ResultsError(f"episode {scene_id}:{episode_id} is in {folder} but not among the episodes its "
                            "configuration makes (was --episodes-file changed?)")
