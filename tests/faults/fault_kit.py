@@ -162,7 +162,7 @@ def _cache_check(root: Path) -> str:
 
 CHECKPOINT_STEP = """
 import numpy as np, torch
-from mgnav.training import save_checkpoint
+from mgnav.lab.training import save_checkpoint
 model = torch.nn.Linear(2, 2)
 torch.nn.init.constant_(model.weight, 2.0)
 opt = torch.optim.SGD(model.parameters(), lr=0.1)
@@ -174,7 +174,7 @@ def _checkpoint_setup(root: Path) -> None:
     import numpy as np
     import torch
 
-    from mgnav.training import save_checkpoint
+    from mgnav.lab.training import save_checkpoint
 
     root.mkdir(parents=True, exist_ok=True)
     model = torch.nn.Linear(2, 2)
