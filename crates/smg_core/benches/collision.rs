@@ -7,8 +7,8 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use smg_core::collision::{check_trajectories_points, Agent, CollisionWorld, Point3, PointObstacles, Vector3};
-use smg_core::grid::NavGrid;
+use smg_core::spatial::collision::{check_trajectories_points, Agent, CollisionWorld, Point3, PointObstacles, Vector3};
+use smg_core::spatial::grid::NavGrid;
 
 const AGENT: Agent = Agent { radius: 0.18, height: 0.88 };
 

@@ -7,10 +7,12 @@ use std::hint::black_box;
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use smg_core::build::{farthest_point_sampling, BuildConfig};
+use smg_core::build::farthest_point_sampling;
+use smg_core::config::BuildConfig;
 use smg_core::graph::{GraphArrays, SmgGraph};
 use smg_core::plan::Planner;
-use smg_core::retrieval::{localize_batch, sum, Mode, Query, Retriever};
+use smg_core::kernels::sum;
+use smg_core::retrieval::{localize_batch, Mode, Query, Retriever};
 
 const DIM: usize = 384;
 const KEYFRAMES: usize = 8;

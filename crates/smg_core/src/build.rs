@@ -22,66 +22,16 @@
 
 use std::collections::{BTreeMap, HashMap};
 
-use serde::{Deserialize, Serialize};
-
+use crate::alloc::{try_copy, try_filled};
+use crate::config::BuildConfig;
 use crate::error::Result;
-use crate::graph::{normalise_rows, squared_distance, GraphArrays, SmgGraph};
+use crate::graph::{GraphArrays, SmgGraph};
 use crate::invalid;
+use crate::kernels::dot;
+use crate::rows::{normalise_rows, squared_distance};
 
 /// Quaternions must have `| |q| - 1 | <= QUATERNION_TOLERANCE`.
 pub const QUATERNION_TOLERANCE: f32 = 1e-3;
-
-/// Build parameters; defaults are the paper's best setting (`d = 1.0`, `r = 0.5`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BuildConfig {
-    /// FPS spacing `d` (m): every tour frame ends within `spacing` of a node.
-    pub spacing: f32,
-    /// Region radius `r` (m) around a node centre.
-    pub radius: f32,
-    /// Keyframes kept per node, `N_f`.
-    pub keyframes: usize,
-    /// Diversity pool the keyframes are chosen from, `N_f'` (>= `keyframes`).
-    pub keyframe_pool: usize,
-    /// Cosine above which two same-category objects are one instance, `tau`.
-    pub object_tau: f32,
-    /// Candidate nodes kept after keyframe retrieval for object verification, `N_o` in the paper.
-    pub top_k: usize,
-}
-
-impl Default for BuildConfig {
-    fn default() -> Self {
-        Self { spacing: 1.0, radius: 0.5, keyframes: 4, keyframe_pool: 8, object_tau: 0.75, top_k: 5 }
-    }
-}
-
-impl BuildConfig {
-    pub fn validate(&self) -> Result<()> {
-        if !(self.spacing.is_finite() && self.spacing > 0.0) {
-            return Err(invalid!("spacing must be a positive finite distance in metres, got {}", self.spacing));
-        }
-        if !(self.radius.is_finite() && self.radius > 0.0) {
-            return Err(invalid!("radius must be a positive finite distance in metres, got {}", self.radius));
-        }
-        if self.keyframes == 0 {
-            return Err(invalid!("keyframes must be at least 1, got 0"));
-        }
-        if self.keyframe_pool < self.keyframes {
-            return Err(invalid!(
-                "keyframe_pool must be >= keyframes ({}), got {}",
-                self.keyframes,
-                self.keyframe_pool
-            ));
-        }
-        if !(self.object_tau.is_finite() && (-1.0..=1.0).contains(&self.object_tau)) {
-            return Err(invalid!("object_tau must be a cosine in [-1, 1], got {}", self.object_tau));
-        }
-        if self.top_k == 0 {
-            return Err(invalid!("top_k must be at least 1, got 0"));
-        }
-        Ok(())
-    }
-}
 
 /// A posed tour: `T` frames with positions `(T, 3)`, unit quaternions `(T, 4)` in `x y z w` order, and CLS
 /// embeddings `(T, dim)`, all row-major.
@@ -155,7 +105,7 @@ pub fn build_graph(
     config.validate()?;
     let t = tour.validate()?;
     let dim = tour.dim;
-    let mut embeddings = tour.embeddings.to_vec();
+    let mut embeddings = try_copy(tour.embeddings, "the tour's embeddings")?;
     normalise_rows(&mut embeddings, dim, "embeddings")?;
     let objects = objects.map(|o| normalised_objects(o, t, dim)).transpose()?;
 
@@ -210,7 +160,7 @@ pub fn farthest_point_sampling(positions: &[f32], spacing: f32) -> Result<Vec<us
     }
     let limit = spacing * spacing;
     // Squared distance of every frame to its nearest centre so far; updated after each pick.
-    let mut nearest = vec![f32::INFINITY; t];
+    let mut nearest = try_filled(t, f32::INFINITY, "farthest-point sampling")?;
     let mut centres = vec![0usize];
     loop {
         let c = frame_position(positions, *centres.last().expect("seeded with frame 0"));
@@ -330,10 +280,6 @@ fn temporal_edges(positions: &[f32], centres: &[usize], index: &CentreIndex) -> 
     (edges, lengths)
 }
 
-fn dot(a: &[f32], b: &[f32]) -> f32 {
-    crate::retrieval::dot(a, b)
-}
-
 /// Greedy max-min feature diversity (step 4a): the node's own frame first, then the frame least similar to the
 /// pool so far. `frames` is ascending; ties keep the earlier frame.
 fn diversity_pool(frames: &[usize], centre: usize, embeddings: &[f32], dim: usize, size: usize) -> Vec<usize> {
@@ -431,9 +377,10 @@ fn normalised_objects(o: ObjectRows<'_>, frames: usize, dim: usize) -> Result<No
     if let Some((i, f)) = o.frame.iter().enumerate().find(|(_, &f)| f as usize >= frames) {
         return Err(invalid!("object frame[{i}] = {f} is out of range: the tour has {frames} frames"));
     }
-    let mut embedding = o.embedding.to_vec();
+    let mut embedding = try_copy(o.embedding, "the object embeddings")?;
     normalise_rows(&mut embedding, dim, "object embeddings")?;
-    Ok(NormalisedObjects { frame: o.frame.to_vec(), category: o.category.to_vec(), embedding, dim })
+    let (frame, category) = (try_copy(o.frame, "the object rows")?, try_copy(o.category, "the object rows")?);
+    Ok(NormalisedObjects { frame, category, embedding, dim })
 }
 
 /// Greedy per-category clustering of the object rows seen in `frames` (step 5); returns `(category, unit mean)`

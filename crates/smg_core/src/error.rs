@@ -12,6 +12,9 @@ pub enum CoreError {
     /// A graph file that is truncated, corrupted or of another version.
     #[error("{0}")]
     GraphFile(String),
+    /// A buffer sized by the input could not be allocated (see `alloc`).
+    #[error("{0}")]
+    OutOfMemory(String),
 }
 
 pub type Result<T> = std::result::Result<T, CoreError>;

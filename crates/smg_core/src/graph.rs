@@ -14,10 +14,12 @@
 
 use std::collections::{BTreeMap, HashMap};
 
-use crate::build::BuildConfig;
+use crate::codes::KeyframeCodes;
+use crate::config::BuildConfig;
 use crate::error::Result;
 use crate::invalid;
-use crate::retrieval::KeyframeCodes;
+use crate::rows::{normalise_rows, row_norm, squared_distance};
+use crate::alloc::{try_filled, try_with_capacity};
 
 /// Norm tolerance when a graph is made from already-normalised rows (a loaded file).
 const NORMALISED_TOLERANCE: f32 = 1e-3;
@@ -103,9 +105,10 @@ impl SmgGraph {
             return Err(invalid!("node {empty} has no keyframe; every node needs at least one to be retrieved"));
         }
         let edge_index = canonical_edges(&mut arrays, n)?;
-        let (adjacency_offsets, adjacency) = build_adjacency(&arrays.edges, n);
-        let links = adjacency.iter().map(|&(node, e)| Link { node, length: link_length(&arrays, e as usize) }).collect();
-        let keyframe_codes = KeyframeCodes::new(&arrays.keyframes, arrays.dim);
+        let (adjacency_offsets, adjacency) = build_adjacency(&arrays.edges, n)?;
+        let mut links = try_with_capacity(adjacency.len(), "the adjacency")?;
+        links.extend(adjacency.iter().map(|&(node, e)| Link { node, length: link_length(&arrays, e as usize) }));
+        let keyframe_codes = KeyframeCodes::new(&arrays.keyframes, arrays.dim)?;
         Ok(Self {
             arrays,
             keyframe_offsets,
@@ -255,39 +258,9 @@ impl SmgGraph {
     }
 }
 
-pub(crate) fn squared_distance(a: &[f32], b: &[f32; 3]) -> f32 {
-    let (dx, dy, dz) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
-    dx * dx + dy * dy + dz * dz
-}
-
-fn distance(a: [f32; 3], b: [f32; 3]) -> f32 {
-    squared_distance(&a, &b).sqrt()
-}
-
-/// L2-normalises each `dim`-wide row in place; a non-finite or zero-norm row is an error naming it.
-pub(crate) fn normalise_rows(rows: &mut [f32], dim: usize, what: &str) -> Result<()> {
-    if dim == 0 {
-        return Err(invalid!("embedding width must be positive, got 0"));
-    }
-    for (i, row) in rows.chunks_exact_mut(dim).enumerate() {
-        let norm = row_norm(row, what, i)?;
-        row.iter_mut().for_each(|v| *v = (*v as f64 / norm) as f32);
-    }
-    Ok(())
-}
-
-/// The L2 norm of one embedding row (in f64, so huge finite values do not overflow), or an error if it holds
-/// NaN / inf or is (numerically) zero.
-pub(crate) fn row_norm(row: &[f32], what: &str, index: usize) -> Result<f64> {
-    if let Some(bad) = row.iter().find(|v| !v.is_finite()) {
-        return Err(invalid!("{what} row {index} holds a non-finite value ({bad}); embeddings must be finite"));
-    }
-    // Finite entries (checked above) give a finite norm, so a plain comparison is enough.
-    let norm = row.iter().map(|v| (*v as f64) * (*v as f64)).sum::<f64>().sqrt();
-    if norm <= 1e-12 {
-        return Err(invalid!("{what} row {index} has zero norm; an embedding must be a non-zero vector"));
-    }
-    Ok(norm)
+/// Euclidean distance in f64, exact enough for any two finite f32 points (no overflow).
+fn distance(a: [f32; 3], b: [f32; 3]) -> f64 {
+    a.iter().zip(&b).map(|(x, y)| (*x as f64 - *y as f64).powi(2)).sum::<f64>().sqrt()
 }
 
 fn check_unit_rows(rows: &[f32], dim: usize, what: &str) -> Result<()> {
@@ -339,7 +312,7 @@ fn validate_shapes(a: &GraphArrays) -> Result<()> {
 
 /// Per-node offsets of rows grouped by node; the node ids must be in range and non-decreasing.
 fn group_offsets(node_of_row: &[u32], n: usize, what: &str) -> Result<Vec<usize>> {
-    let mut offsets = vec![0usize; n + 1];
+    let mut offsets = try_filled(n + 1, 0usize, what)?;
     let mut previous = 0u32;
     for (i, &node) in node_of_row.iter().enumerate() {
         if node as usize >= n {
@@ -359,7 +332,8 @@ fn group_offsets(node_of_row: &[u32], n: usize, what: &str) -> Result<Vec<usize>
 
 /// Puts every edge in `(small, large)` order and checks ids, lengths and duplicates; returns the lookup table.
 fn canonical_edges(a: &mut GraphArrays, n: usize) -> Result<HashMap<(u32, u32), u32>> {
-    let mut index = HashMap::with_capacity(a.edges.len());
+    let mut index = HashMap::new();
+    index.try_reserve(a.edges.len()).map_err(|_| crate::error::CoreError::OutOfMemory(format!("cannot allocate the index of {} edges", a.edges.len())))?;
     for (i, edge) in a.edges.iter_mut().enumerate() {
         let [x, y] = *edge;
         if x as usize >= n || y as usize >= n {
@@ -370,8 +344,12 @@ fn canonical_edges(a: &mut GraphArrays, n: usize) -> Result<HashMap<(u32, u32), 
         }
         *edge = [x.min(y), x.max(y)];
         let length = a.edge_lengths[i];
+        // In f64: the f32 square of two finite far-apart centres can overflow to inf, and `inf - inf` (NaN)
+        // would pass any comparison. A length shorter than the true distance would make A*'s heuristic
+        // inadmissible and its paths not the shortest.
         let straight = distance(pos(&a.positions, x), pos(&a.positions, y));
-        if !length.is_finite() || length < straight - EDGE_LENGTH_SLACK * (1.0 + straight) {
+        let floor = straight - EDGE_LENGTH_SLACK as f64 * (1.0 + straight);
+        if !(length.is_finite() && length as f64 >= floor) {
             return Err(invalid!(
                 "edge {i} = ({x}, {y}) has length {length}, expected a finite value >= the straight-line \
                  distance {straight} of its nodes (A*'s heuristic relies on it)"
@@ -398,8 +376,8 @@ fn link_length(a: &GraphArrays, e: usize) -> f32 {
     }
 }
 
-fn build_adjacency(edges: &[[u32; 2]], n: usize) -> (Vec<usize>, Vec<(u32, u32)>) {
-    let mut offsets = vec![0usize; n + 1];
+fn build_adjacency(edges: &[[u32; 2]], n: usize) -> Result<(Vec<usize>, Vec<(u32, u32)>)> {
+    let mut offsets = try_filled(n + 1, 0usize, "the adjacency")?;
     for [a, b] in edges {
         offsets[*a as usize + 1] += 1;
         offsets[*b as usize + 1] += 1;
@@ -408,14 +386,14 @@ fn build_adjacency(edges: &[[u32; 2]], n: usize) -> (Vec<usize>, Vec<(u32, u32)>
         offsets[i + 1] += offsets[i];
     }
     let mut fill = offsets.clone();
-    let mut adjacency = vec![(0u32, 0u32); offsets[n]];
+    let mut adjacency = try_filled(offsets[n], (0u32, 0u32), "the adjacency")?;
     for (e, [a, b]) in edges.iter().enumerate() {
         adjacency[fill[*a as usize]] = (*b, e as u32);
         fill[*a as usize] += 1;
         adjacency[fill[*b as usize]] = (*a, e as u32);
         fill[*b as usize] += 1;
     }
-    (offsets, adjacency)
+    Ok((offsets, adjacency))
 }
 
 #[cfg(test)]

@@ -1,29 +1,42 @@
 //! Graph files: one safetensors file holding the arrays, with JSON metadata in its header.
 //!
 //! Header metadata keys: `format` = `"mgnav-smg"`, `version` = [`FORMAT_VERSION`], `config` (the build config as
-//! JSON), `metadata` (the user's string map as JSON, e.g. the encoder name) and `sha256`, the checksum of the
-//! payload: for every tensor in name order, its name, dtype, shape and little-endian bytes. Any safetensors reader
-//! opens the file (`safetensors.numpy.load_file`); this reader also checks format, version and checksum, then
-//! validates the arrays like any other graph, so a truncated, corrupted, foreign or wrong-version file is a
-//! `GraphFile` error and never a half-loaded graph.
+//! JSON), `metadata` (the user's string map as JSON, e.g. the encoder name) and `sha256`. Since version 2 the
+//! checksum covers the whole file but itself: every other header metadata entry (key and value, in key order),
+//! then every tensor in name order (its name, dtype, shape and little-endian bytes), so one flipped bit anywhere
+//! fails the load. Version 1 files (checksum over the tensors only) are still read; their config is validated
+//! like any other.
+//!
+//! The writer lays the file out itself (header keys and tensors in name order, compact JSON, space padding to
+//! 8 bytes as safetensors asks), so identical graphs give identical bytes. Any safetensors reader opens the file
+//! (`safetensors.numpy.load_file`); this reader also checks format, version and checksum, then validates the
+//! arrays like any other graph, so a truncated, corrupted, foreign or wrong-version file is a `GraphFile` error
+//! and never a half-loaded graph. [`load`] reads the 8-byte length and the header first and checks the file's
+//! size against them, so a foreign or damaged file is refused before its payload is read, and it refuses what is
+//! not a regular file (a FIFO or `/dev/zero` would never end).
 //!
 //! Writing is atomic: a temporary file in the target's directory is written, fsynced and renamed over the
 //! target, so a killed process leaves either the old file or the new one.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::fs;
-use std::io::Write;
+use std::io::{Read, Write};
 use std::path::Path;
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use sha2::{Digest, Sha256};
 
-use crate::build::BuildConfig;
+use crate::alloc::try_zeroed;
+use crate::config::BuildConfig;
 use crate::error::{CoreError, Result};
 use crate::graph::{GraphArrays, SmgGraph};
 
 pub const FORMAT_NAME: &str = "mgnav-smg";
-pub const FORMAT_VERSION: u32 = 1;
+/// The version this build writes; it reads this one and [`OLDEST_READABLE_VERSION`] onwards.
+pub const FORMAT_VERSION: u32 = 2;
+pub const OLDEST_READABLE_VERSION: u32 = 1;
+/// Largest header accepted, as safetensors itself (100 MB); a graph's header is a few hundred bytes.
+const MAX_HEADER_BYTES: u64 = 100_000_000;
 
 fn file_error(path: &Path, what: impl std::fmt::Display) -> CoreError {
     CoreError::GraphFile(format!("{}: {what}", path.display()))
@@ -55,9 +68,20 @@ fn tensors(g: &SmgGraph) -> BTreeMap<&'static str, (Dtype, Vec<usize>, Vec<u8>)>
     ])
 }
 
-fn checksum<'a>(items: impl Iterator<Item = (&'a str, Dtype, &'a [usize], &'a [u8])>) -> String {
+/// The file checksum. `header` holds the header metadata entries but `sha256`, in key order (empty for a
+/// version-1 file, whose checksum covers the tensors only); `tensors` come in name order.
+fn checksum<'a>(
+    header: &BTreeMap<&str, &str>,
+    tensors: impl Iterator<Item = (&'a str, Dtype, &'a [usize], &'a [u8])>,
+) -> String {
     let mut h = Sha256::new();
-    for (name, dtype, shape, data) in items {
+    for (key, value) in header {
+        for part in [key.as_bytes(), value.as_bytes()] {
+            h.update((part.len() as u64).to_le_bytes());
+            h.update(part);
+        }
+    }
+    for (name, dtype, shape, data) in tensors {
         h.update(name.as_bytes());
         h.update(format!("{dtype:?}{shape:?}").as_bytes());
         h.update((data.len() as u64).to_le_bytes());
@@ -66,28 +90,54 @@ fn checksum<'a>(items: impl Iterator<Item = (&'a str, Dtype, &'a [usize], &'a [u
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// Serialises a graph into the bytes of a graph file.
+/// Serialises a graph into the bytes of a graph file; equal graphs give equal bytes.
 pub fn to_bytes(g: &SmgGraph) -> Result<Vec<u8>> {
     let t = tensors(g);
-    let sum = checksum(t.iter().map(|(n, (d, s, b))| (*n, *d, s.as_slice(), b.as_slice())));
-    let info = HashMap::from([
-        ("format".to_string(), FORMAT_NAME.to_string()),
-        ("version".to_string(), FORMAT_VERSION.to_string()),
-        ("config".to_string(), json(g.config())?),
-        ("metadata".to_string(), json(g.metadata())?),
-        ("sha256".to_string(), sum),
-    ]);
-    let mut views = Vec::with_capacity(t.len());
+    let (config, metadata) = (json(g.config())?, json(g.metadata())?);
+    let version = FORMAT_VERSION.to_string();
+    let mut info: BTreeMap<&str, &str> =
+        BTreeMap::from([("format", FORMAT_NAME), ("version", version.as_str()), ("config", &config), ("metadata", &metadata)]);
+    let sum = checksum(&info, t.iter().map(|(n, (d, s, b))| (*n, *d, s.as_slice(), b.as_slice())));
+    info.insert("sha256", &sum);
+    // The safetensors header: `__metadata__`, then each tensor's dtype, shape and byte range, in name order.
+    let mut header = serde_json::Map::new();
+    header.insert("__metadata__".into(), serde_json::to_value(&info).map_err(encode_error)?);
+    let mut offset = 0usize;
     for (name, (dtype, shape, bytes)) in &t {
-        let view = TensorView::new(*dtype, shape.clone(), bytes)
+        // TensorView checks that the bytes match dtype and shape.
+        TensorView::new(*dtype, shape.clone(), bytes)
             .map_err(|e| CoreError::GraphFile(format!("cannot encode tensor {name}: {e}")))?;
-        views.push((*name, view));
+        let entry = serde_json::json!({"dtype": dtype_name(*dtype), "shape": shape, "data_offsets": [offset, offset + bytes.len()]});
+        header.insert(name.to_string(), entry);
+        offset += bytes.len();
     }
-    safetensors::tensor::serialize(views, Some(info)).map_err(|e| CoreError::GraphFile(format!("cannot encode graph: {e}")))
+    // Keys come out sorted (serde_json's default map) or in insertion order, also sorted: the text is canonical.
+    let mut text = serde_json::to_string(&header).map_err(encode_error)?.into_bytes();
+    text.resize(text.len().div_ceil(8) * 8, b' ');
+    let mut out = Vec::with_capacity(8 + text.len() + offset);
+    out.extend_from_slice(&(text.len() as u64).to_le_bytes());
+    out.extend_from_slice(&text);
+    for (_, _, bytes) in t.values() {
+        out.extend_from_slice(bytes);
+    }
+    Ok(out)
+}
+
+fn dtype_name(d: Dtype) -> &'static str {
+    match d {
+        Dtype::F32 => "F32",
+        Dtype::U32 => "U32",
+        Dtype::U8 => "U8",
+        _ => unreachable!("graph files hold F32, U32 and U8 tensors only"),
+    }
+}
+
+fn encode_error(e: serde_json::Error) -> CoreError {
+    CoreError::GraphFile(format!("cannot encode header metadata: {e}"))
 }
 
 fn json<T: serde::Serialize>(value: &T) -> Result<String> {
-    serde_json::to_string(value).map_err(|e| CoreError::GraphFile(format!("cannot encode header metadata: {e}")))
+    serde_json::to_string(value).map_err(encode_error)
 }
 
 /// Writes a graph file atomically.
@@ -113,13 +163,87 @@ pub fn save(g: &SmgGraph, path: &Path) -> Result<()> {
     })
 }
 
-/// Reads a graph file.
+/// Reads a graph file: the header first, the payload only once the header is a graph file's whose size
+/// matches the file's.
 pub fn load(path: &Path) -> Result<SmgGraph> {
-    let bytes = fs::read(path).map_err(|e| file_error(path, format!("cannot read: {e}")))?;
+    let bytes = read_checked(path)?;
     from_bytes(&bytes).map_err(|e| match e {
         CoreError::GraphFile(m) | CoreError::InvalidInput(m) => file_error(path, m),
         other => other,
     })
+}
+
+fn read_checked(path: &Path) -> Result<Vec<u8>> {
+    let cannot = |e: std::io::Error| file_error(path, format!("cannot read: {e}"));
+    // Checked before opening: opening a FIFO for reading would wait for a writer.
+    let kind = fs::metadata(path).map_err(cannot)?;
+    if !kind.is_file() {
+        return Err(file_error(path, "is not a regular file (a directory, FIFO or device); a graph file was expected"));
+    }
+    let mut file = fs::File::open(path).map_err(cannot)?;
+    let size = file.metadata().map_err(cannot)?.len();
+    let mut prefix = [0u8; 8];
+    if size < 8 {
+        return Err(file_error(path, format!("not a graph file: {size} bytes, shorter than a safetensors header")));
+    }
+    file.read_exact(&mut prefix).map_err(cannot)?;
+    let header_len = u64::from_le_bytes(prefix);
+    if header_len > MAX_HEADER_BYTES || 8 + header_len > size {
+        return Err(file_error(
+            path,
+            format!("not a graph file: its header claims {header_len} bytes, the file has {size} (truncated or foreign)"),
+        ));
+    }
+    let mut header = try_zeroed::<u8>(header_len as usize, "the graph file's header")?;
+    file.read_exact(&mut header).map_err(cannot)?;
+    let payload = check_header(&header).map_err(|m| file_error(path, m))?;
+    let expected = 8 + header_len + payload;
+    if expected != size {
+        return Err(file_error(path, format!("its header describes {expected} bytes, the file has {size} (truncated or damaged)")));
+    }
+    let total = usize::try_from(expected).map_err(|_| file_error(path, format!("{expected} bytes do not fit in memory")))?;
+    let mut bytes = try_zeroed::<u8>(total, "the graph file")?;
+    bytes[..8].copy_from_slice(&prefix);
+    bytes[8..8 + header.len()].copy_from_slice(&header);
+    file.read_exact(&mut bytes[8 + header.len()..]).map_err(cannot)?;
+    // The file must end here (it may have grown since the size was read).
+    if file.read(&mut [0u8; 1]).map_err(cannot)? != 0 {
+        return Err(file_error(path, "the file grew while it was read"));
+    }
+    Ok(bytes)
+}
+
+/// Checks a header's format and version (before any payload is read); returns the payload size it describes.
+fn check_header(header: &[u8]) -> std::result::Result<u64, String> {
+    let not_graph = |why: String| format!("not a graph file ({why})");
+    let text = std::str::from_utf8(header).map_err(|e| not_graph(format!("header is not UTF-8: {e}")))?;
+    let value: serde_json::Value =
+        serde_json::from_str(text.trim_end_matches(' ')).map_err(|e| not_graph(format!("header is not JSON: {e}")))?;
+    let entries = value.as_object().ok_or_else(|| not_graph("header is not a JSON object".into()))?;
+    let info = entries.get("__metadata__").and_then(|m| m.as_object());
+    let field = |key: &str| info.and_then(|m| m.get(key)).and_then(|v| v.as_str());
+    check_format_and_version(field("format"), field("version"))?;
+    let mut end = 0u64;
+    for (name, entry) in entries.iter().filter(|(k, _)| *k != "__metadata__") {
+        let range = entry.get("data_offsets").and_then(|o| o.as_array()).filter(|o| o.len() == 2);
+        let stop = range.and_then(|o| o[1].as_u64()).ok_or_else(|| format!("tensor {name:?} has no valid data_offsets"))?;
+        end = end.max(stop);
+    }
+    Ok(end)
+}
+
+fn check_format_and_version(format: Option<&str>, version: Option<&str>) -> std::result::Result<u32, String> {
+    if format != Some(FORMAT_NAME) {
+        return Err(format!("not a graph file: format is {format:?}, expected {FORMAT_NAME:?}"));
+    }
+    match version.map(|v| v.parse::<u32>()) {
+        Some(Ok(v)) if (OLDEST_READABLE_VERSION..=FORMAT_VERSION).contains(&v) => Ok(v),
+        _ => Err(format!(
+            "graph file version {} is not supported; this build reads versions {OLDEST_READABLE_VERSION} to \
+             {FORMAT_VERSION} (rebuild the graph, or use the mgnav release that wrote it)",
+            version.map_or("(none)".to_string(), |v| format!("{v:?}"))
+        )),
+    }
 }
 
 /// Parses the bytes of a graph file.
@@ -127,30 +251,23 @@ pub fn from_bytes(bytes: &[u8]) -> Result<SmgGraph> {
     let bad = |m: String| CoreError::GraphFile(m);
     let (_, header) = SafeTensors::read_metadata(bytes)
         .map_err(|e| bad(format!("not a graph file (not a complete safetensors file: {e})")))?;
-    let info = header.metadata().clone().unwrap_or_default();
-    match info.get("format") {
-        Some(f) if f == FORMAT_NAME => {}
-        other => return Err(bad(format!("not a graph file: format is {other:?}, expected {FORMAT_NAME:?}"))),
-    }
-    match info.get("version").map(|v| v.parse::<u32>()) {
-        Some(Ok(FORMAT_VERSION)) => {}
-        _ => {
-            return Err(bad(format!(
-                "graph file version {:?} is not supported; this build reads version {FORMAT_VERSION}",
-                info.get("version")
-            )))
-        }
-    }
+    let info: BTreeMap<String, String> = header.metadata().clone().unwrap_or_default().into_iter().collect();
+    let field = |key: &str| info.get(key).map(|s| s.as_str());
+    let version = check_format_and_version(field("format"), field("version")).map_err(bad)?;
     let st = SafeTensors::deserialize(bytes).map_err(|e| bad(format!("corrupted tensors: {e}")))?;
     let mut views: Vec<(String, TensorView<'_>)> = st.tensors();
     views.sort_by(|a, b| a.0.cmp(&b.0));
-    let sum = checksum(views.iter().map(|(n, v)| (n.as_str(), v.dtype(), v.shape(), v.data())));
-    if info.get("sha256") != Some(&sum) {
+    let covered: BTreeMap<&str, &str> = match version {
+        1 => BTreeMap::new(),
+        _ => info.iter().filter(|(k, _)| *k != "sha256").map(|(k, v)| (k.as_str(), v.as_str())).collect(),
+    };
+    let sum = checksum(&covered, views.iter().map(|(n, v)| (n.as_str(), v.dtype(), v.shape(), v.data())));
+    if field("sha256") != Some(sum.as_str()) {
         return Err(bad("checksum mismatch: the file is corrupted".to_string()));
     }
-    let config: BuildConfig = serde_json::from_str(info.get("config").map_or("", |s| s.as_str()))
+    let config: BuildConfig = serde_json::from_str(field("config").unwrap_or(""))
         .map_err(|e| bad(format!("bad config in header: {e}")))?;
-    let metadata: BTreeMap<String, String> = serde_json::from_str(info.get("metadata").map_or("", |s| s.as_str()))
+    let metadata: BTreeMap<String, String> = serde_json::from_str(field("metadata").unwrap_or(""))
         .map_err(|e| bad(format!("bad metadata in header: {e}")))?;
 
     let get = |name: &str, dtype: Dtype, width: Option<usize>| -> Result<(Vec<usize>, &[u8])> {
@@ -165,23 +282,31 @@ pub fn from_bytes(bytes: &[u8]) -> Result<SmgGraph> {
         }
         Ok((shape, v.data()))
     };
-    let f32s = |b: &[u8]| b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<_>>();
-    let u32s = |b: &[u8]| b.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect::<Vec<_>>();
+    let f32s = |b: &[u8]| -> Result<Vec<f32>> {
+        let mut out = crate::alloc::try_with_capacity(b.len() / 4, "graph file tensors")?;
+        out.extend(b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])));
+        Ok(out)
+    };
+    let u32s = |b: &[u8]| -> Result<Vec<u32>> {
+        let mut out = crate::alloc::try_with_capacity(b.len() / 4, "graph file tensors")?;
+        out.extend(b.chunks_exact(4).map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]])));
+        Ok(out)
+    };
 
     let (kshape, keyframes) = get("keyframes", Dtype::F32, Some(0))?;
     let dim = kshape[1];
-    let edges = u32s(get("edges", Dtype::U32, Some(2))?.1);
+    let edges = u32s(get("edges", Dtype::U32, Some(2))?.1)?;
     let arrays = GraphArrays {
         dim,
-        positions: f32s(get("positions", Dtype::F32, Some(3))?.1),
-        keyframes: f32s(keyframes),
-        keyframe_node: u32s(get("keyframe_node", Dtype::U32, None)?.1),
-        keyframe_frame: u32s(get("keyframe_frame", Dtype::U32, None)?.1),
-        objects: f32s(get("objects", Dtype::F32, Some(dim))?.1),
-        object_node: u32s(get("object_node", Dtype::U32, None)?.1),
-        object_category: u32s(get("object_category", Dtype::U32, None)?.1),
+        positions: f32s(get("positions", Dtype::F32, Some(3))?.1)?,
+        keyframes: f32s(keyframes)?,
+        keyframe_node: u32s(get("keyframe_node", Dtype::U32, None)?.1)?,
+        keyframe_frame: u32s(get("keyframe_frame", Dtype::U32, None)?.1)?,
+        objects: f32s(get("objects", Dtype::F32, Some(dim))?.1)?,
+        object_node: u32s(get("object_node", Dtype::U32, None)?.1)?,
+        object_category: u32s(get("object_category", Dtype::U32, None)?.1)?,
         edges: edges.chunks_exact(2).map(|e| [e[0], e[1]]).collect(),
-        edge_lengths: f32s(get("edge_lengths", Dtype::F32, None)?.1),
+        edge_lengths: f32s(get("edge_lengths", Dtype::F32, None)?.1)?,
         edge_blocked: get("edge_blocked", Dtype::U8, None)?.1.iter().map(|&b| b != 0).collect(),
     };
     SmgGraph::from_normalised(arrays, config, metadata).map_err(|e| bad(format!("invalid graph: {e}")))

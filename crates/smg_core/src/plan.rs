@@ -191,7 +191,7 @@ pub fn dijkstra(graph: &SmgGraph, start: usize, goal: usize) -> Result<Vec<usize
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::build::BuildConfig;
+    use crate::config::BuildConfig;
     use crate::graph::GraphArrays;
     use std::collections::BTreeMap;
 

@@ -24,9 +24,14 @@
 
 use std::cmp::Ordering;
 
+use crate::codes::QueryCode;
 use crate::error::Result;
-use crate::graph::{row_norm, SmgGraph};
+use crate::graph::SmgGraph;
 use crate::invalid;
+use crate::kernels::{block_max_scores, dot, fmax, max_scores, scale_row, sums_of_squares, CodeKernel};
+use crate::rows::row_norm;
+#[cfg(target_arch = "x86_64")]
+use crate::kernels::has_avx2_fma;
 
 /// Which scores decide the retrieved node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -248,83 +253,10 @@ fn widen<const N: usize>(a: [f64; N]) -> [f64; 8] {
     std::array::from_fn(|i| if i < N { a[i] } else { 0.0 })
 }
 
-/// f64 sums of squares of `N` rows of width `dim`, each summed in index order like `row_norm` (same bits);
-/// the `N` sums run side by side instead of one dependency chain after another.
-fn sums_of_squares<const N: usize>(rows: [&[f32]; N], dim: usize) -> [f64; N] {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if has_avx2_fma() {
-            // SAFETY: the CPU supports the features the copy is compiled for (checked just above).
-            return unsafe { x86::sums_of_squares(rows, dim) };
-        }
-    }
-    sums_of_squares_with(rows, dim)
-}
-
-/// The body of [`sums_of_squares`] and of its AVX2 copy (rows side by side in a vector; no reordering of
-/// any sum, and Rust never fuses a multiply and an add, so the bits are the same).
-#[inline(always)]
-fn sums_of_squares_with<const N: usize>(rows: [&[f32]; N], dim: usize) -> [f64; N] {
-    let rows = rows.map(|r| &r[..dim]);
-    let mut acc = [0.0f64; N];
-    for i in 0..dim {
-        for (a, row) in acc.iter_mut().zip(&rows) {
-            *a += row[i] as f64 * row[i] as f64;
-        }
-    }
-    acc
-}
-
-/// Appends `(v as f64 / norm) as f32` for each `v` of `row`, bit for bit, mostly without dividing.
-///
-/// `p = v * (1 / norm)` is within 3 f64 ulps of the quotient `v / norm` (three roundings), so both round to
-/// the same f32 unless an f32 rounding midpoint lies between them, i.e. unless the 29 bits f32 drops from `p`
-/// are within a few units of half (a chance of ~2^-24 per value); such a row, or one with f32-subnormal
-/// values, is divided instead.
-fn scale_row(row: &[f32], norm: f64, out: &mut Vec<f32>) {
-    let start = out.len();
-    out.resize(start + row.len(), 0.0);
-    #[cfg(target_arch = "x86_64")]
-    {
-        if has_avx2_fma() {
-            // SAFETY: the CPU supports the features the copy is compiled for (checked just above).
-            return unsafe { x86::scale_row(row, norm, &mut out[start..]) };
-        }
-    }
-    scale_row_with(row, norm, &mut out[start..])
-}
-
-/// The body of [`scale_row`] and of its AVX2 copy.
-#[inline(always)]
-fn scale_row_with(row: &[f32], norm: f64, out: &mut [f32]) {
-    const DROPPED: u64 = (1 << 29) - 1;
-    const HALF: u64 = 1 << 28;
-    let inverse = 1.0 / norm;
-    let mut unsure = false;
-    for (o, &v) in out.iter_mut().zip(row) {
-        let p = v as f64 * inverse;
-        unsure |= ((p.to_bits() & DROPPED).wrapping_sub(HALF - 16) <= 32) | (p.abs() < 1e-37);
-        *o = p as f32;
-    }
-    if unsure {
-        for (o, &v) in out.iter_mut().zip(row) {
-            *o = (v as f64 / norm) as f32;
-        }
-    }
-}
-
 /// Highest keyframe cosine per node, into `node_scores` (pre-filled with -inf).
 fn keyframe_scores(graph: &SmgGraph, unit: &[f32], node_scores: &mut [f32]) {
     let a = graph.arrays();
-    #[cfg(target_arch = "x86_64")]
-    {
-        if has_avx2_fma() {
-            // SAFETY: the CPU supports the features the scan is compiled for (checked just above).
-            unsafe { x86::max_scores(&a.keyframes, &a.keyframe_node, a.dim, unit, node_scores) };
-            return;
-        }
-    }
-    max_scores(dot, &a.keyframes, &a.keyframe_node, a.dim, unit, node_scores);
+    max_scores(&a.keyframes, &a.keyframe_node, a.dim, unit, node_scores);
 }
 
 // ------------------------------------------------------------------------------------------ coarse pass
@@ -334,128 +266,6 @@ fn keyframe_scores(graph: &SmgGraph, unit: &[f32], node_scores: &mut [f32]) {
 // bounds, for every row, how far that estimate can be from the exact f32 score. Only the nodes whose upper
 // bound can still reach the `top_k` exact set are then scored exactly, with the same `dot` as everywhere else,
 // so every score that reaches a Candidate (and the order) is bit-identical to the full exact scan.
-//
-// The bound. With a row x, its codes c and scale s (x' = s c), the query q, its codes d and scale t (q' = t d):
-//   x.q - x'.q' = (x - x').q + x'.(q - q'),  so  |x.q - x'.q'| <= ||x - x'|| ||q|| + ||x'|| ||q - q'||
-// (Cauchy-Schwarz). The exact kernel's own rounding adds at most gamma ||x|| ||q|| with gamma = m u / (1 - m u),
-// m the longest rounding chain of a dot (< C + 64 for both kernels), u = 2^-24; `code_gamma` doubles that. The
-// f32 arithmetic of the estimate and of the bound themselves is covered by `BOUND_SLACK`.
-
-/// Absolute slack for the f32 rounding of the estimate `s t (c.d)` and of the bound arithmetic (each well
-/// below 1e-7 for scores of magnitude <= ~1.05).
-const BOUND_SLACK: f32 = 1e-6;
-
-/// The integer kernel of the coarse pass, picked once per query from the CPU's features.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum CodeKernel {
-    /// `vpdpbusd` (AVX-512 VNNI on 256-bit registers): u8 x i8 products summed into i32 in one instruction.
-    #[cfg(target_arch = "x86_64")]
-    Vnni,
-    /// AVX2 `maddubs` + `madd`: the 16-bit pair sums saturate past 2^15, so query codes stay within 63.
-    #[cfg(target_arch = "x86_64")]
-    Avx2,
-    Portable,
-}
-
-impl CodeKernel {
-    fn detect() -> Self {
-        #[cfg(target_arch = "x86_64")]
-        {
-            use std::arch::is_x86_feature_detected as has;
-            if has!("avx2") && has!("avx512vnni") && has!("avx512vl") {
-                return Self::Vnni;
-            }
-            if has!("avx2") {
-                return Self::Avx2;
-            }
-        }
-        Self::Portable
-    }
-
-    /// Largest query code. Row codes are stored as `c + 128` in `[1, 255]` (unsigned, as both x86 kernels
-    /// want); for `maddubs` a pair of products must stay below 2^15: `2 * 255 * 63 < 32768`.
-    fn query_code_max(self) -> f32 {
-        match self {
-            #[cfg(target_arch = "x86_64")]
-            Self::Avx2 => 63.0,
-            _ => 127.0,
-        }
-    }
-
-    /// `out[r] = codes row r . query` (exact integers, so every kernel gives the same values).
-    fn dots(self, codes: &[u8], stride: usize, query: &[i8], out: &mut [i32]) {
-        match self {
-            // SAFETY: `detect` saw the features each kernel is compiled for.
-            #[cfg(target_arch = "x86_64")]
-            Self::Vnni => unsafe { x86::code_dots_vnni(codes, stride, query, out) },
-            #[cfg(target_arch = "x86_64")]
-            Self::Avx2 => unsafe { x86::code_dots_avx2(codes, stride, query, out) },
-            Self::Portable => portable::code_dots(codes, stride, query, out),
-        }
-    }
-}
-
-/// `2 (C + 64) u`: twice the dot kernels' worst-case relative rounding error (see the bound above).
-fn code_gamma(dim: usize) -> f64 {
-    (dim as f64 + 64.0) * f32::EPSILON as f64
-}
-
-/// `v` rounded up to f32 with room to spare (f64 -> f32 rounding is off by at most 2^-24 relative).
-fn up(v: f64) -> f32 {
-    (v * (1.0 + 1e-6)) as f32
-}
-
-/// The 8-bit copy of a keyframe matrix, with the per-row terms of the error bound. Derived when a graph is
-/// made (built or loaded), never stored in a file.
-#[derive(Debug, Clone, Default)]
-pub struct KeyframeCodes {
-    /// Bytes per row: `C` rounded up to 32 (padding codes are 128, i.e. 0, and meet query code 0).
-    stride: usize,
-    /// `(K, stride)` codes `round(x / scale) + 128`, the rounded value in `[-127, 127]`.
-    codes: Vec<u8>,
-    /// Per row: `scale = max |x_i| / 127`.
-    scale: Vec<f32>,
-    /// Per row, rounded up: `||x - x'|| + gamma ||x||` (multiplies `||q||` in the bound).
-    residual: Vec<f32>,
-    /// Per row, rounded up: `||x'||` (multiplies `||q - q'||` in the bound).
-    norm: Vec<f32>,
-}
-
-impl KeyframeCodes {
-    /// Quantises unit rows of width `dim > 0`.
-    pub(crate) fn new(keyframes: &[f32], dim: usize) -> Self {
-        let stride = dim.div_ceil(32) * 32;
-        let rows = keyframes.len() / dim;
-        let gamma = code_gamma(dim);
-        let mut out = Self {
-            stride,
-            codes: Vec::with_capacity(rows * stride),
-            scale: Vec::with_capacity(rows),
-            residual: Vec::with_capacity(rows),
-            norm: Vec::with_capacity(rows),
-        };
-        for row in keyframes.chunks_exact(dim) {
-            let max = max_abs(row);
-            // A graph's rows are unit and finite; a zero row (impossible) would get scale 1 and codes 0.
-            let (scale, inv) = if max > 0.0 { (max / 127.0, 127.0 / max) } else { (1.0, 0.0) };
-            let (mut residual, mut norm, mut length) = (0.0f64, 0.0f64, 0.0f64);
-            for &v in row {
-                // Any rounding will do (the bound uses the codes chosen); half away from zero without libm.
-                let c = ((v * inv + 0.5f32.copysign(v)) as i32).clamp(-127, 127);
-                out.codes.push((c + 128) as u8);
-                let approx = scale as f64 * c as f64;
-                residual += (v as f64 - approx).powi(2);
-                norm += approx * approx;
-                length += v as f64 * v as f64;
-            }
-            out.codes.resize(out.codes.len() + stride - dim, 128);
-            out.scale.push(scale);
-            out.residual.push(up(residual.sqrt() + gamma * length.sqrt()));
-            out.norm.push(up(norm.sqrt()));
-        }
-        out
-    }
-}
 
 /// Per-query scratch of the coarse pass.
 #[derive(Debug, Default, Clone)]
@@ -482,69 +292,17 @@ fn coarse_bounds(graph: &SmgGraph, unit: &[f32], s: &mut Coarse) -> bool {
     {
         if kernel != CodeKernel::Portable && has_avx2_fma() {
             // SAFETY: the CPU supports the features the copy is compiled for (checked just above).
-            return unsafe { x86::coarse_bounds(graph, unit, s, kernel) };
+            return unsafe { coarse_bounds_avx2(graph, unit, s, kernel) };
         }
     }
     coarse_bounds_with(graph, unit, s, kernel)
 }
 
-/// A quantised query: codes `d` with `q' = t d`, and its terms of the bound.
-#[derive(Debug, Clone, Copy)]
-struct QueryCode {
-    t: f32,
-    /// `128 sum(d)`: stored row codes are `c + 128`, so `c.d = stored.d - bias`.
-    bias: i32,
-    /// `||q||` and `||q - q'||`, rounded up.
-    norm: f32,
-    residual: f32,
-}
-
-impl QueryCode {
-    /// Quantises `unit` into `codes` (`stride` long, zero-padded); None if `unit` is zero (never for a unit
-    /// query). Any rounding will do, the bound uses the codes actually chosen: half away from zero by hand, as
-    /// `f32::round` is a libm call on the x86-64 baseline.
-    #[inline(always)]
-    fn new(unit: &[f32], kernel: CodeKernel, codes: &mut [i8]) -> Option<Self> {
-        let max = max_abs(unit);
-        if max <= 0.0 {
-            return None;
-        }
-        let code_max = kernel.query_code_max();
-        let (t, inv) = (max / code_max, code_max / max);
-        codes.fill(0);
-        for (d, &v) in codes.iter_mut().zip(unit) {
-            *d = ((v * inv + 0.5f32.copysign(v)) as i32).clamp(-(code_max as i32), code_max as i32) as i8;
-        }
-        // ||q|| and ||q - q'|| in f64 (4 partial sums, for speed), rounded up.
-        // ||q|| and ||q - q'|| in f64, 4 partial sums wide so the loop vectorises.
-        let (mut code_sum, mut residual, mut length) = (0i32, [0.0f64; 4], [0.0f64; 4]);
-        let (whole, rest) = (unit.len() / 4 * 4, unit.len() % 4);
-        for (d, v) in codes[..whole].chunks_exact(4).zip(unit[..whole].chunks_exact(4)) {
-            for k in 0..4 {
-                code_sum += d[k] as i32;
-                residual[k] += (v[k] as f64 - t as f64 * d[k] as f64).powi(2);
-                length[k] += v[k] as f64 * v[k] as f64;
-            }
-        }
-        for (&d, &v) in codes[whole..whole + rest].iter().zip(&unit[whole..]) {
-            code_sum += d as i32;
-            residual[0] += (v as f64 - t as f64 * d as f64).powi(2);
-            length[0] += v as f64 * v as f64;
-        }
-        Some(Self {
-            t,
-            bias: 128 * code_sum,
-            norm: up(length.iter().sum::<f64>().sqrt()),
-            residual: up(residual.iter().sum::<f64>().sqrt()),
-        })
-    }
-
-    /// Estimate of row `r`'s exact score from its integer dot, and the most the two can differ by.
-    #[inline(always)]
-    fn bounds(&self, scale: f32, residual: f32, norm: f32, dot: i32) -> (f32, f32) {
-        let estimate = (scale * self.t) * (dot - self.bias) as f32;
-        (estimate, residual * self.norm + norm * self.residual + BOUND_SLACK)
-    }
+/// [`coarse_bounds_with`] compiled for AVX2 + FMA, where its loops vectorise 8 wide.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn coarse_bounds_avx2(graph: &SmgGraph, unit: &[f32], s: &mut Coarse, kernel: CodeKernel) -> bool {
+    coarse_bounds_with(graph, unit, s, kernel)
 }
 
 /// The body of [`coarse_bounds`]; inlined into an AVX2 copy, where its loops vectorise 8 wide.
@@ -648,30 +406,6 @@ fn batch_pruned_keyframe_scores(
     true
 }
 
-/// Largest magnitude of a finite row, 8 partial maxima wide so it vectorises.
-#[inline(always)]
-fn max_abs(row: &[f32]) -> f32 {
-    let mut lanes = [0.0f32; 8];
-    let chunks = row.chunks_exact(8);
-    let rest = chunks.remainder().iter().fold(0.0f32, |m, v| fmax(m, v.abs()));
-    for c in chunks {
-        for (l, v) in lanes.iter_mut().zip(c) {
-            *l = fmax(*l, v.abs());
-        }
-    }
-    lanes.iter().fold(rest, |m, &v| fmax(m, v))
-}
-
-/// Max of two non-NaN floats (a plain compare, without `f32::max`'s NaN handling).
-#[inline(always)]
-fn fmax(a: f32, b: f32) -> f32 {
-    if b > a {
-        b
-    } else {
-        a
-    }
-}
-
 /// Exact keyframe scores of every node that can be among the `top_k` by keyframe score (ties to the lower
 /// id), written into `node_scores` (others stay -inf); those nodes, ascending, into `candidates`. Returns
 /// false (and does nothing) if the query cannot be quantised; the caller then does the exact scan.
@@ -730,15 +464,6 @@ fn insert_top(top: &mut Vec<f32>, k: usize, v: f32) {
     top.truncate(k);
 }
 
-/// `scores[node[r]] = max(scores[node[r]], rows[r] . unit)` over all rows `r`.
-#[inline(always)]
-fn max_scores(dot: impl Fn(&[f32], &[f32]) -> f32, rows: &[f32], node: &[u32], dim: usize, unit: &[f32], scores: &mut [f32]) {
-    for (row, &n) in rows.chunks_exact(dim).zip(node) {
-        let slot = &mut scores[n as usize];
-        *slot = slot.max(dot(row, unit));
-    }
-}
-
 /// Like [`keyframe_scores`] for `B` queries at once (`units` is `(B, C)`, `table` is `(B, N)`). Keyframes go by
 /// blocks that stay in L2 and queries by groups that stay in L1, so each keyframe row is fetched from memory once
 /// per batch and from L2 once per query group.
@@ -753,42 +478,9 @@ fn batch_keyframe_scores(graph: &SmgGraph, units: &[f32], table: &mut [f32]) {
             let (rows_block, nodes_block) = (&a.keyframes[start * dim..end * dim], &a.keyframe_node[start..end]);
             let first = g * group * n;
             let scores = &mut table[first..first + (queries.len() / dim) * n];
-            #[cfg(target_arch = "x86_64")]
-            {
-                if has_avx2_fma() {
-                    // SAFETY: the CPU supports the features the block scan is compiled for (checked just above).
-                    unsafe { x86::block_max_scores(rows_block, nodes_block, dim, queries, n, scores) };
-                    continue;
-                }
-            }
-            block_max_scores(dot, rows_block, nodes_block, dim, queries, n, scores);
+            block_max_scores(rows_block, nodes_block, dim, queries, n, scores);
         }
     }
-}
-
-/// [`max_scores`] for a group of queries (`queries` is `(G, C)`, `scores` is `(G, N)`), row by row so each row
-/// is scored against the whole group while it sits in L1.
-#[inline(always)]
-fn block_max_scores(
-    dot: impl Fn(&[f32], &[f32]) -> f32,
-    rows: &[f32],
-    node: &[u32],
-    dim: usize,
-    queries: &[f32],
-    n: usize,
-    scores: &mut [f32],
-) {
-    for (row, &v) in rows.chunks_exact(dim).zip(node) {
-        for (i, unit) in queries.chunks_exact(dim).enumerate() {
-            let slot = &mut scores[i * n + v as usize];
-            *slot = slot.max(dot(row, unit));
-        }
-    }
-}
-
-#[cfg(target_arch = "x86_64")]
-fn has_avx2_fma() -> bool {
-    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
 }
 
 /// Object score of one node: mean over query objects of the best same-category cosine (0 if none).
@@ -887,235 +579,12 @@ fn rank(
     }
 }
 
-/// Dot product of two equal-length rows: the one kernel every score uses, so batch and single queries agree bit
-/// for bit. Dispatches at run time to an AVX2 + FMA kernel where the CPU has it (every x86-64 CPU since 2013).
-#[inline]
-pub fn dot(a: &[f32], b: &[f32]) -> f32 {
-    debug_assert_eq!(a.len(), b.len());
-    #[cfg(target_arch = "x86_64")]
-    {
-        if has_avx2_fma() {
-            // SAFETY: the CPU supports the features the kernel is compiled for (checked just above).
-            return unsafe { x86::dot(a, b) };
-        }
-    }
-    portable::dot(a, b)
-}
-
-/// Sum of a buffer, structured like [`dot`]: the memory-bandwidth reference the benchmarks compare a retrieval
-/// over the same bytes with.
-pub fn sum(a: &[f32]) -> f32 {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { x86::sum(a) };
-        }
-    }
-    portable::sum(a)
-}
-
-#[cfg(target_arch = "x86_64")]
-mod x86 {
-    use std::arch::x86_64::*;
-
-    /// The scans with the kernel inlined (one feature check per scan, not per row); same arithmetic as `dot`.
-    #[target_feature(enable = "avx2,fma")]
-    pub unsafe fn max_scores(rows: &[f32], node: &[u32], dim: usize, unit: &[f32], scores: &mut [f32]) {
-        for (row, &n) in rows.chunks_exact(dim).zip(node) {
-            let slot = &mut scores[n as usize];
-            *slot = slot.max(dot(row, unit));
-        }
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub unsafe fn block_max_scores(rows: &[f32], node: &[u32], dim: usize, queries: &[f32], n: usize, scores: &mut [f32]) {
-        for (row, &v) in rows.chunks_exact(dim).zip(node) {
-            for (i, unit) in queries.chunks_exact(dim).enumerate() {
-                let slot = &mut scores[i * n + v as usize];
-                *slot = slot.max(dot(row, unit));
-            }
-        }
-    }
-
-    /// Four independent 8-wide accumulators hide the FMA latency.
-    #[inline]
-    #[target_feature(enable = "avx2,fma")]
-    pub unsafe fn dot(a: &[f32], b: &[f32]) -> f32 {
-        let n = a.len().min(b.len());
-        let (pa, pb) = (a.as_ptr(), b.as_ptr());
-        let mut acc = [_mm256_setzero_ps(); 4];
-        let mut i = 0;
-        while i + 32 <= n {
-            for (k, slot) in acc.iter_mut().enumerate() {
-                let x = _mm256_loadu_ps(pa.add(i + 8 * k));
-                let y = _mm256_loadu_ps(pb.add(i + 8 * k));
-                *slot = _mm256_fmadd_ps(x, y, *slot);
-            }
-            i += 32;
-        }
-        while i + 8 <= n {
-            acc[0] = _mm256_fmadd_ps(_mm256_loadu_ps(pa.add(i)), _mm256_loadu_ps(pb.add(i)), acc[0]);
-            i += 8;
-        }
-        let mut tail = 0.0f32;
-        while i < n {
-            tail += *pa.add(i) * *pb.add(i);
-            i += 1;
-        }
-        horizontal(_mm256_add_ps(_mm256_add_ps(acc[0], acc[1]), _mm256_add_ps(acc[2], acc[3]))) + tail
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn sums_of_squares<const N: usize>(rows: [&[f32]; N], dim: usize) -> [f64; N] {
-        super::sums_of_squares_with(rows, dim)
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn scale_row(row: &[f32], norm: f64, out: &mut [f32]) {
-        super::scale_row_with(row, norm, out)
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    pub(super) unsafe fn coarse_bounds(
-        graph: &super::SmgGraph,
-        unit: &[f32],
-        s: &mut super::Coarse,
-        kernel: super::CodeKernel,
-    ) -> bool {
-        super::coarse_bounds_with(graph, unit, s, kernel)
-    }
-
-    /// Integer dots of `u8` rows with an `i8` query, four rows at a time so each query load serves four rows;
-    /// `mac(acc, rows, query)` adds the 4-byte dot products of each 32-bit lane to `acc`.
-    #[inline(always)]
-    unsafe fn code_dots(
-        codes: &[u8],
-        stride: usize,
-        query: &[i8],
-        out: &mut [i32],
-        mac: impl Fn(__m256i, __m256i, __m256i) -> __m256i,
-    ) {
-        assert!(stride % 32 == 0 && query.len() >= stride && codes.len() >= out.len() * stride);
-        let (pc, pq) = (codes.as_ptr(), query.as_ptr());
-        let rows = out.len();
-        let mut r = 0;
-        while r + 4 <= rows {
-            let base = pc.add(r * stride);
-            let mut acc = [_mm256_setzero_si256(); 4];
-            for i in (0..stride).step_by(32) {
-                let q = _mm256_loadu_si256(pq.add(i) as *const __m256i);
-                for (k, slot) in acc.iter_mut().enumerate() {
-                    *slot = mac(*slot, _mm256_loadu_si256(base.add(k * stride + i) as *const __m256i), q);
-                }
-            }
-            // Per 128-bit half: [sum0, sum1, sum2, sum3] after three horizontal adds; then add the halves.
-            let s = _mm256_hadd_epi32(_mm256_hadd_epi32(acc[0], acc[1]), _mm256_hadd_epi32(acc[2], acc[3]));
-            let v = _mm_add_epi32(_mm256_castsi256_si128(s), _mm256_extracti128_si256::<1>(s));
-            _mm_storeu_si128(out.as_mut_ptr().add(r) as *mut __m128i, v);
-            r += 4;
-        }
-        while r < rows {
-            let base = pc.add(r * stride);
-            let mut acc = _mm256_setzero_si256();
-            for i in (0..stride).step_by(32) {
-                let q = _mm256_loadu_si256(pq.add(i) as *const __m256i);
-                acc = mac(acc, _mm256_loadu_si256(base.add(i) as *const __m256i), q);
-            }
-            let lanes: [i32; 8] = std::mem::transmute(acc);
-            out[r] = lanes.iter().sum();
-            r += 1;
-        }
-    }
-
-    /// `maddubs` makes 16-bit pair sums (no saturation for query codes within 63), `madd` with ones widens them.
-    #[target_feature(enable = "avx2")]
-    pub unsafe fn code_dots_avx2(codes: &[u8], stride: usize, query: &[i8], out: &mut [i32]) {
-        let ones = _mm256_set1_epi16(1);
-        code_dots(codes, stride, query, out, |acc, x, q| {
-            _mm256_add_epi32(acc, _mm256_madd_epi16(_mm256_maddubs_epi16(x, q), ones))
-        })
-    }
-
-    /// One `vpdpbusd` per 32 bytes (no intermediate saturation): half the multiply-port work of the AVX2 form.
-    /// Written as inline assembly (EVEX encoding, AVX-512 VNNI + VL) so the crate needs no newer compiler for
-    /// the intrinsic.
-    #[target_feature(enable = "avx2")]
-    pub unsafe fn code_dots_vnni(codes: &[u8], stride: usize, query: &[i8], out: &mut [i32]) {
-        code_dots(codes, stride, query, out, |mut acc, x, q| {
-            std::arch::asm!(
-                "vpdpbusd {acc}, {x}, {q}",
-                acc = inout(ymm_reg) acc,
-                x = in(ymm_reg) x,
-                q = in(ymm_reg) q,
-                options(pure, nomem, nostack, preserves_flags)
-            );
-            acc
-        })
-    }
-
-    #[target_feature(enable = "avx2")]
-    pub unsafe fn sum(a: &[f32]) -> f32 {
-        let p = a.as_ptr();
-        let mut acc = [_mm256_setzero_ps(); 4];
-        let mut i = 0;
-        while i + 32 <= a.len() {
-            for (k, slot) in acc.iter_mut().enumerate() {
-                *slot = _mm256_add_ps(*slot, _mm256_loadu_ps(p.add(i + 8 * k)));
-            }
-            i += 32;
-        }
-        let tail: f32 = a[i..].iter().sum();
-        horizontal(_mm256_add_ps(_mm256_add_ps(acc[0], acc[1]), _mm256_add_ps(acc[2], acc[3]))) + tail
-    }
-
-    #[target_feature(enable = "avx2")]
-    unsafe fn horizontal(v: __m256) -> f32 {
-        let lanes: [f32; 8] = std::mem::transmute(v);
-        ((lanes[0] + lanes[4]) + (lanes[1] + lanes[5])) + ((lanes[2] + lanes[6]) + (lanes[3] + lanes[7]))
-    }
-}
-
-/// The fallback kernels: fixed-size partial sums the compiler vectorises for the baseline target.
-mod portable {
-    const LANES: usize = 16;
-
-    pub fn dot(a: &[f32], b: &[f32]) -> f32 {
-        let mut acc = [0.0f32; LANES];
-        let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
-        let tail: f32 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
-        for (x, y) in ca.zip(cb) {
-            for i in 0..LANES {
-                acc[i] += x[i] * y[i];
-            }
-        }
-        acc.iter().sum::<f32>() + tail
-    }
-
-    pub fn code_dots(codes: &[u8], stride: usize, query: &[i8], out: &mut [i32]) {
-        for (row, slot) in codes.chunks_exact(stride).zip(out) {
-            *slot = row.iter().zip(query).map(|(&x, &q)| x as i32 * q as i32).sum();
-        }
-    }
-
-    pub fn sum(a: &[f32]) -> f32 {
-        let mut acc = [0.0f32; LANES];
-        let chunks = a.chunks_exact(LANES);
-        let tail: f32 = chunks.remainder().iter().sum();
-        for x in chunks {
-            for i in 0..LANES {
-                acc[i] += x[i];
-            }
-        }
-        acc.iter().sum::<f32>() + tail
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::build::BuildConfig;
+    use crate::config::BuildConfig;
     use crate::graph::GraphArrays;
+    use crate::kernels::tests::kernels;
     use std::collections::BTreeMap;
 
     /// Three nodes; node 1 has two keyframes; objects of categories 1 and 2.
@@ -1303,71 +772,6 @@ mod tests {
             q[0] += 1.5;
             let obj: Vec<f32> = g.arrays().objects.iter().copied().cycle().take(objects * dim).collect();
             proptest::prop_assert_eq!(check_query(&g, &q, &obj), Ok(()));
-        }
-    }
-
-    /// Every integer kernel this CPU can run.
-    fn kernels() -> Vec<CodeKernel> {
-        let mut kernels = vec![CodeKernel::Portable, CodeKernel::detect()];
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            kernels.push(CodeKernel::Avx2);
-        }
-        kernels
-    }
-
-    #[test]
-    fn code_kernels_agree() {
-        for kernel in kernels() {
-            let m = kernel.query_code_max() as i32;
-            for (rows, stride) in [(0usize, 32usize), (1, 32), (5, 64), (9, 416)] {
-                // Extremes included: stored codes 1 and 255 against query codes +-max are the saturation corner.
-                let codes: Vec<u8> = (0..rows * stride).map(|i| [1u8, 255, 128, (i * 37 % 255) as u8 + 1][i % 4]).collect();
-                let query: Vec<i8> =
-                    (0..stride).map(|i| [m, -m, m, (i as i32 * 11) % (2 * m + 1) - m][i % 4] as i8).collect();
-                let naive: Vec<i32> = codes
-                    .chunks_exact(stride)
-                    .map(|r| r.iter().zip(&query).map(|(&x, &q)| x as i32 * q as i32).sum())
-                    .collect();
-                let mut ours = vec![0; rows];
-                kernel.dots(&codes, stride, &query, &mut ours);
-                assert_eq!(ours, naive, "{kernel:?}, rows {rows}, stride {stride}");
-            }
-        }
-    }
-
-    #[test]
-    fn scaling_equals_division_bit_for_bit() {
-        let mut next = crate::test_rng::xorshift64(0x2545_F491_4F6C_DD1Du64);
-        let mut out = Vec::new();
-        for _ in 0..2000 {
-            // Random values and norms, plus norms that put v / norm on or next to an f32 rounding midpoint.
-            let row: Vec<f32> = (0..37).map(|_| f32::from_bits((next() as u32 & 0x807f_ffff) | 0x3f00_0000)).collect();
-            let mid = f64::from_bits((1.0f64.to_bits() & !((1 << 29) - 1)) | (1 << 28)) * 0.75;
-            for norm in [1.0 + (next() % 1000) as f64 / 7.0, row[0] as f64 / mid, row[1] as f64 / f64::from_bits(mid.to_bits() + 1), 3e-30] {
-                out.clear();
-                scale_row(&row, norm.abs(), &mut out);
-                let exact: Vec<u32> = row.iter().map(|v| ((*v as f64 / norm.abs()) as f32).to_bits()).collect();
-                assert_eq!(out.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), exact, "norm {norm}");
-            }
-        }
-        // Subnormal results and zeros too.
-        out.clear();
-        let row = [1e-30f32, -0.0, 0.0, f32::MIN_POSITIVE];
-        scale_row(&row, 1e10, &mut out);
-        assert_eq!(out.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), row.map(|v| ((v as f64 / 1e10) as f32).to_bits()));
-    }
-
-    #[test]
-    fn kernels_match_naive() {
-        for n in [0usize, 1, 7, 8, 31, 32, 33, 389] {
-            let a: Vec<f32> = (0..n).map(|i| (i as f32 * 0.37).sin()).collect();
-            let b: Vec<f32> = (0..n).map(|i| (i as f32 * 0.11).cos()).collect();
-            let naive: f64 = a.iter().zip(&b).map(|(x, y)| *x as f64 * *y as f64).sum();
-            assert!((dot(&a, &b) as f64 - naive).abs() < 1e-4, "dot, n = {n}");
-            assert!((portable::dot(&a, &b) as f64 - naive).abs() < 1e-4, "portable dot, n = {n}");
-            let total: f64 = a.iter().map(|x| *x as f64).sum();
-            assert!((sum(&a) as f64 - total).abs() < 1e-4 && (portable::sum(&a) as f64 - total).abs() < 1e-4);
         }
     }
 }

@@ -1,8 +1,8 @@
 //! Property tests of the collision queries and grid geodesics.
 
 use proptest::prelude::*;
-use smg_core::collision::{check_trajectories_points, Agent, CollisionWorld, FloorRect, Point3, PointObstacles, Vector3};
-use smg_core::grid::NavGrid;
+use smg_core::spatial::collision::{check_trajectories_points, Agent, CollisionWorld, FloorRect, Point3, PointObstacles, Vector3};
+use smg_core::spatial::grid::NavGrid;
 
 const AGENT: Agent = Agent { radius: 0.18, height: 0.88 };
 

@@ -4,7 +4,8 @@
 use std::collections::{BTreeMap, HashSet};
 
 use proptest::prelude::*;
-use smg_core::build::{build_graph, farthest_point_sampling, BuildConfig, ObjectRows, Tour};
+use smg_core::build::{build_graph, farthest_point_sampling, ObjectRows, Tour};
+use smg_core::config::BuildConfig;
 use smg_core::graph::{GraphArrays, SmgGraph};
 use smg_core::io;
 use smg_core::plan::{astar, dijkstra};

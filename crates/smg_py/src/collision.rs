@@ -1,12 +1,13 @@
-//! `mgnav._core.CollisionWorld` and `check_trajectories_points`: thin wrappers over `smg_core::collision`.
+//! `mgnav._core.CollisionWorld` and `check_trajectories_points`: thin wrappers over `smg_core::spatial::collision`.
 //! Arrays are validated here (shape, dtype, finiteness) and copied into contiguous `f32`; heavy batches run with
 //! the GIL released. Results come back as `float32` / `int64` numpy arrays.
 
 use numpy::{PyArray1, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
-use smg_core::collision::{self, Agent, CollisionWorld, FloorRect, ObjectId, Point3, PointObstacles};
+use smg_core::spatial::collision::{self, Agent, CollisionWorld, FloorRect, ObjectId, Point3, PointObstacles};
 
 use crate::errors::{invalid, ToPyResult};
+use crate::ints::u32_arg;
 
 /// Array input helpers shared by the collision and grid bindings.
 pub(crate) mod input {
@@ -21,11 +22,14 @@ pub(crate) mod input {
     impl Floats {
         /// Rows of `N` values (the caller checked the last dimension is `N`).
         pub fn rows<const N: usize>(&self) -> Vec<[f32; N]> {
-            self.data.chunks_exact(N).map(|c| c.try_into().expect("chunk of N")).collect()
+            self.data.chunks_exact(N).map(|c| std::array::from_fn(|i| c[i])).collect()
         }
 
-        pub fn fixed<const N: usize>(&self) -> [f32; N] {
-            self.data[..N].try_into().expect("checked length")
+        /// The `N` values of a `(N,)` array (an error, not a panic, should a caller skip the shape check).
+        pub fn fixed<const N: usize>(&self) -> PyResult<[f32; N]> {
+            self.data.get(..N).and_then(|d| d.try_into().ok()).ok_or_else(|| {
+                invalid(format!("expected {N} values, got {}", self.data.len()))
+            })
         }
     }
 
@@ -118,7 +122,7 @@ type Corners<'py> = (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>);
 type Checked<'py> = (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<i64>>);
 
 fn point(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Point3<f32>> {
-    let p = floats(obj, name, &[Some(3)], "3")?.fixed::<3>();
+    let p = floats(obj, name, &[Some(3)], "3")?.fixed::<3>()?;
     Ok(Point3::new(p[0], p[1], p[2]))
 }
 
@@ -147,8 +151,8 @@ impl PyCollisionWorld {
 
     /// Adds a box centred at `center` (3,) with `half_extents` (3,), rotated by `yaw` radians about +y.
     fn add_box(&mut self, center: &Bound<'_, PyAny>, half_extents: &Bound<'_, PyAny>, yaw: f64) -> PyResult<ObjectId> {
-        let c = floats(center, "center", &[Some(3)], "3")?.fixed::<3>();
-        let h = floats(half_extents, "half_extents", &[Some(3)], "3")?.fixed::<3>();
+        let c = floats(center, "center", &[Some(3)], "3")?.fixed::<3>()?;
+        let h = floats(half_extents, "half_extents", &[Some(3)], "3")?.fixed::<3>()?;
         self.inner.add_box(c, h, finite("yaw", yaw)?).py()
     }
 
@@ -160,7 +164,7 @@ impl PyCollisionWorld {
 
     /// Adds a vertical cylinder (axis = y) centred at `center` (3,).
     fn add_cylinder(&mut self, center: &Bound<'_, PyAny>, radius: f64, half_height: f64) -> PyResult<ObjectId> {
-        let c = floats(center, "center", &[Some(3)], "3")?.fixed::<3>();
+        let c = floats(center, "center", &[Some(3)], "3")?.fixed::<3>()?;
         self.inner.add_cylinder(c, finite("radius", radius)?, finite("half_height", half_height)?).py()
     }
 
@@ -182,8 +186,8 @@ impl PyCollisionWorld {
     }
 
     /// Removes an object by id (InvalidInputError for an unknown or removed id).
-    fn remove(&mut self, id: i64) -> PyResult<()> {
-        let id = u32::try_from(id).map_err(|_| invalid(format!("unknown object id {id}")))?;
+    fn remove(&mut self, id: &Bound<'_, PyAny>) -> PyResult<()> {
+        let id = u32_arg(id, "id", 0)?;
         self.inner.remove(id).py()
     }
 
@@ -288,7 +292,7 @@ impl PyCollisionWorld {
         y_max: f64,
         inflate: f64,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let [xmin, zmin, xmax, zmax] = floats(bounds, "bounds (xmin, zmin, xmax, zmax)", &[Some(4)], "4")?.fixed::<4>();
+        let [xmin, zmin, xmax, zmax] = floats(bounds, "bounds (xmin, zmin, xmax, zmax)", &[Some(4)], "4")?.fixed::<4>()?;
         let (res, lo, hi, inf) = (finite("resolution", resolution)?, finite("y_min", y_min)?, finite("y_max", y_max)?, finite("inflate", inflate)?);
         let rect = FloorRect { xmin, zmin, xmax, zmax };
         let raster = py.detach(|| self.inner.occupancy(rect, res, lo, hi, inf)).py()?;

@@ -1,13 +1,17 @@
 //! The one bridge from `CoreError` to Python. The exception classes live in `mgnav.errors` (pure Python, so
 //! they can inherit from both `MGNavError` and the matching builtin such as `ValueError`).
 
+use pyo3::exceptions::{PyMemoryError, PyRuntimeError};
 use pyo3::prelude::*;
+use pyo3::types::PyType;
 use smg_core::CoreError;
 
 fn raise(py: Python<'_>, class: &str, msg: String) -> PyErr {
-    match py.import("mgnav.errors").and_then(|m| m.getattr(class)) {
-        Ok(cls) => PyErr::from_type(cls.cast_into().expect("mgnav.errors holds exception classes"), msg),
-        Err(e) => e,
+    let found = py.import("mgnav.errors").and_then(|m| m.getattr(class)).and_then(|c| Ok(c.cast_into::<PyType>()?));
+    match found {
+        Ok(cls) => PyErr::from_type(cls, msg),
+        // mgnav.errors missing or broken: still raise, with the message, rather than panic.
+        Err(e) => PyRuntimeError::new_err(format!("{msg} (and mgnav.errors.{class} is unavailable: {e})")),
     }
 }
 
@@ -17,6 +21,7 @@ pub fn to_py(err: CoreError) -> PyErr {
         CoreError::InvalidInput(m) => raise(py, "InvalidInputError", m),
         e @ CoreError::NoPath { .. } => raise(py, "NoPathError", e.to_string()),
         CoreError::GraphFile(m) => raise(py, "GraphFileError", m),
+        CoreError::OutOfMemory(m) => PyMemoryError::new_err(m),
     })
 }
 

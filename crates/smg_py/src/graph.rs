@@ -11,13 +11,16 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayMethods, PyReadonlyArray1, P
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use smg_core::build::{build_graph, BuildConfig, ObjectRows, Tour};
+use smg_core::build::{build_graph, ObjectRows, Tour};
+use smg_core::config::BuildConfig;
 use smg_core::graph::{GraphArrays, SmgGraph};
 use smg_core::plan::Planner;
 use smg_core::retrieval::{localize_batch, Candidate, Mode, Query, Retriever};
+use smg_core::alloc::{try_copy, try_filled, try_with_capacity};
 use smg_core::io;
 
 use crate::errors::{invalid, ToPyResult};
+use crate::ints::{opt_usize_arg, usize_arg, usize_list};
 
 /// Graphs with more nodes than this plan with the GIL released (below it, releasing costs more than it saves).
 const DETACH_PLAN_NODES: usize = 10_000;
@@ -31,6 +34,41 @@ fn slice<'a, T: numpy::Element, D: numpy::ndarray::Dimension>(
 
 fn width(a: &PyReadonlyArray2<'_, f32>) -> usize {
     a.shape()[1]
+}
+
+/// A 2-D array's width must be `w` (`mgnav.smg` checks it too; a wrong width would regroup the values).
+fn check_width<T: numpy::Element>(a: &PyReadonlyArray2<'_, T>, w: usize, what: &str, expected: &str) -> PyResult<()> {
+    match a.shape() {
+        [_, cols] if *cols == w => Ok(()),
+        shape => Err(invalid(format!("{what} must have shape ({expected}), got {shape:?}"))),
+    }
+}
+
+/// A copy of an input array, failing with `MemoryError` rather than aborting if it cannot be allocated.
+fn copy<T: numpy::Element + Copy, D: numpy::ndarray::Dimension>(
+    a: &numpy::PyReadonlyArray<'_, T, D>,
+    what: &str,
+) -> PyResult<Vec<T>> {
+    try_copy(slice(a, what)?, what).py()
+}
+
+/// The build parameters; the integer ones are read by `ints`, so a negative or huge value is a clear error.
+fn build_config(
+    spacing: f32,
+    radius: f32,
+    keyframes: &Bound<'_, PyAny>,
+    keyframe_pool: &Bound<'_, PyAny>,
+    object_tau: f32,
+    top_k: &Bound<'_, PyAny>,
+) -> PyResult<BuildConfig> {
+    Ok(BuildConfig {
+        spacing,
+        radius,
+        keyframes: usize_arg(keyframes, "keyframes", 1)?,
+        keyframe_pool: usize_arg(keyframe_pool, "keyframe_pool", 1)?,
+        object_tau,
+        top_k: usize_arg(top_k, "top_k", 1)?,
+    })
 }
 
 fn array2<T: numpy::Element>(py: Python<'_>, rows: usize, cols: usize, v: Vec<T>) -> PyResult<Bound<'_, PyArray2<T>>> {
@@ -59,10 +97,11 @@ fn columns(c: &[Candidate]) -> Columns {
 fn query_categories(categories: Option<&Bound<'_, PyAny>>, out: &mut Vec<u32>) -> PyResult<()> {
     out.clear();
     let Some(categories) = categories else { return Ok(()) };
+    let busy = |e: numpy::BorrowError| invalid(format!("object categories cannot be read: {e}"));
     if let Ok(a) = categories.cast::<PyArray1<u32>>() {
-        out.extend(a.readonly().as_array().iter());
+        out.extend(a.try_readonly().map_err(busy)?.as_array().iter());
     } else if let Ok(a) = categories.cast::<PyArray1<i64>>() {
-        let a = a.readonly();
+        let a = a.try_readonly().map_err(busy)?;
         let values = a.as_array();
         if values.iter().any(|&v| u32::try_from(v).is_err()) {
             let (lo, hi) = values.iter().fold((i64::MAX, i64::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
@@ -113,13 +152,15 @@ impl PyGraph {
         object_embedding: Option<PyReadonlyArray2<'_, f32>>,
         spacing: f32,
         radius: f32,
-        keyframes: usize,
-        keyframe_pool: usize,
+        keyframes: &Bound<'_, PyAny>,
+        keyframe_pool: &Bound<'_, PyAny>,
         object_tau: f32,
-        top_k: usize,
+        top_k: &Bound<'_, PyAny>,
         metadata: BTreeMap<String, String>,
     ) -> PyResult<Self> {
-        let config = BuildConfig { spacing, radius, keyframes, keyframe_pool, object_tau, top_k };
+        let config = build_config(spacing, radius, keyframes, keyframe_pool, object_tau, top_k)?;
+        check_width(&positions, 3, "positions", "T, 3")?;
+        check_width(&rotations, 4, "rotations", "T, 4")?;
         let tour = Tour {
             positions: slice(&positions, "positions")?,
             rotations: slice(&rotations, "rotations")?,
@@ -160,26 +201,30 @@ impl PyGraph {
         edge_lengths: PyReadonlyArray1<'_, f32>,
         spacing: f32,
         radius: f32,
-        keyframes_per_node: usize,
-        keyframe_pool: usize,
+        keyframes_per_node: &Bound<'_, PyAny>,
+        keyframe_pool: &Bound<'_, PyAny>,
         object_tau: f32,
-        top_k: usize,
+        top_k: &Bound<'_, PyAny>,
         metadata: BTreeMap<String, String>,
     ) -> PyResult<Self> {
-        let config = BuildConfig { spacing, radius, keyframes: keyframes_per_node, keyframe_pool, object_tau, top_k };
-        let edge_pairs: Vec<[u32; 2]> = slice(&edges, "edges")?.chunks_exact(2).map(|e| [e[0], e[1]]).collect();
+        let config = build_config(spacing, radius, keyframes_per_node, keyframe_pool, object_tau, top_k)?;
+        check_width(&positions, 3, "positions", "N, 3")?;
+        check_width(&edges, 2, "edges", "E, 2")?;
+        let edge_values = slice(&edges, "edges")?;
+        let mut edge_pairs: Vec<[u32; 2]> = try_with_capacity(edge_values.len() / 2, "edges").py()?;
+        edge_pairs.extend(edge_values.chunks_exact(2).map(|e| [e[0], e[1]]));
         let arrays = GraphArrays {
             dim: width(&keyframes),
-            positions: slice(&positions, "positions")?.to_vec(),
-            keyframes: slice(&keyframes, "keyframes")?.to_vec(),
-            keyframe_node: slice(&keyframe_node, "keyframe_node")?.to_vec(),
-            keyframe_frame: slice(&keyframe_frame, "keyframe_frame")?.to_vec(),
-            objects: slice(&objects, "objects")?.to_vec(),
-            object_node: slice(&object_node, "object_node")?.to_vec(),
-            object_category: slice(&object_category, "object_category")?.to_vec(),
-            edge_blocked: vec![false; edge_pairs.len()],
+            positions: copy(&positions, "positions")?,
+            keyframes: copy(&keyframes, "keyframes")?,
+            keyframe_node: copy(&keyframe_node, "keyframe_node")?,
+            keyframe_frame: copy(&keyframe_frame, "keyframe_frame")?,
+            objects: copy(&objects, "objects")?,
+            object_node: copy(&object_node, "object_node")?,
+            object_category: copy(&object_category, "object_category")?,
+            edge_blocked: try_filled(edge_pairs.len(), false, "edges").py()?,
             edges: edge_pairs,
-            edge_lengths: slice(&edge_lengths, "edge_lengths")?.to_vec(),
+            edge_lengths: copy(&edge_lengths, "edge_lengths")?,
         };
         let graph = py.detach(|| SmgGraph::from_arrays(arrays, config, metadata)).py()?;
         Ok(Self::wrap(graph))
@@ -188,7 +233,7 @@ impl PyGraph {
     /// Sum of the keyframe buffer: reads the same bytes a retrieval reads (the benchmark's bandwidth reference).
     fn keyframe_sum(&self, py: Python<'_>) -> f32 {
         let keyframes = &self.graph.arrays().keyframes;
-        py.detach(|| smg_core::retrieval::sum(keyframes))
+        py.detach(|| smg_core::kernels::sum(keyframes))
     }
 
     /// Scores one query; returns (best node, its score, nodes, keyframe scores, object scores, final scores), best
@@ -203,9 +248,10 @@ impl PyGraph {
         object_category: Option<Bound<'py, PyAny>>,
         object_embedding: Option<PyReadonlyArray2<'_, f32>>,
         mode: &str,
-        top_k: Option<usize>,
+        top_k: Option<Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, pyo3::types::PyTuple>> {
         let mode: Mode = mode.parse().py()?;
+        let top_k = opt_usize_arg(top_k.as_ref(), "top_k", 1)?;
         query_categories(object_category.as_ref(), &mut self.categories)?;
         let objects: &[f32] = match &object_embedding {
             Some(e) => slice(e, "object embeddings")?,
@@ -241,9 +287,10 @@ impl PyGraph {
         object_category: Option<PyReadonlyArray1<'_, u32>>,
         object_embedding: Option<PyReadonlyArray2<'_, f32>>,
         mode: &str,
-        top_k: Option<usize>,
+        top_k: Option<Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, pyo3::types::PyTuple>> {
         let mode: Mode = mode.parse().py()?;
+        let top_k = opt_usize_arg(top_k.as_ref(), "top_k", 1)?;
         let (b, c) = (embeddings.shape()[0], embeddings.shape()[1]);
         let emb = slice(&embeddings, "embeddings")?;
         let counts: Vec<usize> = match &object_count {
@@ -294,7 +341,8 @@ impl PyGraph {
     }
 
     /// A* node path from `start` to `goal`, both included.
-    fn plan(&mut self, py: Python<'_>, start: usize, goal: usize) -> PyResult<Vec<usize>> {
+    fn plan(&mut self, py: Python<'_>, start: &Bound<'_, PyAny>, goal: &Bound<'_, PyAny>) -> PyResult<Vec<usize>> {
+        let (start, goal) = (usize_arg(start, "start", 0)?, usize_arg(goal, "goal", 0)?);
         let (graph, planner) = (&self.graph, &mut self.planner);
         if graph.num_nodes() > DETACH_PLAN_NODES {
             py.detach(|| planner.astar(graph, start, goal)).py()
@@ -304,20 +352,24 @@ impl PyGraph {
     }
 
     /// Dijkstra node path (the reference A* is tested against).
-    fn dijkstra(&mut self, py: Python<'_>, start: usize, goal: usize) -> PyResult<Vec<usize>> {
+    fn dijkstra(&mut self, py: Python<'_>, start: &Bound<'_, PyAny>, goal: &Bound<'_, PyAny>) -> PyResult<Vec<usize>> {
+        let (start, goal) = (usize_arg(start, "start", 0)?, usize_arg(goal, "goal", 0)?);
         let (graph, planner) = (&self.graph, &mut self.planner);
         py.detach(|| planner.dijkstra(graph, start, goal)).py()
     }
 
-    fn path_length(&self, path: Vec<usize>) -> PyResult<f64> {
+    fn path_length(&self, path: &Bound<'_, PyAny>) -> PyResult<f64> {
+        let path = usize_list(path, "path")?;
         self.graph.path_length(&path).py()
     }
 
-    fn block_edge(&mut self, a: usize, b: usize) -> PyResult<()> {
+    fn block_edge(&mut self, a: &Bound<'_, PyAny>, b: &Bound<'_, PyAny>) -> PyResult<()> {
+        let (a, b) = (usize_arg(a, "a", 0)?, usize_arg(b, "b", 0)?);
         self.graph.set_blocked(a, b, true).py()
     }
 
-    fn unblock_edge(&mut self, a: usize, b: usize) -> PyResult<()> {
+    fn unblock_edge(&mut self, a: &Bound<'_, PyAny>, b: &Bound<'_, PyAny>) -> PyResult<()> {
+        let (a, b) = (usize_arg(a, "a", 0)?, usize_arg(b, "b", 0)?);
         self.graph.set_blocked(a, b, false).py()
     }
 
@@ -329,7 +381,8 @@ impl PyGraph {
         self.graph.nearest_node([x, y, z]).py()
     }
 
-    fn neighbors(&self, node: usize) -> PyResult<Vec<usize>> {
+    fn neighbors(&self, node: &Bound<'_, PyAny>) -> PyResult<Vec<usize>> {
+        let node = usize_arg(node, "node", 0)?;
         self.graph.neighbors(node).py()
     }
 
@@ -441,6 +494,7 @@ fn format_info(m: &Bound<'_, PyModule>) -> PyResult<()> {
 /// Farthest-point sampling of positions (T,3) at `spacing`, seeded with frame 0; the chosen frame indices.
 #[pyfunction]
 fn farthest_point_sampling(py: Python<'_>, positions: PyReadonlyArray2<'_, f32>, spacing: f32) -> PyResult<Vec<usize>> {
+    check_width(&positions, 3, "positions", "T, 3")?;
     let p = slice(&positions, "positions")?;
     if let Some(bad) = p.iter().find(|v| !v.is_finite()) {
         return Err(invalid(format!("positions must be finite, got {bad}")));

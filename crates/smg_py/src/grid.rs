@@ -1,17 +1,17 @@
-//! `mgnav._core.NavGrid`: occupancy-grid geodesics, shortest paths and clearance over `smg_core::grid`.
+//! `mgnav._core.NavGrid`: occupancy-grid geodesics, shortest paths and clearance over `smg_core::spatial::grid`.
 //! Points are world `(x, z)` pairs; cells are `(row, col)` pairs, rows along z and columns along x.
 
 use numpy::{PyArray1, PyArrayMethods, PyUntypedArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyType;
-use smg_core::grid::NavGrid;
+use smg_core::spatial::grid::NavGrid;
 use smg_core::CoreError;
 
 use crate::collision::input::{finite, floats, integers};
 use crate::errors::{invalid, ToPyResult};
 
 fn xz(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<[f32; 2]> {
-    Ok(floats(obj, name, &[Some(2)], "2")?.fixed::<2>())
+    floats(obj, name, &[Some(2)], "2")?.fixed::<2>()
 }
 
 fn xz_rows(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<[f32; 2]>> {
@@ -22,7 +22,7 @@ fn xz_rows(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<[f32; 2]>> {
 fn goals(obj: &Bound<'_, PyAny>) -> PyResult<Vec<[f32; 2]>> {
     let one = floats(obj, "goals", &[Some(2)], "2");
     match one {
-        Ok(g) => Ok(vec![g.fixed::<2>()]),
+        Ok(g) => Ok(vec![g.fixed::<2>()?]),
         Err(_) => xz_rows(obj, "goals"),
     }
 }

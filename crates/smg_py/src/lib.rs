@@ -4,6 +4,7 @@
 use pyo3::prelude::*;
 
 mod errors;
+mod ints;
 
 mod graph;
 mod schedule;

@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 use smg_core::schedule::{ScheduleConfig, Scheduler};
 
 use crate::errors::ToPyResult;
+use crate::ints::{u32_arg, u32_list};
 
 #[pyclass(name = "Scheduler", module = "mgnav._core")]
 pub struct PyScheduler {
@@ -16,7 +17,8 @@ pub struct PyScheduler {
 impl PyScheduler {
     #[new]
     #[pyo3(signature = (t_global, t_local, confidence_threshold, hysteresis))]
-    fn new(t_global: u32, t_local: u32, confidence_threshold: f32, hysteresis: f32) -> PyResult<Self> {
+    fn new(t_global: &Bound<'_, PyAny>, t_local: &Bound<'_, PyAny>, confidence_threshold: f32, hysteresis: f32) -> PyResult<Self> {
+        let (t_global, t_local) = (u32_arg(t_global, "t_global", 0)?, u32_arg(t_local, "t_local", 0)?);
         let config = ScheduleConfig { t_global, t_local, confidence_threshold, hysteresis };
         Ok(Self { inner: Scheduler::new(config).py()? })
     }
@@ -35,7 +37,8 @@ impl PyScheduler {
         self.inner.report_blocked()
     }
 
-    fn select(&mut self, candidates: Vec<u32>, scores: Vec<f32>) -> PyResult<u32> {
+    fn select(&mut self, candidates: &Bound<'_, PyAny>, scores: Vec<f32>) -> PyResult<u32> {
+        let candidates = u32_list(candidates, "candidates")?;
         self.inner.select(&candidates, &scores).py()
     }
 
