@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import safetensors.numpy
 
+from mgnav import _core
 from mgnav.errors import GraphFileError, InvalidInputError, NoPathError
 from mgnav.smg import ObjectRows, SmgConfig, SparseMemoryGraph
 
@@ -122,10 +123,10 @@ def test_damaged_files_raise_graph_file_error(graph, tmp_path):
         "truncated": data[: len(data) // 2],
         "corrupted": data[:-4] + bytes(b ^ 0xFF for b in data[-4:]),
         "not-a-graph": b"just some text, not a graph",
-        "wrong-version": data.replace(b'"version":"1"', b'"version":"9"'),
+        "wrong-version": data.replace(b'"version":"%d"' % _core.GRAPH_FORMAT_VERSION, b'"version":"9"'),
     }
     assert cases["wrong-version"] != data
-    messages = {"truncated": "safetensors", "corrupted": "checksum", "not-a-graph": "not a graph",
+    messages = {"truncated": "truncated", "corrupted": "checksum", "not-a-graph": "not a graph",
                 "wrong-version": "version"}
     for name, blob in cases.items():
         bad = tmp_path / f"{name}.smg"

@@ -44,8 +44,9 @@ mod tests {
         // More than the address space: refused by `try_reserve` before the allocator is asked.
         let err = try_zeroed::<f32>(usize::MAX / 2, "a test buffer").unwrap_err();
         assert!(matches!(&err, CoreError::OutOfMemory(m) if m.contains("a test buffer")), "{err:?}");
-        // Large but representable: refused by the allocator (no machine has an exabyte).
-        assert!(try_zeroed::<u8>(1 << 60, "an exabyte").is_err());
+        // Large but representable: refused by the allocator (no machine has an exabyte). `black_box` keeps the
+        // optimiser from deleting the unused allocation, and with it the failure.
+        assert!(std::hint::black_box(try_zeroed::<u8>(std::hint::black_box(1 << 60), "an exabyte")).is_err());
         assert_eq!(try_copy(&[1, 2, 3], "three").unwrap(), vec![1, 2, 3]);
     }
 }

@@ -354,6 +354,127 @@ mod tests {
     }
 
     #[test]
+    fn every_single_bit_flip_fails_to_load() {
+        // Header (config, metadata, version, shapes, offsets, padding) and payload alike.
+        let bytes = to_bytes(&graph()).unwrap();
+        let mut loaded = Vec::new();
+        for i in 0..bytes.len() {
+            for bit in 0..8 {
+                let mut bad = bytes.clone();
+                bad[i] ^= 1 << bit;
+                match from_bytes(&bad) {
+                    Err(CoreError::GraphFile(m)) => assert!(!m.is_empty()),
+                    Err(other) => panic!("byte {i} bit {bit}: expected a GraphFile error, got {other:?}"),
+                    Ok(_) => loaded.push((i, bit)),
+                }
+            }
+        }
+        assert!(loaded.is_empty(), "{} of {} flips loaded, first at (byte, bit) {:?}", loaded.len(), 8 * bytes.len(), &loaded[..loaded.len().min(5)]);
+    }
+
+    #[test]
+    fn equal_graphs_give_equal_bytes() {
+        let meta: BTreeMap<String, String> = (0..20).map(|i| (format!("key{i}"), format!("value {i}"))).collect();
+        let bytes = |meta: &BTreeMap<String, String>| {
+            let mut g = graph();
+            *g.metadata_mut() = meta.clone();
+            to_bytes(&g).unwrap()
+        };
+        let first = bytes(&meta);
+        // Another insertion order of the same map, and a round trip through a file's bytes.
+        let reversed: BTreeMap<String, String> = meta.iter().rev().map(|(k, v)| (k.clone(), v.clone())).collect();
+        assert_eq!(first, bytes(&reversed));
+        assert_eq!(first, to_bytes(&from_bytes(&first).unwrap()).unwrap());
+        // A plain safetensors reader sees the same tensors.
+        let st = SafeTensors::deserialize(&first).unwrap();
+        assert_eq!(st.tensor("positions").unwrap().shape(), &[graph().num_nodes(), 3]);
+        let header_len = u64::from_le_bytes(first[..8].try_into().unwrap()) as usize;
+        assert_eq!((8 + header_len) % 8, 0, "the payload starts 8-byte aligned");
+    }
+
+    /// A version-1 file as the previous release wrote it: checksum over the tensors only.
+    fn version_one_bytes(g: &SmgGraph, config: &str) -> Vec<u8> {
+        let t = tensors(g);
+        let sum = checksum(&BTreeMap::new(), t.iter().map(|(n, (d, s, b))| (*n, *d, s.as_slice(), b.as_slice())));
+        let info = std::collections::HashMap::from([
+            ("format".to_string(), FORMAT_NAME.to_string()),
+            ("version".to_string(), "1".to_string()),
+            ("config".to_string(), config.to_string()),
+            ("metadata".to_string(), json(g.metadata()).unwrap()),
+            ("sha256".to_string(), sum),
+        ]);
+        let views: Vec<_> = t.iter().map(|(n, (d, s, b))| (*n, TensorView::new(*d, s.clone(), b).unwrap())).collect();
+        safetensors::tensor::serialize(views, Some(info)).unwrap()
+    }
+
+    #[test]
+    fn version_one_files_still_load_and_others_name_the_versions() {
+        let g = graph();
+        let old = from_bytes(&version_one_bytes(&g, &json(g.config()).unwrap())).unwrap();
+        assert_eq!(old.arrays(), g.arrays());
+        // Their header is validated on load all the same.
+        let bad_config = json(g.config()).unwrap().replace("\"top_k\":5", "\"top_k\":0");
+        let err = from_bytes(&version_one_bytes(&g, &bad_config)).unwrap_err().to_string();
+        assert!(err.contains("top_k"), "{err}");
+        let mut future = to_bytes(&g).unwrap();
+        let at = future.windows(13).position(|w| w == b"\"version\":\"2\"").unwrap();
+        future[at + 11] = b'9';
+        let err = from_bytes(&future).unwrap_err().to_string();
+        assert!(err.contains("\"9\"") && err.contains("versions 1 to 2"), "{err}");
+    }
+
+    fn scratch_dir(name: &str) -> std::path::PathBuf {
+        let dir = std::env::temp_dir().join(format!("smg-io-{name}-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    #[test]
+    fn load_refuses_what_is_not_a_graph_file_before_reading_it() {
+        let dir = scratch_dir("refuse");
+        let expect = |path: &Path, why: &str| match load(path) {
+            Err(CoreError::GraphFile(m)) => assert!(m.contains(why), "{}: {m}", path.display()),
+            other => panic!("{}: expected a GraphFile error, got {other:?}", path.display()),
+        };
+        expect(&dir, "not a regular file");
+        #[cfg(unix)]
+        {
+            expect(Path::new("/dev/zero"), "not a regular file");
+            let fifo = dir.join("fifo");
+            let made = std::process::Command::new("mkfifo").arg(&fifo).status().map(|s| s.success()).unwrap_or(false);
+            if made {
+                expect(&fifo, "not a regular file"); // would block forever if it were opened
+            }
+        }
+        let bytes = to_bytes(&graph()).unwrap();
+        let write = |name: &str, data: &[u8]| {
+            let p = dir.join(name);
+            fs::write(&p, data).unwrap();
+            p
+        };
+        expect(&write("short", &bytes[..5]), "shorter than");
+        expect(&write("truncated", &bytes[..bytes.len() - 1]), "truncated or damaged");
+        expect(&write("longer", &[&bytes[..], b"x"].concat()), "truncated or damaged");
+        // A header length beyond the file: refused from the first 8 bytes.
+        let mut huge = bytes.clone();
+        huge[..8].copy_from_slice(&(1u64 << 40).to_le_bytes());
+        expect(&write("huge-header", &huge), "header claims");
+        // A big foreign file: refused from its header, the payload is never read.
+        let foreign = [&16u64.to_le_bytes()[..], br#"{"a":1}         "#].concat();
+        let big = dir.join("foreign");
+        let f = fs::File::create(&big).unwrap();
+        f.set_len(1 << 31).unwrap(); // sparse: 2 GiB on paper, nothing on disk
+        drop(f);
+        let mut file = fs::OpenOptions::new().write(true).open(&big).unwrap();
+        file.write_all(&foreign).unwrap();
+        drop(file);
+        let started = std::time::Instant::now();
+        expect(&big, "format is None");
+        assert!(started.elapsed().as_secs_f64() < 1.0, "took {:?}", started.elapsed());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn save_is_atomic_and_loads() {
         let dir = std::env::temp_dir().join(format!("smg-io-test-{}", std::process::id()));
         fs::create_dir_all(&dir).unwrap();

@@ -250,6 +250,39 @@ mod tests {
         assert_eq!(heap.pop(), None);
     }
 
+    /// Nodes 0 and 1 apart by more than `f32::MAX` can express (their f32 squared distance overflows to inf),
+    /// a short false edge between them, and a long honest way round through node 2.
+    fn overflowing_arrays(false_length: f32) -> GraphArrays {
+        let far = 2.0e19f32; // squared: 4e38 > f32::MAX
+        GraphArrays {
+            dim: 1,
+            positions: vec![0.0, 0.0, 0.0, far, 0.0, 0.0, far / 2.0, far, 0.0, far, 1.0, 0.0],
+            keyframes: vec![1.0; 4],
+            keyframe_node: vec![0, 1, 2, 3],
+            keyframe_frame: vec![0, 1, 2, 3],
+            edges: vec![[0, 1], [0, 2], [2, 3], [1, 3]],
+            edge_lengths: vec![false_length, 3.0e19, 3.0e19, 1.0],
+            edge_blocked: vec![false; 4],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn edges_shorter_than_an_overflowing_distance_are_refused() {
+        // Before the check ran in f64, `inf - inf` (NaN) let this edge in, and A* (its heuristic already in
+        // f64) then returned 0-2-3-1 where Dijkstra found the false 0-1.
+        let err = SmgGraph::from_arrays(overflowing_arrays(1.0), BuildConfig::default(), BTreeMap::new()).unwrap_err();
+        assert!(err.to_string().contains("edge 0 = (0, 1)"), "{err}");
+        // An honest length (the f32 just above the true distance) is accepted, and A* agrees with Dijkstra.
+        let true_length = (2.0e19f64 * 2.0e19f64).sqrt() as f32;
+        let g = SmgGraph::from_arrays(overflowing_arrays(true_length), BuildConfig::default(), BTreeMap::new()).unwrap();
+        for (s, e) in [(0, 1), (0, 3), (2, 1), (3, 0)] {
+            let (a, d) = (astar(&g, s, e).unwrap(), dijkstra(&g, s, e).unwrap());
+            let (la, ld) = (g.path_length(&a).unwrap(), g.path_length(&d).unwrap());
+            assert!(la <= ld * (1.0 + 1e-6), "{s} -> {e}: A* {a:?} ({la}) vs Dijkstra {d:?} ({ld})");
+        }
+    }
+
     #[test]
     fn unreachable_and_out_of_range_are_typed_errors() {
         let g = square();

@@ -6,8 +6,10 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::fs;
 use std::path::{Path, PathBuf};
 
-/// Items of the crate root that live in a module: `#[macro_export]` macros and `lib.rs` re-exports.
-const ROOT_ITEMS: &[(&str, &str)] = &[("invalid", "error"), ("CoreError", "error"), ("Result", "error")];
+/// Items of the crate root and the module they come from: `#[macro_export]` macros and `lib.rs` re-exports
+/// live in `error`; `test_rng` is an inline module of `lib.rs` that uses nothing.
+const ROOT_ITEMS: &[(&str, &str)] =
+    &[("invalid", "error"), ("CoreError", "error"), ("Result", "error"), ("test_rng", "test_rng")];
 
 /// Module path (`graph`, `spatial::grid`) of every `.rs` file under `src/` except `lib.rs`.
 fn modules(src: &Path) -> BTreeMap<String, PathBuf> {
@@ -148,5 +150,5 @@ fn the_check_sees_cycles_and_paths() {
     assert_eq!(find_cycle(&graph).unwrap(), ["a", "b", "c", "a"]);
     let text = "use crate::graph::{SmgGraph, Link};\nlet x = crate::kernels::dot(a, b); // crate::build here is a comment\n";
     let paths = referenced_paths(text);
-    assert_eq!(paths, vec![vec!["graph".to_string(), "SmgGraph".to_string()], vec!["kernels".to_string(), "dot".to_string()]]);
+    assert_eq!(paths, vec![vec!["graph".to_string()], vec!["kernels".to_string(), "dot".to_string()]]);
 }
