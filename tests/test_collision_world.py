@@ -207,7 +207,7 @@ def test_occupancy_raster_layout() -> None:
         (lambda w: w.check_trajectories(np.zeros((2, 3)), RADIUS, HEIGHT), r"\(K, W, 3\)"),
         (lambda w: w.occupancy((0, 0, -1, 1), 0.1, 0.0, 1.0, 0.0), "xmax > xmin"),
         (lambda w: w.occupancy((0, 0, 1, 1), 0.0, 0.0, 1.0, 0.0), "resolution"),
-        (lambda w: w.remove(-1), "unknown object id"),
+        (lambda w: w.remove(-1), r"id must be an integer in \[0, 4294967295\], got -1"),
         (lambda w: w.bounds(), "empty"),
     ],
 )

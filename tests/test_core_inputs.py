@@ -75,8 +75,10 @@ def test_scheduler_and_collision_integers_out_of_range():
         s.select([U64], [0.9])
     with pytest.raises(InvalidInputError, match=r"id must be an integer in \[0, 4294967295\], got -1"):
         _core.CollisionWorld().remove(-1)
-    # A huge value is shown shortened, not as thousands of digits.
-    with pytest.raises(InvalidInputError, match=r"digits\)") as info:
+    # A huge value is shown shortened, not as thousands of digits (nor as Python's refusal to print them).
+    with pytest.raises(InvalidInputError, match=r"got 10000000000000000000\.\.\. \(1001 digits\)") as info:
+        _core.Scheduler(10**1000, 1, 0.5, 0.0)
+    with pytest.raises(InvalidInputError, match="got an integer of 16610 bits"):
         _core.Scheduler(10**5000, 1, 0.5, 0.0)
     assert len(str(info.value)) < 200
 

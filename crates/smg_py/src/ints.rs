@@ -36,7 +36,14 @@ fn type_of(value: &Bound<'_, PyAny>) -> String {
 
 /// The value as Python shows it, shortened (a 10,000-digit int is not a message).
 fn repr(value: &Bound<'_, PyAny>) -> String {
-    let text = value.repr().map(|r| r.to_string()).unwrap_or_else(|_| "?".into());
+    let text = match value.repr() {
+        Ok(r) => r.to_string(),
+        // Python refuses to print an int of more than 4300 digits; say how big it is instead.
+        Err(_) => match value.call_method0("bit_length").and_then(|b| b.extract::<u64>()) {
+            Ok(bits) => return format!("an integer of {bits} bits"),
+            Err(_) => return "a value that cannot be shown".into(),
+        },
+    };
     if text.chars().count() > 40 {
         let head: String = text.chars().take(20).collect();
         format!("{head}... ({} digits)", text.chars().count())
