@@ -32,12 +32,9 @@ def fuzz_table(n: int, seed: int, work: Path) -> list[str]:
     for target in all_targets(work / "seeds"):
         t0 = time.perf_counter()
         counts, findings = fuzz(target, n, seed, work / "fuzz", keep=False)
-        note = " (†)" if target.xfail and counts["wrong data"] else ""
-        rows.append(f"| {target.name}{note} | {n} | " + " | ".join(str(counts[o]) for o in OUTCOMES) + " |")
+        rows.append(f"| {target.name} | {n} | " + " | ".join(str(counts[o]) for o in OUTCOMES) + " |")
         print(f"  {target.name}: {dict(counts)} in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
-    from fuzz_kit import HEADER_XFAIL
-
-    return rows + ["", f"(†) wrong data is expected while {HEADER_XFAIL}."]
+    return rows
 
 
 def fault_table(kills: int, work: Path) -> list[str]:

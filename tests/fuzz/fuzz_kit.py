@@ -33,7 +33,6 @@ CORPUS = Path(__file__).resolve().parent / "corpus"
 OUTCOMES = ("accepted", "clean error", "wrong data", "crash", "hang", "data lost")
 DEFAULT_ITERATIONS = 120
 TIME_LIMIT_S = 5.0
-HEADER_XFAIL = "the header's config and metadata are not covered by the checksum yet (helper rust's branch)"
 
 
 class WrongData(AssertionError):
@@ -87,7 +86,6 @@ class Target:
     load: Callable[[Path], object]  # case folder -> loaded value; raises on bad input
     check: Callable[[object], None]  # raises WrongData for a value a checked file cannot hold
     prepare: Callable[[Path], None] = lambda folder: None  # what else the folder needs (images, a graph)
-    xfail: str | None = None  # why "wrong data" is still expected (work in another branch)
     mutator: Callable[[bytes, np.random.Generator], bytes] | None = None  # default: `mutate`
 
 
@@ -194,7 +192,7 @@ def graph_target(work: Path) -> Target:
     reference = _graph_summary(SparseMemoryGraph.load(path))
     return Target("graph", path.read_bytes(), "graph.smg",
                   lambda f: _graph_summary(SparseMemoryGraph.load(f / "graph.smg")),
-                  _same_as(reference, "graph.smg"), xfail=HEADER_XFAIL)
+                  _same_as(reference, "graph.smg"))
 
 
 def header_flip(data: bytes, rng: np.random.Generator) -> bytes:
@@ -208,8 +206,7 @@ def header_flip(data: bytes, rng: np.random.Generator) -> bytes:
 
 def graph_header_target(work: Path) -> Target:
     base = graph_target(work)
-    return Target("graph header (1-bit flips)", base.seed, base.file_name, base.load, base.check, mutator=header_flip,
-                  xfail=HEADER_XFAIL)
+    return Target("graph header (1-bit flips)", base.seed, base.file_name, base.load, base.check, mutator=header_flip)
 
 
 def keyframes_target(work: Path) -> Target:

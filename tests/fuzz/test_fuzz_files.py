@@ -19,10 +19,6 @@ def test_mutations_fail_cleanly(targets, name, tmp_path):
     target = targets[name]
     counts, findings = fuzz(target, iterations(), seed=17, work=tmp_path)
     assert sum(counts.values()) == iterations()
-    hard = [f for f in findings if f[0] != "wrong data"]
-    assert not hard, f"{name}: {dict(counts)}; first findings: {hard[:3]}"
-    if findings and target.xfail:  # only "wrong data", and a known cause being fixed elsewhere
-        pytest.xfail(f"{counts['wrong data']} wrong data: {target.xfail}")
     assert not findings, f"{name}: {dict(counts)}; first findings: {findings[:3]}"
 
 
