@@ -37,12 +37,9 @@ def graph() -> SparseMemoryGraph:
     [({"keyframes": -1}, "keyframes"), ({"keyframe_pool": U64}, "keyframe_pool"), ({"top_k": U64 + 5}, "top_k")],
 )
 def test_build_integers_out_of_range_name_the_parameter(change, name):
-    t = np.linspace(0, 3, 10)
-    p = np.stack([t, 0 * t, 0 * t], axis=1)
-    r = np.tile([0.0, 0.0, 0.0, 1.0], (10, 1))
-    e = np.stack([np.cos(t), np.sin(t)], axis=1)
-    with pytest.raises(InvalidInputError, match=rf"{name} must be an integer in \[1, {2**64 - 1}\]"):
-        SparseMemoryGraph.build(p, r, e, config=SmgConfig(**change))
+    # SmgConfig checks its integers when it is made, before anything reaches the core.
+    with pytest.raises(InvalidInputError, match=rf"SmgConfig.{name} must be an integer within \[0, {1 << 20}\]"):
+        SmgConfig(**change)
 
 
 def test_graph_method_integers_out_of_range(graph):
