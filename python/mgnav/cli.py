@@ -25,6 +25,7 @@ COMMANDS: dict[str, str] = {
     "viz": "mgnav.viz.cli_viz",
     "recall": "mgnav.perception.cli_recall",
     "policy-eval": "mgnav.policy.cli_policy_eval",
+    "serve": "mgnav.serve.cli",
 }
 
 # Commands with sub-commands: `mgnav train encoder`, `mgnav bench core`, ...
