@@ -136,6 +136,12 @@ class NavClient:
             self._conn.close()
             self._conn = None
 
+    def __enter__(self) -> NavClient:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
     # ---- the API ----------------------------------------------------------------------------------------------
     def health(self) -> dict:
         return self.request("GET", "/health")

@@ -80,6 +80,9 @@ def decode_depth(field: str, data: bytes | None, frame: ExpectedFrame, seen_far:
     if float(metres.min()) < 0:
         raise FieldError(field, f"negative depth ({float(metres.min()):.3f}); depth is a distance, >= 0")
     peak = float(metres.max())
+    if not png and peak > 10.0 * frame.max_depth:  # no indoor reading lies 10x beyond the sensor range
+        raise FieldError(field, f"values up to {peak:.1f}: this looks like millimetres; depth as .npy must be in "
+                                "metres (divide by 1000), or send it as a 16-bit PNG in millimetres")
     if frame.depth_unit == "normalised":
         if png or peak > 1.0:
             raise FieldError(field, f"values up to {peak:.3f}; this robot's depth is normalised to [0, 1] "
