@@ -207,3 +207,44 @@ def test_live_page_and_its_event_stream_follow_steps(scene, server, client):
     assert [e["step"] for e in events] == [0, 1]
     assert client.request("GET", f"/sessions/{sid}/frame")[:4] == b"\x89PNG"
     client.delete(sid)
+
+
+def _browser():
+    import shutil
+
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    driver = shutil.which("chromedriver")
+    if chromium is None or driver is None:
+        pytest.skip("headless browser test needs Debian's chromium and chromium-driver "
+                    "(apt-get install -y chromium chromium-driver)")
+    webdriver = pytest.importorskip("selenium.webdriver")
+    options = webdriver.ChromeOptions()
+    options.binary_location = chromium
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--window-size=1000,760"):
+        options.add_argument(arg)
+    return webdriver.Chrome(options=options, service=webdriver.ChromeService(executable_path=driver))
+
+
+def test_live_page_in_a_headless_browser_redraws_its_map_after_steps(scene, server, client):
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    env, obs = _env_obs(scene)
+    sid = client.create_session(obs["imagegoal"], goal_instance=obs["goal_instance"])["session_id"]
+    browser = _browser()
+    try:
+        wait = WebDriverWait(browser, 30)
+        browser.get(f"{server.url}/?token={TOKEN}")  # the index page follows the newest session
+        wait.until(lambda b: b.find_element("id", "map").get_attribute("data-step") == "0")
+        assert browser.find_element("tag name", "body").get_attribute("data-session") == sid
+        before = browser.execute_script("return document.getElementById('map').toDataURL()")
+        for _ in range(13):  # past the localization spin: a believed pose and a plan to draw
+            answer = _step(client, sid, obs)
+            obs, *_ = env.step(answer["action"])
+        wait.until(lambda b: b.find_element("id", "map").get_attribute("data-step") == "13")
+        assert int(browser.find_element("id", "map").get_attribute("data-points")) >= 1
+        assert browser.execute_script("return document.getElementById('map').toDataURL()") != before
+        assert "step 13" in browser.find_element("id", "status").text
+        wait.until(lambda b: b.execute_script("return document.getElementById('frame').naturalWidth") == SIZE)
+    finally:
+        browser.quit()
+        client.delete(sid)
