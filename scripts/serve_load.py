@@ -47,7 +47,7 @@ class ServerProcess:
     def __init__(self, memory: Path, workers: int, max_sessions: int, token: str | None = None) -> None:
         self.port = _free_port()
         self.url = f"http://127.0.0.1:{self.port}"
-        cmd = [sys.executable, "-c", "from mgnav.cli import main; raise SystemExit(main())", "serve",
+        cmd = [sys.executable, "-X", "faulthandler", "-c", "from mgnav.cli import main; raise SystemExit(main())", "serve",
                "--memory", str(memory), "--port", str(self.port), "--workers", str(workers),
                "--max-sessions", str(max_sessions), "--log-level", "warning"]
         if token:
@@ -95,8 +95,11 @@ class Robot(threading.Thread):
         self.round_trip, self.agent_ms, self.server_ms, self.encode_ms = [], [], [], []
         self.sent = self.answered = self.misrouted = self.sessions = 0
         self.errors: list[str] = []
+        self.hold_session = False  # leave the last session open (for the screenshot)
 
     def _done(self, taken: int) -> bool:
+        if len(self.errors) >= 20:  # something is wrong: stop rather than hammer the server
+            return True
         if self.steps is not None and taken >= self.steps:
             return True
         return self.until is not None and time.monotonic() >= self.until
@@ -151,6 +154,8 @@ class Robot(threading.Thread):
                     self.server_ms.append(answer["timing_ms"]["server"])
                     obs, _, term, trunc, _ = env.step(answer["action"])
                     done = term or trunc
+                if self.hold_session and self._done(taken):
+                    break
                 try:
                     client.delete(sid)
                 except Exception as exc:  # noqa: BLE001
@@ -280,9 +285,41 @@ def cmd_probes(args) -> dict:
             "failed": [r.probe.name for r in results if not r.passed], "table": lines}
 
 
+def cmd_screenshot(args) -> dict:
+    """One robot drives an episode through the server while headless chromium shows its live page; the page is
+    saved after `--steps` steps (docs/images/serve.png)."""
+    import shutil
+
+    from selenium import webdriver
+    from selenium.webdriver.support.ui import WebDriverWait
+
+    worker = _worker(args.task, args.max_steps, 8)
+    server = ServerProcess(worker.memory_dir(SCENE), args.workers, 4)
+    options = webdriver.ChromeOptions()
+    options.binary_location = shutil.which("chromium")
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--window-size=1000,700"):
+        options.add_argument(arg)
+    browser = webdriver.Chrome(options=options, service=webdriver.ChromeService(shutil.which("chromedriver")))
+    try:
+        robot = Robot(0, server.url, worker, [args.episode], args.steps, None)
+        robot.hold_session = True
+        browser.get(server.url + "/")
+        robot.start()
+        robot.join()
+        WebDriverWait(browser, 30).until(
+            lambda b: b.find_element("id", "map").get_attribute("data-step") == str(robot.answered))
+        time.sleep(1.0)  # the frame image loads after the event
+        Path(args.image).parent.mkdir(parents=True, exist_ok=True)
+        browser.save_screenshot(args.image)
+    finally:
+        browser.quit()
+        server.stop()
+    return {"image": args.image, "steps": robot.answered}
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("what", choices=["latency", "soak", "probes"])
+    p.add_argument("what", choices=["latency", "soak", "probes", "screenshot"])
     p.add_argument("--robots", default="1,2,4", help="latency: robot counts; soak: one count")
     p.add_argument("--steps", type=int, default=60, help="latency: steps per robot (and of the in-process run)")
     p.add_argument("--minutes", type=float, default=10.0)
@@ -291,10 +328,12 @@ def main() -> int:
     p.add_argument("--workers", type=int, default=2, help="the server's agent threads")
     p.add_argument("--sample-s", type=float, default=5.0, help="soak: seconds between RSS samples")
     p.add_argument("--out", help="write the figures as JSON here")
+    p.add_argument("--image", default="docs/images/serve.png", help="screenshot: where the page is saved")
+    p.add_argument("--episode", type=int, default=0, help="screenshot: which episode the robot drives")
     args = p.parse_args()
     if args.what == "soak":
         args.robots = int(str(args.robots).split(",")[-1])
-    out = {"latency": cmd_latency, "soak": cmd_soak, "probes": cmd_probes}[args.what](args)
+    out = {"latency": cmd_latency, "soak": cmd_soak, "probes": cmd_probes, "screenshot": cmd_screenshot}[args.what](args)
     if args.out:
         Path(args.out).write_text(json.dumps(out, indent=1))
     print(json.dumps({k: v for k, v in out.items() if k not in ("rss_samples", "table")}, indent=1))

@@ -162,7 +162,8 @@ class NavClient:
                   "gps": None if gps is None else _numbers(gps),
                   "compass": None if compass is None else _numbers(compass),
                   "pose": None if pose is None else _numbers(pose),
-                  "instance": None if instance is None else encode_npy(np.asarray(instance, np.int32)),
+                  "instance": instance if instance is None or isinstance(instance, bytes)
+                  else encode_npy(np.asarray(instance, np.int32)),
                   "request_id": request_id}
         return self.request("POST", f"/sessions/{session_id}/step", fields)
 
