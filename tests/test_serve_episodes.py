@@ -73,6 +73,6 @@ def test_http_episodes_match_the_in_process_agent(worker):
         for key in METRICS:
             if record[key] is None:
                 continue
-            assert got[key] == pytest.approx(record[key], abs=1e-6), key
+            assert float(got[key]) == pytest.approx(float(record[key]), abs=1e-6), key
         assert got["state"]["relocalizations"] == record["relocalizations"]
         assert got["state"]["blocked_edges"] == record["blocked_edges"]
