@@ -223,6 +223,7 @@ def cmd_latency(args) -> dict:
                    "agent_p50": _pct(agent, 50), "agent_p99": _pct(agent, 99),
                    "added_p50": _pct(over, 50), "added_p99": _pct(over, 99),
                    "encode_p50": _pct([v for r in robots for v in r.encode_ms], 50),
+                   "handler_p50": _pct([a - b for r in robots for a, b in zip(r.server_ms, r.agent_ms)], 50),
                    "errors": sum(len(r.errors) for r in robots), "misrouted": sum(r.misrouted for r in robots),
                    "load": _load()}
             out["rows"].append(row)
@@ -297,7 +298,7 @@ def cmd_screenshot(args) -> dict:
     server = ServerProcess(worker.memory_dir(SCENE), args.workers, 4)
     options = webdriver.ChromeOptions()
     options.binary_location = shutil.which("chromium")
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--window-size=1000,700"):
+    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--window-size=1000,1040"):
         options.add_argument(arg)
     browser = webdriver.Chrome(options=options, service=webdriver.ChromeService(shutil.which("chromedriver")))
     try:

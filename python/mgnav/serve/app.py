@@ -214,7 +214,9 @@ def create_app(config: ServeConfig, factory: AgentFactory | None = None):
                               "stopped": s.stopped, "idle_s": round(now - s.last_used, 1)}
                              for s in (store().get(i) for i in store().ids())]}
 
-    @app.post("/sessions/{session_id}/step", response_model=StepAnswer,
+    # The answer is serialised directly (its shape is documented by StepAnswer): validating it again costs
+    # a share of the few milliseconds the server may add to a step.
+    @app.post("/sessions/{session_id}/step", response_model=None, responses={200: {"model": StepAnswer}},
               summary="one observation in, one action (and the agent's belief) out")
     async def step(
         session_id: str,
@@ -225,7 +227,7 @@ def create_app(config: ServeConfig, factory: AgentFactory | None = None):
         pose: str | None = Form(None, description="or odometry 'x,y,yaw' (forward, left, radians) from the start"),
         instance: UploadFile | None = File(None, description="built-in world only: instance buffer (.npy)"),
         request_id: str | None = Form(None, max_length=128, description="echoed in the answer"),
-    ) -> dict:
+    ) -> Response:
         t_start = time.perf_counter()
         session = store().get(session_id)
         session.touch()
@@ -280,7 +282,7 @@ def create_app(config: ServeConfig, factory: AgentFactory | None = None):
             store().notify(session)
         answer["timing_ms"] = {"decode": round(t_decode * 1e3, 3), "agent": round(t_agent * 1e3, 3),
                                "server": round((time.perf_counter() - t_start) * 1e3, 3)}
-        return answer
+        return Response(json.dumps(answer), media_type="application/json")
 
     @app.get("/sessions/{session_id}", response_model=StateAnswer, summary="a session's state")
     async def get_session(session_id: str) -> dict:
