@@ -25,7 +25,7 @@ from starlette.exceptions import HTTPException
 from mgnav.errors import InvalidInputError, MGNavError
 from mgnav.serve import decode
 from mgnav.serve.agents import AgentFactory, LoadedMemory
-from mgnav.serve.camera import ExpectedFrame, expected_frame
+from mgnav.serve.camera import expected_frame
 from mgnav.serve.config import ServeConfig
 from mgnav.serve.errors import FieldError, SessionError, error_body
 from mgnav.serve.guards import BodyLimit, TokenGuard
