@@ -26,6 +26,7 @@ COMMANDS: dict[str, str] = {
     "recall": "mgnav.lab.cli_recall",
     "policy-eval": "mgnav.lab.cli_policy_eval",
     "export": "mgnav.habitat.cli_export",
+    "serve": "mgnav.serve.cli",
 }
 
 # Commands with sub-commands: `mgnav train encoder`, `mgnav bench core`, ...
