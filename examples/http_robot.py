@@ -6,30 +6,30 @@ RGB, depth and GPS + compass every step, and executes the action it gets back.
         mgnav serve --memory ~/.cache/mgnav/memory/mgnav_01000/<key>   (the memory of scene 1000)
     python examples/http_robot.py --tiny                   # what CI runs: classical encoder, few steps
 
-While it runs, open the printed URL in a browser to watch the robot's belief live.
+The scene, its tour, memory and episodes come from the cache `mgnav eval` uses ($MGNAV_CACHE, else
+~/.cache/mgnav; `mgnav.scene_setup.prepare_scene`). While it runs, open the printed URL in a browser to watch
+the robot's belief live.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import tempfile
-from pathlib import Path
 
 from mgnav.client import NavClient
-from mgnav.eval.config import EvalConfig
-from mgnav.eval.episode import EpisodeWorker
+from mgnav.scene_setup import PreparedScene, default_cache, prepare_scene
 from mgnav.sim import NavEnv
 
+SCENE = 1000
+TASK = "imagenav"
 
-def drive(url: str, token: str | None, worker: EpisodeWorker, index: int) -> dict:
-    """One episode of scene 1000, the agent behind the server."""
-    c = worker.config
-    scene = worker._load_scene(1000)
-    env = NavEnv(task=c.task, scene_seeds=(1000,), max_steps=c.max_steps)
-    obs, info = env.reset(seed=index, options={"episode": scene["episodes"][index], "world": scene["world"]})
+
+def drive(url: str, token: str | None, scene: PreparedScene, index: int, max_steps: int) -> dict:
+    """One episode of the scene, the agent behind the server."""
+    env = NavEnv(task=TASK, scene_seeds=(SCENE,), max_steps=max_steps)
+    obs, info = env.reset(seed=index, options={"episode": scene.episodes[index], "world": scene.world})
     with NavClient(url, token=token) as client:
-        robot = client.agent(task=c.task)  # reset / act, as MGNavAgent
+        robot = client.agent(task=TASK)  # reset / act, as MGNavAgent
         robot.reset(obs[env.goal_key], goal_instances=obs["goal_instance"])
         print(f"session {robot.session_id}: watch it at {url}{robot.last['view']}" + (f"?token={token}" if token else ""))
         done = False
@@ -50,22 +50,22 @@ def main() -> None:
     parser.add_argument("--token", default=os.environ.get("MGNAV_SERVE_TOKEN"))
     parser.add_argument("--episode", type=int, default=0)
     args = parser.parse_args()
-    cache = Path(tempfile.mkdtemp(prefix="mgnav-http-robot-")) if args.tiny else \
-        Path(os.environ.get("MGNAV_CACHE", Path.home() / ".cache" / "mgnav"))
-    config = EvalConfig(task="imagenav", episodes=args.episode + 1, scene_seeds=(1000,),
-                        max_steps=16 if args.tiny else 500, encoder="classical" if args.tiny else "compact")
-    worker = EpisodeWorker(config, cache)
-    worker.prepare(1000)  # the scene, its tour and memory (cached), and its episodes
-    if args.url:
-        info = drive(args.url, args.token, worker, args.episode)
-    else:
-        from mgnav.serve import AgentFactory, BackgroundServer, ModelConfig, ServeConfig, create_app
+    from mgnav.perception import load_encoder
 
-        factory = AgentFactory(ModelConfig(encoder=config.encoder), encoder=worker.encoder, policy=worker.policy,
-                               depth_model=worker.depth_model)  # (the server would load its own; shared here)
-        app = create_app(ServeConfig(memories=(str(worker.memory_dir(1000)),), token=args.token), factory)
-        with BackgroundServer(app) as url:
-            info = drive(url, args.token, worker, args.episode)
+    spec = "classical" if args.tiny else "compact"
+    max_steps = 16 if args.tiny else 500
+    encoder = load_encoder(spec)
+    # The scene, its tour and memory (cached, as `mgnav eval --task imagenav` builds them), and its episodes.
+    with prepare_scene(SCENE, task=TASK, episodes=args.episode + 1, encoder=encoder, cache=default_cache()) as scene:
+        if args.url:
+            info = drive(args.url, args.token, scene, args.episode, max_steps)
+        else:
+            from mgnav.serve import AgentFactory, BackgroundServer, ModelConfig, ServeConfig, create_app
+
+            factory = AgentFactory(ModelConfig(encoder=spec), encoder=encoder)  # (the encoder shared with the set-up)
+            app = create_app(ServeConfig(memories=(str(scene.memory_dir),), token=args.token), factory)
+            with BackgroundServer(app) as url:
+                info = drive(url, args.token, scene, args.episode, max_steps)
     print(f"success {info['success']:.0f}, SPL {info['spl']:.2f}, steps {info['steps']:.0f}, "
           f"distance to goal {info['distance_to_goal']:.2f} m")
 

@@ -28,7 +28,7 @@ SCENE = 1000
 
 def _worker(task: str, max_steps: int, episodes: int):
     from mgnav.eval.config import EvalConfig
-    from mgnav.eval.episode import EpisodeWorker
+    from mgnav.eval.worker import EpisodeWorker
 
     cache = Path(os.environ.get("MGNAV_CACHE", Path.home() / ".cache" / "mgnav"))
     worker = EpisodeWorker(EvalConfig(task=task, episodes=episodes, scene_seeds=(SCENE,), max_steps=max_steps), cache)
@@ -105,19 +105,19 @@ class Robot(threading.Thread):
 
     def run(self) -> None:
         from mgnav.client import NavClient, encode_depth, encode_npy, encode_png
-        from mgnav.eval.episode import _episode_seed
+        from mgnav.eval.episode import episode_seed
         from mgnav.sim import NavEnv, World, generate_scene
 
         c = self.worker.config
         world = World(generate_scene(SCENE), resolution=c.resolution)
         env = NavEnv(task=c.task, scene_seeds=(SCENE,), resolution=c.resolution, max_steps=c.max_steps)
-        episodes = self.worker._scene["episodes"]
+        episodes = self.worker.scene(SCENE).episodes
         taken, k = 0, 0
         with NavClient(self.url, token=self.token) as client:
             while not self._done(taken):
                 index = self.episodes[k % len(self.episodes)]
                 k += 1
-                obs, _ = env.reset(seed=_episode_seed(c.seed, SCENE, index),
+                obs, _ = env.reset(seed=episode_seed(c.seed, SCENE, index),
                                    options={"episode": episodes[index], "world": world})
                 try:
                     sid = client.create_session(obs[env.goal_key], task=c.task,
@@ -164,22 +164,19 @@ class Robot(threading.Thread):
 
 def in_process(worker, episodes: list[int], steps: int) -> list[float]:
     """The in-process agent's act() time (ms) per step on the same episodes, as the evaluation runs it."""
-    from mgnav.agent import MGNavAgent
-    from mgnav.eval.episode import _episode_seed
+    from mgnav.eval.episode import episode_seed, make_agent
     from mgnav.sim import NavEnv
 
-    c, scene = worker.config, worker._scene
+    c, scene = worker.config, worker.scene(SCENE)
     env = NavEnv(task=c.task, scene_seeds=(SCENE,), resolution=c.resolution, max_steps=c.max_steps)
     times: list[float] = []
     k = 0
     while len(times) < steps:
         index = episodes[k % len(episodes)]
         k += 1
-        obs, _ = env.reset(seed=_episode_seed(c.seed, SCENE, index),
-                           options={"episode": scene["episodes"][index], "world": scene["world"]})
-        agent = MGNavAgent(scene["memory"], worker.encoder, worker.policy, segmenter=scene["segmenter"],
-                           object_embedder=worker.object_embedder, localizer=scene["localizer"],
-                           config=worker.agent_config, depth_model=worker.depth_model)
+        obs, _ = env.reset(seed=episode_seed(c.seed, SCENE, index),
+                           options={"episode": scene.episodes[index], "world": scene.world})
+        agent = make_agent(c, scene, worker)  # as the evaluation builds it
         agent.reset(obs[env.goal_key], goal_instances=obs["goal_instance"])
         done = False
         while not done and len(times) < steps:
@@ -188,7 +185,7 @@ def in_process(worker, episodes: list[int], steps: int) -> list[float]:
             times.append((time.perf_counter() - t0) * 1e3)
             obs, _, term, trunc, _ = env.step(action)
             done = term or trunc
-    scene["world"].clear_obstacles()
+    scene.world.clear_obstacles()
     return times
 
 
@@ -204,7 +201,7 @@ def cmd_latency(args) -> dict:
     out = {"load_before": _load(), "task": args.task, "max_steps": args.max_steps, "rows": []}
     local = in_process(worker, episodes, args.steps)
     out["in_process_ms"] = {"p50": _pct(local, 50), "p99": _pct(local, 99), "steps": len(local)}
-    server = ServerProcess(worker.memory_dir(SCENE), args.workers, max(8, max(counts)))
+    server = ServerProcess(worker.scene(SCENE).memory_dir, args.workers, max(8, max(counts)))
     try:
         for count in counts:
             robots = [Robot(i, server.url, worker, episodes[i::count] or episodes, args.steps, None)
@@ -235,7 +232,7 @@ def cmd_latency(args) -> dict:
 
 def cmd_soak(args) -> dict:
     worker = _worker(args.task, args.max_steps, 8)
-    server = ServerProcess(worker.memory_dir(SCENE), args.workers, max(8, args.robots))
+    server = ServerProcess(worker.scene(SCENE).memory_dir, args.workers, max(8, args.robots))
     rss: list[tuple[float, float]] = []
     start = time.monotonic()
     until = start + args.minutes * 60
@@ -271,7 +268,7 @@ def cmd_probes(args) -> dict:
 
     worker = _worker(args.task, args.max_steps, 1)
     token = "probe-token-123"
-    server = ServerProcess(worker.memory_dir(SCENE), 1, 4, token=token)
+    server = ServerProcess(worker.scene(SCENE).memory_dir, 1, 4, token=token)
     try:
         results = run_probes(server.url, token=token)
     finally:
@@ -294,7 +291,7 @@ def cmd_screenshot(args) -> dict:
     from selenium.webdriver.support.ui import WebDriverWait
 
     worker = _worker(args.task, args.max_steps, 8)
-    server = ServerProcess(worker.memory_dir(SCENE), args.workers, 4)
+    server = ServerProcess(worker.scene(SCENE).memory_dir, args.workers, 4)
     options = webdriver.ChromeOptions()
     options.binary_location = shutil.which("chromium")
     for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--window-size=1000,1040"):

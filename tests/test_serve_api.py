@@ -1,6 +1,7 @@
 """`mgnav serve` over real HTTP (uvicorn in a thread on a free loopback port) on a tiny built-in scene, with the
 classical encoder and a scripted local policy: the API, its guards and its errors, not the trained weights."""
 
+import io
 import json
 import threading
 import time
@@ -14,16 +15,23 @@ pytest.importorskip("fastapi")
 pytest.importorskip("uvicorn")
 
 from mgnav.client import NavClient, ServerError  # noqa: E402
+from mgnav.embodiment import Embodiment  # noqa: E402
+from mgnav.errors import ConfigError  # noqa: E402
 from mgnav.memory import build_memory  # noqa: E402
 from mgnav.perception import load_encoder, make_segmenter  # noqa: E402
 from mgnav.policy import PolicyStep  # noqa: E402
 from mgnav.serve import AgentFactory, BackgroundServer, ModelConfig, ServeConfig, create_app  # noqa: E402
+from mgnav.serve.camera import expected_frame  # noqa: E402
+from mgnav.serve.decode import decode_depth  # noqa: E402
+from mgnav.serve.errors import FieldError  # noqa: E402
 from mgnav.serve.probes import run_probes  # noqa: E402
 from mgnav.sim import NavEnv, World, generate_episodes, generate_scene, record_tour  # noqa: E402
 from mgnav.smg import SmgConfig  # noqa: E402
 
 SIZE = 64
 TOKEN = "secret-token-1"
+# The built-in robot rendered at SIZE px, the size of the scripted policy below
+CAMERA = Embodiment().replace(name="mgnav-64", rgb_width=SIZE, rgb_height=SIZE, depth_width=SIZE, depth_height=SIZE)
 
 
 class StraightPolicy:
@@ -71,7 +79,7 @@ def client(server):
 @pytest.fixture(scope="module")
 def server(scene):
     app = create_app(ServeConfig(memories=(str(scene.memory_dir),), token=TOKEN, max_sessions=3,
-                                 max_body_bytes=1 << 20), _factory(scene))
+                                 max_body_bytes=1 << 20, embodiment=CAMERA), _factory(scene))
     with BackgroundServer(app) as url:
         yield SimpleNamespace(url=url, app=app)
 
@@ -114,6 +122,32 @@ def test_health_openapi_and_a_short_episode(scene, server, client):
     with pytest.raises(ServerError) as err:
         client.state(sid)
     assert err.value.status == 404 and err.value.field == "session_id"
+
+
+def test_the_embodiment_sets_the_frame_and_a_camera_the_agent_cannot_take_is_refused(tmp_path):
+    policy = SimpleNamespace(config=SimpleNamespace(obs_size=(128, 128)))  # the shipped policy's input size
+    frame = expected_frame(policy)  # default: the built-in robot
+    assert (frame.width, frame.height, frame.hfov_deg, frame.max_depth, frame.depth_unit) == (128, 128, 90.0, 10.0, "metric")
+    for name in ("habitat-imagenav", "habitat-hm3d-iin"):  # 256 px / 360x640: the policy does not resize
+        with pytest.raises(ConfigError, match="does not resize") as err:
+            expected_frame(policy, name)
+        assert "\n" not in str(err.value)
+    with pytest.raises(ConfigError, match="field of view"):
+        expected_frame(policy, Embodiment(rgb_hfov=79.0))
+    with pytest.raises(ConfigError, match="unknown embodiment"):
+        ServeConfig(memories=("m",), embodiment="no-such-robot")
+    # habitat's normalised depth at the built-in camera's size is supported, from a JSON file as well
+    path = tmp_path / "robot.json"
+    Embodiment(name="my-robot", normalized_depth=True, min_depth=0.5, max_depth=5.0).save(path)
+    frame = expected_frame(policy, ServeConfig(memories=("m",), embodiment=str(path)).embodiment)
+    assert (frame.depth_unit, frame.min_depth, frame.max_depth, frame.embodiment) == ("normalised", 0.5, 5.0, "my-robot")
+    buf = io.BytesIO()
+    np.save(buf, np.full((128, 128), 0.5, np.float32))
+    assert float(decode_depth("depth", buf.getvalue(), frame).max()) == pytest.approx(2.75)  # 0.5 + 0.5 * 4.5
+    buf = io.BytesIO()
+    np.save(buf, np.full((128, 128), 2.0, np.float32))
+    with pytest.raises(FieldError, match="normalised"):
+        decode_depth("depth", buf.getvalue(), frame)
 
 
 def test_bad_inputs_get_4xx_naming_the_field_and_the_session_survives(server):
@@ -166,7 +200,8 @@ def test_a_failing_agent_closes_its_session_only(scene, server, client):
 
 
 def test_session_cap_and_idle_timeout(scene):
-    app = create_app(ServeConfig(memories=(str(scene.memory_dir),), max_sessions=1, idle_timeout=1.0), _factory(scene))
+    app = create_app(ServeConfig(memories=(str(scene.memory_dir),), max_sessions=1, idle_timeout=1.0,
+                                 embodiment=CAMERA), _factory(scene))
     with BackgroundServer(app) as url, NavClient(url) as client:
         env, obs = _env_obs(scene)
         first = client.create_session(obs["imagegoal"], goal_instance=obs["goal_instance"])["session_id"]

@@ -12,7 +12,8 @@ pytest.importorskip("uvicorn")
 
 from mgnav.client import NavClient  # noqa: E402
 from mgnav.eval.config import EvalConfig  # noqa: E402
-from mgnav.eval.episode import EpisodeWorker, _episode_seed  # noqa: E402
+from mgnav.eval.episode import episode_seed  # noqa: E402
+from mgnav.eval.worker import EpisodeWorker  # noqa: E402
 from mgnav.serve import AgentFactory, BackgroundServer, ModelConfig, ServeConfig, create_app  # noqa: E402
 from mgnav.sim import NavEnv, World, generate_scene  # noqa: E402
 
@@ -35,8 +36,8 @@ def _remote_episode(url: str, worker, index: int, out: dict) -> None:
     world = World(generate_scene(SEED), resolution=c.resolution)
     env = NavEnv(task=c.task, scene_seeds=(SEED,), resolution=c.resolution, max_steps=c.max_steps)
     try:
-        obs, info = env.reset(seed=_episode_seed(c.seed, SEED, index),
-                              options={"episode": worker._scene["episodes"][index], "world": world})
+        obs, info = env.reset(seed=episode_seed(c.seed, SEED, index),
+                              options={"episode": worker.scene(SEED).episodes[index], "world": world})
         with NavClient(url) as client:
             robot = client.agent(task=c.task)
             robot.reset(obs[env.goal_key], goal_instances=obs["goal_instance"])
@@ -57,7 +58,7 @@ def test_http_episodes_match_the_in_process_agent(worker):
     local = [worker.run(SEED, i) for i in range(2)]
     factory = AgentFactory(ModelConfig(encoder="classical"), encoder=worker.encoder, policy=worker.policy,
                            depth_model=worker.depth_model)
-    app = create_app(ServeConfig(memories=(str(worker.memory_dir(SEED)),)), factory)
+    app = create_app(ServeConfig(memories=(str(worker.scene(SEED).memory_dir),)), factory)
     remote: dict[int, dict] = {}
     with BackgroundServer(app) as url:
         robots = [threading.Thread(target=_remote_episode, args=(url, worker, i, remote)) for i in range(2)]
@@ -69,7 +70,7 @@ def test_http_episodes_match_the_in_process_agent(worker):
     for i, record in enumerate(local):
         got = remote[i]
         assert got["trajectory"] == record["trajectory"]
-        assert record["steps"] > worker.agent_config.initial_spin  # the policy drove, not only the spin
+        assert record["steps"] > worker.config.agent_config().pose.initial_spin  # the policy drove, not only the spin
         for key in METRICS:
             if record[key] is None:
                 continue

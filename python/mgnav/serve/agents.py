@@ -30,6 +30,12 @@ class ModelConfig:
     segmenter: str = "auto"  # auto: the ground-truth segmenter for memories of the built-in world (it reads the
     # instance buffer each step sends), none otherwise; or none | gt | gt-perfect | owlv2:DIR,sam:DIR
 
+    def __post_init__(self) -> None:
+        from mgnav.agent import VARIANTS
+
+        if self.variant not in VARIANTS:
+            raise ConfigError(f"--variant: unknown variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
+
 
 @dataclass
 class LoadedMemory:
@@ -125,7 +131,10 @@ class AgentFactory:
 
     # ---- one agent per session -----------------------------------------------------------------------------
     def agent_config(self, task: str, goal_placement: str):
-        from mgnav.agent import AgentConfig
+        """(AgentConfig, resolved placement) of a session: the server's variant and the last leg named by
+        `goal_placement` ("auto": the evaluation's choice for the task, `AUTO_GOAL_PLACEMENT`), the agent's
+        defaults otherwise, as `EvalConfig.agent_config()` builds them for `mgnav eval`."""
+        from mgnav.agent import AgentConfig, LastLegConfig, LoopConfig
         from mgnav.eval.config import AUTO_GOAL_PLACEMENT
 
         if task not in TASKS:
@@ -135,19 +144,19 @@ class AgentFactory:
         variant = self.config.variant
         if goal_placement == "auto":
             goal_placement = "none" if variant == "policy-only" else AUTO_GOAL_PLACEMENT[task]
-        return AgentConfig(variant=variant, map_goal_placement=goal_placement in ("depth", "view"),
-                           goal_object=goal_placement == "object", goal_view=goal_placement == "view"), goal_placement
+        config = AgentConfig(loop=LoopConfig(variant=variant), last_leg=LastLegConfig(name=goal_placement))
+        return config, goal_placement
 
     def new_agent(self, loaded: LoadedMemory, task: str = "imagenav", goal_placement: str = "auto"):
         """A fresh agent on `loaded`: its own graph copy and policy wrapper, the shared models."""
-        from mgnav.agent import MGNavAgent
+        from mgnav.agent import NEEDS_DEPTH, MGNavAgent
         from mgnav.smg import SparseMemoryGraph
 
         config, placement = self.agent_config(task, goal_placement)
         memory = loaded.memory
         if memory is not None:
             memory = dataclasses.replace(memory, graph=SparseMemoryGraph.from_bytes(memory.graph.to_bytes()))
-        depth = self.depth_model if placement in ("depth", "local", "view") else None
+        depth = self.depth_model if placement in NEEDS_DEPTH else None
         agent = MGNavAgent(memory, self.encoder, session_policy(self.policy), segmenter=loaded.segmenter,
                            object_embedder=self.object_embedder, localizer=loaded.localizer, config=config,
                            depth_model=depth)
@@ -156,13 +165,15 @@ class AgentFactory:
 
 def session_policy(policy):
     """A per-session view of a loaded `NavPolicy`: the same network, its own episode state (memory queue, goal
-    matches, sampler generator)."""
+    matches, sampler generator; `NavPolicy.reset` restarts all of them from the policy's seed)."""
     import torch
 
-    if not hasattr(policy, "_generator"):
+    from mgnav.policy.navpolicy import NavPolicy
+
+    if not isinstance(policy, NavPolicy):
         return copy.deepcopy(policy)  # a policy of another kind: no sharing assumed
     own = copy.copy(policy)
-    own._generator = torch.Generator(device=policy.device)
+    own._generator = torch.Generator(device=policy.device)  # the shared policy's would be advanced by both
     own._queue = None
     own.reset()
     return own

@@ -91,13 +91,13 @@ def create_app(config: ServeConfig, factory: AgentFactory | None = None):
     `factory` (models and memories) is built from `config.models` when not given; the memories of
     `config.memories` are loaded here, once."""
     factory = factory or AgentFactory(config.models)
+    frame = expected_frame(factory.policy, config.embodiment)  # ConfigError: a camera the agent cannot take
     memories: dict[str, LoadedMemory] = {}
     for folder in config.memories:
         loaded = factory.load_memory(folder)
         if loaded.name in memories:
             raise MGNavError(f"two memories named {loaded.name!r}; give each folder its own name")
         memories[loaded.name] = loaded
-    frame = expected_frame(factory.policy)
     executor = ThreadPoolExecutor(max_workers=config.workers, thread_name_prefix="mgnav-agent")
     holder: dict[str, Any] = {}
 
@@ -172,7 +172,7 @@ def create_app(config: ServeConfig, factory: AgentFactory | None = None):
                                                                  "buffer (.npy), for the ground-truth segmenter"),
         start_pose: str | None = Form(None, description="'x,z,yaw' map pose of the start (an oracle; by default "
                                                         "the agent localizes itself)"),
-        depth_unit: str | None = Form(None, description="metric (default) | normalised"),
+        depth_unit: str | None = Form(None, description="metric | normalised (default: the embodiment's)"),
     ) -> dict:
         if memory is None:
             if len(memories) != 1:

@@ -21,6 +21,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", default="full", help="agent variant (full, no-adapter, keyframe-only, ...)")
     p.add_argument("--segmenter", default="auto",
                    help="auto (ground truth for built-in memories, else none) | none | gt | gt-perfect | owlv2:DIR,sam:DIR")
+    p.add_argument("--embodiment", default="mgnav", metavar="NAME|FILE",
+                   help="the robot's camera: a preset of mgnav.embodiment (mgnav, habitat-imagenav, ...) or a JSON "
+                        "file; sets the depth range and units expected; its image size and field of view must be "
+                        "the built-in camera's (default mgnav)")
     p.add_argument("--max-sessions", type=int, default=8)
     p.add_argument("--idle-timeout", type=float, default=300.0, help="seconds before an idle session is dropped")
     p.add_argument("--max-body-bytes", type=int, default=8 << 20)
@@ -39,7 +43,8 @@ def run(args: argparse.Namespace) -> int:
                          max_sessions=args.max_sessions, idle_timeout=args.idle_timeout,
                          max_body_bytes=args.max_body_bytes, max_steps=args.max_steps, workers=args.workers,
                          models=ModelConfig(encoder=args.encoder, policy=args.policy, variant=args.variant,
-                                            segmenter=args.segmenter))
+                                            segmenter=args.segmenter),
+                         embodiment=args.embodiment)
     if not config.loopback and config.token is None:
         print(f"mgnav serve: warning: binding {config.host} without --token: anyone who reaches it can drive "
               "the agent", file=sys.stderr)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from mgnav.embodiment import Embodiment
 from mgnav.errors import ConfigError
 from mgnav.serve.agents import ModelConfig
 
@@ -22,8 +23,11 @@ class ServeConfig:
     max_steps: int = 5000  # per session; bounds what one session keeps (trajectory, logs)
     workers: int = 2  # threads running agent steps (each session's steps stay serialised)
     models: ModelConfig = field(default_factory=ModelConfig)
+    embodiment: str | Embodiment = "mgnav"  # the robot's camera (a preset name, a JSON file or an Embodiment):
+    # the frame size, field of view and depth range / units the server expects (mgnav.serve.camera)
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "embodiment", Embodiment.resolve(self.embodiment))  # an unknown one fails here
         if not self.memories:
             raise ConfigError("--memory: at least one memory folder is needed (made by `mgnav build --out DIR`)")
         checks = {"port": (self.port, 0, 65535), "max_sessions": (self.max_sessions, 1, 10_000),

@@ -47,8 +47,8 @@ def decode_rgb(field: str, data: bytes | None, frame: ExpectedFrame) -> np.ndarr
 
 
 def decode_depth(field: str, data: bytes | None, frame: ExpectedFrame, seen_far: bool = False) -> np.ndarray:
-    """16-bit PNG (millimetres) or float32 .npy (metres, or [0, 1] when the frame says normalised) -> float32
-    (H, W, 1) metres, clipped to the sensor's range as the simulator's depth is. `seen_far`: this robot has
+    """16-bit PNG (millimetres) or float32 .npy (metres, or [0, 1] for [min_depth, max_depth] when the frame
+    says normalised, as `Embodiment.depth_to_metres` reads it) -> float32 (H, W, 1) metres, clipped to the sensor's range as the simulator's depth is. `seen_far`: this robot has
     already sent a reading beyond 1 m, so a frame with everything within 1 m is a wall close by, not a
     normalised image."""
     if not data:
@@ -86,8 +86,8 @@ def decode_depth(field: str, data: bytes | None, frame: ExpectedFrame, seen_far:
     if frame.depth_unit == "normalised":
         if png or peak > 1.0:
             raise FieldError(field, f"values up to {peak:.3f}; this robot's depth is normalised to [0, 1] "
-                                    f"(x {frame.max_depth:g} m) and is expected as a float32 .npy")
-        metres = metres * frame.max_depth
+                                    f"(for {frame.min_depth:g}-{frame.max_depth:g} m) and is expected as a float32 .npy")
+        metres = frame.min_depth + metres * (frame.max_depth - frame.min_depth)
     elif peak <= 1.0 and not seen_far:
         # Every pixel within 1 m is what a normalised depth image looks like, not a metric one.
         unit = "millimetres" if png else "metres"

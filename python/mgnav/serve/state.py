@@ -1,5 +1,6 @@
-"""The agent's belief as JSON. The only module of the server that reads the agent's internals, so that a change
-of the agent's layout is absorbed here."""
+"""The agent's belief as JSON. The only module of the server that reads the agent's parts (`mgnav.agent`: the
+belief `agent.state`, the episode `agent.episode` with its pose tracker and last leg, the nested `agent.config`),
+so that a change of the agent's layout is absorbed here. It reads public attributes only."""
 
 from __future__ import annotations
 
@@ -9,6 +10,11 @@ from typing import Any
 import numpy as np
 
 ACTION_NAMES = ("stop", "move_forward", "turn_left", "turn_right")
+
+# How the last leg is meant to end, by `LastLegConfig.name`, while no hop is being driven: the ways that only
+# act at a policy stop (`depth` and `local`) or never (`none`) leave the last leg to the image-goal policy.
+LAST_LEG_NAMES = {"none": "image-goal-policy", "local": "image-goal-policy", "depth": "image-goal-policy",
+                  "object": "goal-object-watch", "view": "goal-view-watch"}
 
 
 def _num(v: Any, digits: int = 4) -> float | None:
@@ -26,6 +32,7 @@ def agent_state(agent) -> dict[str, Any]:
     """Node, plan, localization confidence, last-leg mode and the rest of what the agent believes (map frame
     of the memory: x, z metres and yaw radians)."""
     s = agent.state
+    tracker = agent.episode.pose  # None before the first reset
     confidence = getattr(agent.scheduler, "confidence", None)
     return {
         "node": s.current_node,
@@ -34,12 +41,12 @@ def agent_state(agent) -> dict[str, Any]:
         "goal_score": _num(s.goal_score),
         "localization_confidence": _num(confidence),
         "mode": s.mode,  # the local policy's mode: point-goal (to a node or a placed goal) or image-goal
-        "last_leg": _last_leg(agent),
+        "last_leg": last_leg(agent),
         "goal_placed": bool(s.goal_placed),
         "goal_pose": _pose(s.goal_pose),
         "pose": _pose(s.map_pose),
-        "pose_measured": bool(getattr(agent, "_pose_measured", False)),
-        "localizing": getattr(agent, "_spin", None) is not None,  # still turning in place for the panorama
+        "pose_measured": bool(tracker is not None and tracker.measured),
+        "localizing": tracker is not None and tracker.spin is not None,  # still turning in place for the panorama
         "relocalizations": int(s.relocalizations),
         "replans": int(s.replans),
         "blocked_edges": [[int(a), int(b)] for a, b in s.blocked],
@@ -48,19 +55,18 @@ def agent_state(agent) -> dict[str, Any]:
     }
 
 
-def _last_leg(agent) -> str:
+def last_leg(agent) -> str:
     """How the episode is meant to end: a hop to a recognised / placed goal, the goal-object or goal-view watch,
-    or the image-goal policy alone."""
-    s, c = agent.state, agent.config
-    if getattr(agent, "_approaching", False):
+    or the image-goal policy alone (a last leg registered by the user: its name)."""
+    ep, s = agent.episode, agent.state
+    if ep.approaching:
         return "hop-to-recognised-goal"
     if s.goal_pose is not None:
         return "hop-to-placed-goal"
-    if c.goal_object:
-        return "goal-object-watch"
-    if c.goal_view:
-        return "goal-view-watch"
-    return "image-goal-policy"
+    if agent.config.variant == "policy-only":  # the agent never uses a last leg there
+        return "image-goal-policy"
+    name = agent.config.last_leg.name
+    return LAST_LEG_NAMES.get(name, name)
 
 
 def agent_trajectory(agent, since: int = 0) -> list[list[float]]:
@@ -71,7 +77,7 @@ def agent_trajectory(agent, since: int = 0) -> list[list[float]]:
 def agent_waypoints(agent) -> list[list[float]]:
     """The local policy's last chosen trajectory in the robot frame ((forward, left) metres); empty while the
     agent is turning in place to localize or has not called the policy yet."""
-    w = getattr(agent, "_waypoints", None)
+    w = agent.episode.waypoints
     if w is None:
         return []
     return np.round(np.asarray(w, dtype=np.float64).reshape(-1, 2), 4).tolist()
