@@ -21,7 +21,7 @@ from mgnav.errors import InvalidInputError, NoPathError
 @dataclass(frozen=True)
 class DetourConfig:
     cell: float = 0.05  # metres per grid cell (the scan map keeps one point per 5 cm cell)
-    clearance: float = 0.25  # metres kept from every known point: the body radius (0.18) and pose error
+    clearance: float = 0.25  # metres kept from every known point: the built-in robot's body radius and pose error
     min_clearance: float = 0.19  # kept instead when no way keeps `clearance` (a doorway an obstacle narrows)
     margin: float = 2.0  # metres the grid reaches past the agent and the target, room to go round
     lookahead: float = 0.8  # metres along the way to the sub-goal handed to the point-goal policy

@@ -267,4 +267,7 @@ PRESETS: dict[str, Embodiment] = {
     ),
 }
 
-__all__ = ["Embodiment", "Intrinsics", "PRESETS"]
+# The built-in robot: every module's default, so no module keeps its own copy of these numbers.
+DEFAULT = PRESETS["mgnav"]
+
+__all__ = ["DEFAULT", "Embodiment", "Intrinsics", "PRESETS"]

@@ -10,20 +10,24 @@ result carries its inlier fraction, and weak matches are rejected rather than tr
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
+from mgnav.embodiment import DEFAULT as _ROBOT
+from mgnav.embodiment import Embodiment
 from mgnav.errors import InvalidInputError
 from mgnav.frames import compose, focal_length, forward_vector, left_vector, world_to_robot
 
 
 @dataclass(frozen=True)
 class ScanConfig:
-    hfov_deg: float = 90.0
-    camera_height: float = 0.88
+    hfov_deg: float = _ROBOT.depth_hfov  # of the depth frames scanned (a resize keeps it)
+    camera_height: float = _ROBOT.sensor_height
     band: tuple[float, float] = (0.15, 1.6)  # heights above the floor kept in a scan (m)
     max_range: float = 6.0  # farther returns are sparse and often the clipped "no return" value
     points: int = 400  # points per view after subsampling
@@ -41,6 +45,10 @@ class ScanConfig:
     free_space_margin: float = 0.3  # a map point this much nearer than the view's return contradicts it (m)
     place_min_range: float = 1.2  # single views with a nearer median return are not placed (calibrated on
     # training scenes 900-911 with the shipped depth network: ~80 % of the placed goals within 1 m)
+
+    def for_embodiment(self, e: Embodiment) -> ScanConfig:
+        """These settings for the depth camera of robot `e`."""
+        return dataclasses.replace(self, hfov_deg=e.depth_hfov, camera_height=e.sensor_height)
 
 
 def floor_scan(depth: np.ndarray, config: ScanConfig = ScanConfig(), seed: int = 0) -> np.ndarray:
@@ -92,6 +100,15 @@ class ScanLocalizer:
         if memory is None or len(memory.scan_map) < MIN_MAP_POINTS:
             return None
         return cls(memory.scan_map, memory.scan_seeds)
+
+    def for_embodiment(self, e: Embodiment) -> ScanLocalizer:
+        """This localizer matching views of robot `e`'s depth camera (the map is a floor plan: it is kept)."""
+        config = self.config.for_embodiment(e)
+        if config == self.config:
+            return self
+        other = copy.copy(self)
+        other.config = config
+        return other
 
     def __init__(self, scan_map: np.ndarray, seed_positions: np.ndarray, config: ScanConfig = ScanConfig()) -> None:
         self.config = c = config

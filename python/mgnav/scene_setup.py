@@ -32,9 +32,10 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any
 
+from mgnav.embodiment import DEFAULT
 from mgnav.errors import ConfigError
 
-DEFAULT_RESOLUTION = 128
+DEFAULT_RESOLUTION = DEFAULT.depth_width  # the built-in robot's camera
 
 
 def default_cache() -> Path:

@@ -107,11 +107,12 @@ class LocalMatch(NoLastLeg):
         if self.goal_depth is None or s.map_pose is None or len(s.local_goals) >= c.tries:
             return False
         with self.episode.timed("goal placement"):
-            points = build_scan_map(*self.episode.recent_views())
+            scan = self.agent.scan_config
+            points = build_scan_map(*self.episode.recent_views(), scan)
             found = None
             if len(points) >= MIN_MAP_POINTS:
                 here = np.asarray(s.map_pose[:2])
-                found = ScanLocalizer(points, here[None]).place_view(self.goal_depth, here[None], c.radius,
+                found = ScanLocalizer(points, here[None], scan).place_view(self.goal_depth, here[None], c.radius,
                                                                      c.min_range)
         if found is None:
             s.local_goals.append((*s.map_pose, 0.0, s.map_pose[2], 0.0))
@@ -188,12 +189,10 @@ class ObjectWatch(NoLastLeg, _Approach):
     def watch(self, rgb, depth, instance_ids) -> bool:
         """True when the goal object is near enough to stop; a confident sighting farther away becomes (or
         moves) a point-goal hop to just short of it."""
-        from mgnav.policy.critic import HFOV_DEG
-
         if self.goal is None or not self.watching():
             return False
         c, s = self.config.object, self.episode.state
-        sighting = self.goal.find(*self.agent.view_objects(rgb, instance_ids), depth, HFOV_DEG)
+        sighting = self.goal.find(*self.agent.view_objects(rgb, instance_ids), depth, self.agent.embodiment.depth_hfov)
         if sighting is None or sighting.similarity < c.min_similarity:
             return False
         if sighting.distance <= c.stop_distance:
@@ -219,12 +218,11 @@ class ViewWatch(MapPlacement, _Approach):
         super().start(goal_rgb, goal_instances)
         if self.goal_depth is None:
             return
-        from mgnav.policy.critic import HFOV_DEG
         from mgnav.view_align import GoalViewAligner, GoalViewWatch
 
         c = self.config.view
         with self.episode.timed("goal placement"):
-            aligner = GoalViewAligner(goal_rgb, self.goal_depth, HFOV_DEG)
+            aligner = GoalViewAligner(goal_rgb, self.goal_depth, self.agent.embodiment.rgb_hfov)
         self.goal_view = GoalViewWatch(aligner, c.min_score, c.confirm_radius)
         self.episode.state.view_alignments = self.goal_view.log
 

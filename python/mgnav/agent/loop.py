@@ -17,14 +17,18 @@ import numpy as np
 
 from mgnav import frames
 from mgnav.agent.config import RETRIEVAL_MODE, AgentConfig
+from mgnav.agent.frames import FramePrep, model_input_size
 from mgnav.agent.last_leg import LAST_LEGS, NoLastLeg
 from mgnav.agent.pose import PoseTracker, odometry_pose
 from mgnav.agent.progress import Progress
 from mgnav.agent.state import AgentState, Episode
+from mgnav.embodiment import DEFAULT, Embodiment
 from mgnav.errors import ConfigError, InvalidInputError, NoPathError
+from mgnav.scan_match import ScanConfig, ScanLocalizer
 from mgnav.smg import DualFrequencyScheduler
 
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
+GOAL_KEYS = ("instance_imagegoal", "imagegoal")  # habitat-lab's goal sensors, read by a reset() without a goal
 
 
 class MGNavAgent:
@@ -40,12 +44,16 @@ class MGNavAgent:
         localizer=None,
         config: AgentConfig | None = None,
         depth_model=None,
+        embodiment: Embodiment | str | None = None,
     ) -> None:
         """`memory` is a `mgnav.memory.SceneMemory` (graph, keyframe poses and images, scan map); None only for
         the policy-only variant. `localizer` (default: a `ScanLocalizer` on the memory's scan map) gives metric
         poses: `global_pose(views)`, `track(depth, belief)` and `place_view(depth, centres, radius)`.
         `depth_model` (`mgnav.perception.depth.MonoDepth`, `predict(rgb) -> depth`) turns on the ways of ending
-        the last leg that use the goal image's depth."""
+        the last leg that use the goal image's depth. `embodiment` (a preset name, a JSON file or an `Embodiment`;
+        default the built-in robot) is the robot whose observations arrive: frames are resized to the models'
+        input (`mgnav.agent.frames`), depth converted to metres with its range, and the scan matcher, critic and
+        goal watches use its camera."""
         self.config = config or AgentConfig()
         if not isinstance(self.config, AgentConfig):
             raise ConfigError(f"config must be an AgentConfig (AgentConfig.from_flat builds one from flat "
@@ -60,10 +68,16 @@ class MGNavAgent:
         self.object_embedder = object_embedder
         self.depth_model = depth_model
         if localizer is None:
-            from mgnav.scan_match import ScanLocalizer
-
             localizer = ScanLocalizer.for_memory(memory)
+        self.embodiment = Embodiment.resolve(embodiment) if embodiment is not None else DEFAULT
+        self.scan_config = ScanConfig().for_embodiment(self.embodiment)
+        if isinstance(localizer, ScanLocalizer):
+            localizer = localizer.for_embodiment(self.embodiment)
         self.localizer = localizer
+        self.frames = FramePrep(self.embodiment, model_input_size(policy))
+        if hasattr(policy, "set_embodiment"):
+            policy.set_embodiment(self.embodiment)
+        self._pending_start = None  # start_pose of a reset() without a goal (habitat-lab style)
         c = self.config.loop
         self.scheduler = DualFrequencyScheduler(c.t_global, c.t_local, c.confidence_threshold, c.hysteresis)
         self.episode = Episode()  # replaced by every reset
@@ -79,13 +93,25 @@ class MGNavAgent:
         return self.episode.timings
 
     # ----------------------------------------------------------------------------------------- episode
-    def reset(self, goal_image: np.ndarray, goal_instances=None, start_pose=None) -> None:
+    def reset(self, goal_image: np.ndarray | None = None, goal_instances=None, start_pose=None) -> None:
         """Starts an episode toward `goal_image`. `goal_instances` are the segmenter's hints for the goal
         image (the simulator's instance buffer for the ground-truth segmenter). `start_pose`, a map-frame
-        (x, z, yaw), is an oracle for ablations only; by default the agent localizes itself."""
-        goal_image = _check_rgb(goal_image, "goal_image")
+        (x, z, yaw), is an oracle for ablations only; by default the agent localizes itself.
+
+        Without a goal image (habitat-lab's `Agent.reset()`), the first `act(observations)` reads the goal from
+        `observations["instance_imagegoal"]` or `observations["imagegoal"]` (and `goal_instance` when present)."""
+        if goal_image is None:
+            self.episode = Episode()
+            self._pending_start = start_pose
+            self.policy.reset()
+            return
+        self._pending_start = None
+        goal_image = self.frames.goal(_check_rgb(goal_image, "goal_image"))
+        if goal_instances is not None:
+            goal_instances = self.frames.labels(goal_instances)
         c = self.config
         ep = Episode(goal_rgb=goal_image, recent=deque(maxlen=max(1, c.loop.recent_views)))
+        self.frames.reset()
         self.episode = ep
         if self.graph is not None:  # blocks are episode knowledge: a new episode starts from the full graph
             for a, b in self.graph.blocked_edges:
@@ -112,11 +138,14 @@ class MGNavAgent:
         ep.pose.start_spin()
 
     def act(self, observation: dict[str, Any]) -> int:
+        if not isinstance(observation, dict):
+            raise InvalidInputError(f"an observation is a dict of arrays, got {type(observation).__name__}")
+        if self.episode.goal_rgb is None:
+            self._goal_from(observation)
         ep = self.episode
-        if ep.goal_rgb is None:
-            raise InvalidInputError("act() before reset(goal_image): the agent has no goal")
-        rgb = _check_rgb(observation["rgb"], "observation['rgb']")
-        depth = observation["depth"]
+        _check_rgb(observation.get("rgb"), "observation['rgb']")
+        rgb, depth, instances = self.frames.observation(observation)
+        observation = {**observation, "instance": instances}
         odom = odometry_pose(observation)
         ep.steps += 1
         ep.recent.append((depth, odom))
@@ -136,6 +165,15 @@ class MGNavAgent:
         if ep.leg.watch(rgb, depth, observation.get("instance")):
             return STOP
         return self._local_step(rgb, depth, local_due)
+
+    def _goal_from(self, observation: dict[str, Any]) -> None:
+        """The goal of a reset() without one: habitat-lab's goal sensors of the first observation."""
+        for key in GOAL_KEYS:
+            if key in observation:
+                self.reset(observation[key], observation.get("goal_instance"), self._pending_start)
+                return
+        raise InvalidInputError(f"act() before reset(goal_image) and the observation has no goal image "
+                                f"({' or '.join(GOAL_KEYS)}); it has {', '.join(sorted(observation)) or 'nothing'}")
 
     # ----------------------------------------------------------------------------------------- global scale
     def _global_update(self, rgb: np.ndarray, depth, instance_ids, odom) -> None:

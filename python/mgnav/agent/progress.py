@@ -114,7 +114,7 @@ class Progress:
         memory = self.agent.memory
         with self.episode.timed("planning"):
             known = [memory.scan_map] if memory is not None else []
-            points = np.concatenate([*known, scan_points(*self.episode.recent_views())])
+            points = np.concatenate([*known, scan_points(*self.episode.recent_views(), self.agent.scan_config)])
             way = plan_detour(points, s.map_pose[:2], target)
         if way is not None:
             self.detour = (nxt, way, self.episode.steps)

@@ -21,8 +21,9 @@ import numpy as np
 
 from mgnav._core import CollisionWorld, NavGrid, check_trajectories_points
 from mgnav.bench import Row, best_of
+from mgnav.embodiment import DEFAULT
 
-RADIUS, HEIGHT, FLOOR_CLEARANCE = 0.18, 0.88, 0.05
+RADIUS, HEIGHT, FLOOR_CLEARANCE = DEFAULT.radius, DEFAULT.height, 0.05
 
 
 def scene_boxes(rng: np.random.Generator, n: int = 200, half_size: float = 10.0) -> np.ndarray:
@@ -167,7 +168,7 @@ def scene_query_rows(rng: np.random.Generator, quick: bool) -> list[Row]:
         Row("agent sliding move", "1 m into a box, 200 boxes",
             _micro(lambda: world.move_agent(start, blocked, RADIUS, HEIGHT), quick), "-", None, "",
             f"contact: {bool(world.move_agent(start, blocked, RADIUS, HEIGHT)[1])}, incl. Python call"),
-        Row("occupancy raster", "20 m x 20 m at 5 cm, inflate 0.18 m, 200 boxes",
+        Row("occupancy raster", "20 m x 20 m at 5 cm, inflate {RADIUS} m, 200 boxes",
             best_of(lambda: world.occupancy((-10.0, -10.0, 10.0, 10.0), 0.05, FLOOR_CLEARANCE, HEIGHT, RADIUS),
                     repeat=3), "-", None, "", ""),
     ]

@@ -9,6 +9,7 @@ import numpy as np
 import torch
 
 from mgnav.bench import Row, add_common_arguments, best_of, report
+from mgnav.embodiment import DEFAULT
 
 HELP = "encoder throughput (images/s) vs a DINOv2 ViT-L/14 forward at 224 px"
 
@@ -31,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(args.threads)
     rng = np.random.default_rng(0)
-    side = 128  # the simulator's default camera
+    side = DEFAULT.rgb_width  # the simulator's default camera
     batch = 8 if args.quick else args.batch
     repeat = 2 if args.quick else 5
     images = rng.integers(0, 256, (batch, side, side, 3), dtype=np.uint8)

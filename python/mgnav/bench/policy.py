@@ -9,6 +9,7 @@ import numpy as np
 import torch
 
 from mgnav.bench import Row, add_common_arguments, best_of, report
+from mgnav.embodiment import DEFAULT
 
 HELP = "policy call latency: K samples batched vs one at a time; depth-collision check"
 
@@ -79,8 +80,8 @@ def run(args: argparse.Namespace) -> int:
 
     has_core = hasattr(_core, "check_trajectories_points")
     rows.append(Row("depth collision check", f"{len(points)} points, {k}x{trajs.shape[1]} waypoints",
-                    best_of(lambda: check_trajectories(points, trajs, 0.18), repeat=repeat),
-                    "numpy brute force", best_of(lambda: check_trajectories_numpy(points, trajs, 0.18), repeat=repeat),
+                    best_of(lambda: check_trajectories(points, trajs, DEFAULT.radius), repeat=repeat),
+                    "numpy brute force", best_of(lambda: check_trajectories_numpy(points, trajs, DEFAULT.radius), repeat=repeat),
                     note="mgnav._core" if has_core else "core query absent: numpy used for both"))
     print(report(rows, as_json=args.json))
     return 0

@@ -19,13 +19,14 @@ import numpy as np
 import pybullet as pb
 
 from mgnav.bench import Row, add_common_arguments, best_of, report
+from mgnav.embodiment import DEFAULT
 
 HELP = "simulator speed: scene generation, env steps with RGB-D + segmentation, geodesic fields vs scikit-image"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser)
-    parser.add_argument("--resolution", type=int, default=128, help="image side for the step benchmark")
+    parser.add_argument("--resolution", type=int, default=DEFAULT.depth_width, help="image side for the step benchmark")
     parser.add_argument("--scene-seed", type=int, default=1000, help="scene of the step benchmark")
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 from mgnav.agent import NEEDS_DEPTH, VARIANTS, AgentConfig, LastLegConfig, LoopConfig
+from mgnav.embodiment import DEFAULT
 from mgnav.errors import ConfigError
 from mgnav.sim.seeds import EVAL_SEED_START, parse_seeds  # noqa: F401  (re-exported for the CLI)
 
@@ -34,8 +35,8 @@ class EvalConfig:
     encoder: str = "compact"
     segmenter: str = "default"
     policy: str = "shipped"
-    resolution: int = 128
-    max_steps: int = 500
+    resolution: int = DEFAULT.depth_width
+    max_steps: int = DEFAULT.max_steps
     localization: str = "visual"  # "visual": retrieval + scan matching; "start-pose": the start pose on the map is given
     goal_placement: str = "auto"  # "depth": the goal image placed on the tour's scan map by its predicted depth,
     # and on the agent's own recent scans at a policy stop; "local": only the latter; "object": the goal

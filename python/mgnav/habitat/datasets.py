@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from mgnav.embodiment import DEFAULT
 from mgnav.errors import EpisodeError
 from mgnav.sim.categories import CATEGORIES
 from mgnav.sim.episodes import Episode, Goal, ImageGoal, ViewPoint, difficulty_of
@@ -292,7 +293,8 @@ def habitat_layout(data: dict[str, Any]) -> str:
 
 
 def from_habitat(data: Any, source: str = "habitat dataset", scene_map: Mapping[str, int] | None = None,
-                 camera_height: float = 0.88, hfov: float = 90.0, image_size: tuple[int, int] = (128, 128)) -> list[Episode]:
+                 camera_height: float = DEFAULT.sensor_height, hfov: float = DEFAULT.rgb_hfov,
+                 image_size: tuple[int, int] = (DEFAULT.rgb_width, DEFAULT.rgb_height)) -> list[Episode]:
     """Our episodes of a habitat-lab dataset dict: scenes mapped to built-in seeds (exported paths, or `scene_map`);
     EpisodeError naming every scene the project does not have. ImageNav episodes without our goal camera get
     one at the goal position, `camera_height` up, `hfov` and `image_size` (W, H): the built-in robot's."""

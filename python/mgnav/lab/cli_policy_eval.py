@@ -121,10 +121,10 @@ def run_imagegoal(world, policy, start, yaw, goal, goal_rgb, max_steps: int, suc
 
 def _goal_view_watch(goal_rgb: np.ndarray, depth_model):
     from mgnav.agent import ViewWatchConfig
-    from mgnav.policy.critic import HFOV_DEG
+    from mgnav.embodiment import DEFAULT
     from mgnav.view_align import GoalViewAligner, GoalViewWatch
 
-    aligner = GoalViewAligner(goal_rgb, depth_model.predict(goal_rgb), HFOV_DEG)
+    aligner = GoalViewAligner(goal_rgb, depth_model.predict(goal_rgb), DEFAULT.rgb_hfov)
     return GoalViewWatch(aligner, ViewWatchConfig.min_score, ViewWatchConfig.confirm_radius)
 
 

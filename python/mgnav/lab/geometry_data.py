@@ -18,6 +18,7 @@ from typing import Protocol
 import numpy as np
 from tqdm import tqdm
 
+from mgnav.embodiment import DEFAULT
 from mgnav.errors import ConfigError, InvalidInputError
 from mgnav.frames import focal_length, relative
 from mgnav.io_utils import atomic_write_npz
@@ -30,8 +31,8 @@ FIELDS = ("obs_rgb", "goal_rgb", "obs_depth", "goal_depth", "pose", "overlap", "
 class PairConfig:
     image_size: int = 64  # stored RGB side (the model's input)
     depth_size: int = 16  # stored depth side (the depth head's output)
-    hfov_deg: float = 90.0
-    max_depth: float = 10.0
+    hfov_deg: float = DEFAULT.depth_hfov
+    max_depth: float = DEFAULT.max_depth
     min_distance: float = 0.2  # between the two camera centres, metres
     max_distance: float = 2.5
     yaw_noise_deg: float = 25.0  # around the heading that looks at a point the first view sees
@@ -245,8 +246,8 @@ class PairShards:
 # The simulator as a view source
 
 
-CAMERA_HEIGHT = 0.88  # docs/interfaces.md
-AGENT_RADIUS = 0.18
+CAMERA_HEIGHT = DEFAULT.sensor_height  # the built-in robot's (mgnav.embodiment)
+AGENT_RADIUS = DEFAULT.radius
 _CLEARANCE = 0.12  # kept free around the agent's footprint, beyond its radius
 _WALL_HALF = 0.1
 
@@ -257,12 +258,12 @@ class WorldViews:
     positions: inside a room, clear of the walls and of every object's footprint by the agent radius plus a
     margin."""
 
-    def __init__(self, seed: int, image_size: int = 64, render_size: int = 128) -> None:
+    def __init__(self, seed: int, image_size: int = 64, render_size: int = DEFAULT.depth_width) -> None:
         from mgnav.sim.generate import generate_scene  # imported late: pybullet is only needed here
         from mgnav.sim.render import CameraConfig, SceneRenderer
 
         self.scene = generate_scene(seed)
-        self.renderer = SceneRenderer(self.scene, CameraConfig(width=render_size, height=render_size, hfov=90.0))
+        self.renderer = SceneRenderer(self.scene, CameraConfig(width=render_size, height=render_size, hfov=DEFAULT.depth_hfov))
         self.image_size = image_size
         margin = AGENT_RADIUS + _CLEARANCE
         self._keep_out = np.array(

@@ -15,10 +15,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from mgnav.embodiment import DEFAULT
 from mgnav.errors import ConfigError
 from mgnav.io_utils import atomic_write
 
-CAMERA_HEIGHT = 0.88  # docs/interfaces.md
+CAMERA_HEIGHT = DEFAULT.sensor_height  # the built-in robot's (mgnav.embodiment)
 TRAIN_SEEDS = range(0, 1000)
 
 
@@ -29,7 +30,7 @@ class PairConfig:
     object_margin: float = 0.3  # metres kept from object footprints
     max_offset: float = 1.0  # the second view is within this distance of the first...
     max_turn_deg: float = 45.0  # ...and turned by at most this much
-    resolution: int = 128  # rendered side (the simulator's default camera)
+    resolution: int = DEFAULT.depth_width  # rendered side (the simulator's default camera)
 
 
 @dataclass(frozen=True)

@@ -12,13 +12,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mgnav.embodiment import DEFAULT as _ROBOT
 from mgnav.errors import InvalidInputError
 from mgnav.frames import focal_length
 
-AGENT_RADIUS_M = 0.18
-CAMERA_HEIGHT_M = 0.88
-AGENT_HEIGHT_M = 0.88
-HFOV_DEG = 90.0
+# The built-in robot's numbers (mgnav.embodiment); a policy serving another robot passes its own.
+AGENT_RADIUS_M = _ROBOT.radius
+CAMERA_HEIGHT_M = _ROBOT.sensor_height
+AGENT_HEIGHT_M = _ROBOT.height
+HFOV_DEG = _ROBOT.depth_hfov  # read by mgnav.serve.camera
 
 
 def critic_labels(
@@ -40,7 +42,7 @@ def critic_labels(
 
 def depth_to_points(
     depth: np.ndarray,
-    hfov_deg: float = HFOV_DEG,
+    hfov_deg: float = _ROBOT.depth_hfov,
     camera_height: float = CAMERA_HEIGHT_M,
     stride: int = 2,
     max_range: float = 4.9,

@@ -7,6 +7,7 @@ Checkpoints are safetensors with the `PolicyConfig` in their metadata; loading i
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +17,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from mgnav.embodiment import DEFAULT, Embodiment
 from mgnav.errors import CheckpointError, InvalidInputError
 from mgnav.io_utils import atomic_write
 from mgnav.policy.critic import SelectionConfig, depth_to_points, select_sample
@@ -146,11 +148,18 @@ class NavPolicy:
         self.batch_samples = batch_samples
         # Stop only after this many consecutive goal-match calls: one false match no longer ends an episode.
         self.stop_patience = stop_patience
+        self.embodiment = DEFAULT  # the robot whose frames arrive; the agent sets its own
         self._matches = 0
         self.sampler = DiffusionSampler(self.config.diffusion_steps)
         self._queue: torch.Tensor | None = None
         self._generator = torch.Generator(device=self.device)
         self.reset()
+
+    def set_embodiment(self, e: Embodiment) -> None:
+        """Serve robot `e`: its camera back-projects the collision check's points, its body radius is checked."""
+        self.embodiment = e
+        if self.selection.collision_radius != e.radius:
+            self.selection = dataclasses.replace(self.selection, collision_radius=e.radius)
 
     def reset(self) -> None:
         """New episode: empty memory queue, sampler noise restarted from the seed (episodes are repeatable)."""
@@ -240,7 +249,9 @@ class NavPolicy:
         x0 = torch.cat(x0_parts)
         critic = torch.cat(critic_parts).cpu().numpy()
         samples = (torch.cumsum(x0 * c.step_scale, dim=1)[..., :2]).cpu().numpy().astype(np.float32)
-        points = depth_to_points(depth) if self.check_collisions else None
+        e = self.embodiment  # the frames are resized, not cropped: the camera's hfov still holds
+        points = (depth_to_points(depth, hfov_deg=e.depth_hfov, camera_height=e.sensor_height,
+                                  max_height=e.height + 0.1) if self.check_collisions else None)
         best, scores, colliding = select_sample(samples, critic, points, goal, self.selection)
         if stop_prob is not None:
             self._matches = self._matches + 1 if stop_prob > self.stop_threshold else 0

@@ -7,6 +7,8 @@ import math
 from collections import Counter
 from pathlib import Path
 
+from mgnav.embodiment import DEFAULT
+
 HELP = "generate ImageNav / InstanceImageNav episodes (the project's or habitat-lab's JSON layout) on a range of scene seeds"
 
 
@@ -16,8 +18,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, required=True, help="total number of episodes, spread over the scenes")
     parser.add_argument("--out", type=Path, required=True, help="episode file (.json or .json.gz)")
     parser.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
-    parser.add_argument("--resolution", type=int, default=128, help="goal image side in pixels")
-    parser.add_argument("--hfov", type=float, default=90.0, help="goal camera horizontal field of view")
+    parser.add_argument("--resolution", type=int, default=DEFAULT.rgb_width, help="goal image side in pixels")
+    parser.add_argument("--hfov", type=float, default=DEFAULT.rgb_hfov, help="goal camera horizontal field of view")
     parser.add_argument("--format", choices=("mgnav", "habitat"), default="mgnav",
                         help="mgnav: the project's layout (default); habitat: habitat-lab's PointNav-v1 (ImageNav) or "
                              "InstanceImageNav-v1 dataset, scene_id paths of `mgnav export habitat`")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from mgnav.embodiment import DEFAULT
+
 HELP = "record a posed tour (every room, looking around at stops) of a scene into a folder"
 
 
@@ -13,8 +15,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     src.add_argument("--scene-seed", type=int, help="generate the scene from this seed")
     src.add_argument("--scene", type=Path, help="or load it from a scene JSON")
     parser.add_argument("--out", type=Path, required=True, help="tour folder to write (replaced atomically)")
-    parser.add_argument("--resolution", type=int, default=128, help="image side in pixels (default 128)")
-    parser.add_argument("--hfov", type=float, default=90.0, help="horizontal field of view in degrees")
+    parser.add_argument("--resolution", type=int, default=DEFAULT.depth_width, help="image side in pixels (default: the built-in robot's)")
+    parser.add_argument("--hfov", type=float, default=DEFAULT.depth_hfov, help="horizontal field of view in degrees")
     parser.add_argument("--step", type=float, default=0.25, help="metres between frames while walking")
     parser.add_argument("--look-around", type=int, default=12, help="views per stop")
     parser.add_argument("--picture", type=Path, default=None, help="also write a top-down map of the tour with a strip of its views")

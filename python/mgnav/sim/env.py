@@ -23,6 +23,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from mgnav.embodiment import DEFAULT as _ROBOT
+from mgnav.embodiment import Embodiment
 from mgnav.errors import ConfigError, EpisodeError, InvalidInputError, SceneError
 from mgnav.sim.episodes import Episode, check_task, imagenav_episode, instance_imagenav_episode, render_goal, _bin_for
 from mgnav.sim.generate import generate_scene
@@ -41,14 +43,18 @@ class NavEnv(gym.Env):
         self,
         task: str = "imagenav",
         scene_seeds: Sequence[int] = (0,),
-        resolution: int = 128,
-        hfov: float = 90.0,
+        resolution: int | None = None,
+        hfov: float | None = None,
         max_steps: int = MAX_STEPS,
         success_distance: float = SUCCESS_DISTANCE,
         obstacles: int = 0,
         odometry_noise: OdometryNoise | None = None,
         render_mode: str | None = None,
+        embodiment: Embodiment | None = None,
     ) -> None:
+        """`embodiment` (default the built-in robot) is the camera the worlds render with and the body they move;
+        `resolution` (a square side) and `hfov` override its depth camera's. Depth is delivered as the embodiment's
+        sensor delivers it: normalised to [0, 1] over its range when `normalized_depth`."""
         self.task = check_task(task)
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
@@ -57,16 +63,24 @@ class NavEnv(gym.Env):
         if max_steps < 1 or success_distance <= 0 or obstacles < 0:
             raise ConfigError(f"max_steps >= 1, success_distance > 0 and obstacles >= 0 needed, got {max_steps}, {success_distance}, {obstacles}")
         self.scene_seeds = [int(s) for s in scene_seeds]
-        self.resolution, self.hfov = int(resolution), float(hfov)
+        e = embodiment or _ROBOT
+        if resolution is not None or hfov is not None:
+            side = e.depth_width if resolution is None else int(resolution)
+            h_side = e.depth_height if resolution is None else int(resolution)
+            e = e.replace(rgb_width=side, rgb_height=h_side, depth_width=side, depth_height=h_side,
+                          rgb_hfov=e.rgb_hfov if hfov is None else float(hfov),
+                          depth_hfov=e.depth_hfov if hfov is None else float(hfov))
+        self.embodiment = e
+        self.resolution, self.hfov = e.depth_width, e.depth_hfov  # kept for callers that read them
         self.max_steps, self.success_distance, self.obstacles = int(max_steps), float(success_distance), int(obstacles)
         self.render_mode = render_mode
         self.goal_key = "imagegoal" if self.task == "imagenav" else "instance_imagegoal"
-        h = w = self.resolution
-        self._max_depth = 10.0
+        h, w = e.depth_height, e.depth_width
+        self._max_depth = e.max_depth
         self.observation_space = spaces.Dict(
             {
                 "rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
-                "depth": spaces.Box(0.0, self._max_depth, (h, w, 1), np.float32),
+                "depth": spaces.Box(0.0, 1.0 if e.normalized_depth else self._max_depth, (h, w, 1), np.float32),
                 self.goal_key: spaces.Box(0, 255, (h, w, 3), np.uint8),
                 "gps": spaces.Box(-GPS_RANGE, GPS_RANGE, (2,), np.float32),
                 "compass": spaces.Box(-np.pi, np.pi, (1,), np.float32),
@@ -88,7 +102,7 @@ class NavEnv(gym.Env):
         if seed not in self._own_worlds:
             for old in self._own_worlds.values():  # one owned world at a time: worlds hold a renderer each
                 old.close()
-            self._own_worlds = {seed: World(generate_scene(seed), resolution=self.resolution, hfov=self.hfov)}
+            self._own_worlds = {seed: World(generate_scene(seed), embodiment=self.embodiment)}
         return self._own_worlds[seed]
 
     def _new_episode(self) -> tuple[World, Episode]:
@@ -119,8 +133,9 @@ class NavEnv(gym.Env):
             if world is not None:
                 raise InvalidInputError("options['world'] needs options['episode'] too")
             world, episode = self._new_episode()
-        if (world.camera.width, world.camera.height) != (self.resolution, self.resolution):
-            raise ConfigError(f"world renders {world.camera.width}x{world.camera.height}, env expects {self.resolution}x{self.resolution}")
+        want = (self.embodiment.depth_width, self.embodiment.depth_height)
+        if (world.camera.width, world.camera.height) != want:
+            raise ConfigError(f"world renders {world.camera.width}x{world.camera.height}, env expects {want[0]}x{want[1]}")
         if self.world is not None and self.world is not world:
             self.world.clear_obstacles()
         self.world, self.episode = world, episode
@@ -152,7 +167,11 @@ class NavEnv(gym.Env):
         assert self.world is not None and self.state is not None
         view = self.world.observe(self.state)
         goal = {k: v.copy() for k, v in self._goal.items()}  # callers keep observations: never hand out shared arrays
-        obs = {"rgb": view["rgb"], "depth": view["depth"], "instance": view["instance"], **goal, **self.sensors.read(self.state)}
+        depth = view["depth"]
+        e = self.embodiment
+        if e.normalized_depth:  # as habitat-lab's depth sensor: (d - min) / (max - min), clipped to [0, 1]
+            depth = np.clip((depth - e.min_depth) / (e.max_depth - e.min_depth), 0.0, 1.0).astype(np.float32)
+        obs = {"rgb": view["rgb"], "depth": depth, "instance": view["instance"], **goal, **self.sensors.read(self.state)}
         self._obs = obs
         return obs
 

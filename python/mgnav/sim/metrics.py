@@ -18,10 +18,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mgnav.embodiment import DEFAULT
 from mgnav.errors import InvalidInputError
 
 SUCCESS_DISTANCE = 1.0
-MAX_STEPS = 500
+MAX_STEPS = DEFAULT.max_steps
 
 
 def path_ratio(d0: float, path_length: float) -> float:

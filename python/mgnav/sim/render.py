@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as pb
 
+from mgnav.embodiment import DEFAULT as _ROBOT
 from mgnav.errors import InvalidInputError
 from mgnav.sim.portals import PortalGraph, horizontal_half_angle
 from mgnav.sim.scene import Part, Scene
@@ -24,12 +25,12 @@ MIN_RESOLUTION, MAX_RESOLUTION = 16, 1024
 
 @dataclass(frozen=True)
 class CameraConfig:
-    width: int = 128
-    height: int = 128
-    hfov: float = 90.0  # degrees
+    width: int = _ROBOT.depth_width
+    height: int = _ROBOT.depth_height
+    hfov: float = _ROBOT.depth_hfov  # degrees
     near: float = 0.05
     far: float = 40.0  # clipping plane of the renderer
-    max_depth: float = 10.0  # depth readings are clipped here, as Habitat's depth sensor
+    max_depth: float = _ROBOT.max_depth  # depth readings are clipped here, as Habitat's depth sensor
 
     def __post_init__(self) -> None:
         for name in ("width", "height"):

@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mgnav._core import CollisionWorld, NavGrid
+from mgnav.embodiment import DEFAULT as _ROBOT
+from mgnav.embodiment import Embodiment
 from mgnav.errors import InvalidInputError, SceneError
 from mgnav.sim.render import CameraConfig, SceneRenderer, yaw_quaternion
 from mgnav.sim.scene import Material, Part, Scene
@@ -27,11 +29,15 @@ ACTIONS: tuple[str, ...] = ("stop", "move_forward", "turn_left", "turn_right")
 
 @dataclass(frozen=True)
 class AgentConfig:
-    radius: float = 0.18
-    height: float = 0.88
-    camera_height: float = 0.88
-    forward_step: float = 0.25
-    turn_angle: float = math.radians(30.0)
+    radius: float = _ROBOT.radius
+    height: float = _ROBOT.height
+    camera_height: float = _ROBOT.sensor_height
+    forward_step: float = _ROBOT.forward_step
+    turn_angle: float = _ROBOT.turn_radians
+
+    @classmethod
+    def from_embodiment(cls, e: Embodiment) -> AgentConfig:
+        return cls(e.radius, e.height, e.sensor_height, e.forward_step, e.turn_radians)
 
     def __post_init__(self) -> None:
         if not (0 < self.radius < 1 and 0 < self.height < 3 and 0 < self.camera_height < 3):
@@ -118,19 +124,26 @@ class World:
     def __init__(
         self,
         scene: Scene,
-        resolution: int | tuple[int, int] = 128,
-        hfov: float = 90.0,
+        resolution: int | tuple[int, int] | None = None,
+        hfov: float | None = None,
         *,
         agent: AgentConfig | None = None,
         grid: GridConfig | None = None,
-        max_depth: float = 10.0,
+        max_depth: float | None = None,
+        embodiment: Embodiment | None = None,
     ) -> None:
+        """Renders with `embodiment`'s depth camera (default the built-in robot) and moves its body; `resolution`
+        ((W, H) or a side), `hfov`, `max_depth` and `agent` override single parts of it."""
         if not isinstance(scene, Scene):
             raise InvalidInputError(f"World needs a Scene, got {type(scene).__name__}")
+        e = self.embodiment = embodiment or _ROBOT
+        if resolution is None:
+            resolution = (e.depth_width, e.depth_height)
         width, height = (resolution, resolution) if not isinstance(resolution, (tuple, list)) else resolution
         self.scene = scene
-        self.agent = agent or AgentConfig()
-        self.camera = CameraConfig(width=width, height=height, hfov=hfov, max_depth=max_depth)
+        self.agent = agent or AgentConfig.from_embodiment(e)
+        self.camera = CameraConfig(width=width, height=height, hfov=e.depth_hfov if hfov is None else hfov,
+                                   max_depth=e.max_depth if max_depth is None else max_depth)
         self.grid_config = grid or GridConfig()
         self.instance_categories = np.asarray(scene.object_categories(), dtype=np.int32)
         self.collision = CollisionWorld()
