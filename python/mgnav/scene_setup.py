@@ -88,6 +88,21 @@ class PreparedScene:
     tour_dir: Path
     memory_dir: Path | None
     _tour: Any = field(default=None, repr=False)
+    _robot_worlds: dict = field(default_factory=dict, repr=False)
+
+    def world_for(self, embodiment) -> Any:
+        """The world the agent of robot `embodiment` sees: this scene rendered with its camera and moved with its
+        body and actions (the tour, memory and episodes stay the set-up's). The set-up's own world for the
+        built-in robot."""
+        if embodiment == self.world.embodiment:
+            return self.world
+        if embodiment not in self._robot_worlds:
+            from mgnav.sim import World
+
+            for old in self._robot_worlds.values():  # one at a time: worlds hold a renderer each
+                old.close()
+            self._robot_worlds = {embodiment: World(self.scene, embodiment=embodiment)}
+        return self._robot_worlds[embodiment]
 
     @property
     def scene(self):
@@ -119,6 +134,9 @@ class PreparedScene:
         return str(self.memory_dir.relative_to(self.cache))
 
     def close(self) -> None:
+        for world in self._robot_worlds.values():
+            world.close()
+        self._robot_worlds = {}
         self.world.close()
 
     def __enter__(self) -> PreparedScene:

@@ -6,6 +6,7 @@ import argparse
 import json
 
 from mgnav.agent import VARIANTS
+from mgnav.embodiment import DEFAULT, PRESETS
 from mgnav.eval.config import AUTO_GOAL_PLACEMENT, BACKENDS, GOAL_PLACEMENT, LOCALIZATION, TASKS
 
 HELP = "evaluate MG-Nav (SR, SPL, SoftSPL) on built-in ImageNav / InstanceImageNav episodes, resumably"
@@ -41,7 +42,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "up to it; none: the image-goal policy drives the last leg, as in the paper; auto "
                              "(default): the task's choice (%s)"
                              % ", ".join(f"{t}: {g}" for t, g in AUTO_GOAL_PLACEMENT.items()))
-    parser.add_argument("--max-steps", type=int, default=500, help="episode step limit (Habitat: 500)")
+    parser.add_argument("--max-steps", type=int, default=DEFAULT.max_steps, help="episode step limit (Habitat: 500)")
+    parser.add_argument("--embodiment", default="mgnav", metavar="NAME|FILE",
+                        help="the robot: a preset (%s) or a JSON file of Embodiment fields; the world renders with "
+                             "its camera and moves with its body and actions, the agent reads its frames "
+                             "(default: mgnav, the built-in robot)" % ", ".join(PRESETS))
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -71,6 +76,7 @@ def run(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
         localization=args.localization,
         goal_placement=args.goal_placement,
+        embodiment=args.embodiment,
     )
     summary = evaluate(config, args.out, workers=args.workers, backend=args.backend,
                        ray_address=args.ray_address, cache=args.cache, progress=not args.no_progress)

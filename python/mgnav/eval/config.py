@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 from mgnav.agent import NEEDS_DEPTH, VARIANTS, AgentConfig, LastLegConfig, LoopConfig
-from mgnav.embodiment import DEFAULT
+from mgnav.embodiment import DEFAULT, PRESETS, Embodiment
 from mgnav.errors import ConfigError
 from mgnav.sim.seeds import EVAL_SEED_START, parse_seeds  # noqa: F401  (re-exported for the CLI)
 
@@ -46,8 +46,15 @@ class EvalConfig:
     seed: int = 0
     episodes_file: str | None = None
     extra: dict = field(default_factory=dict)
+    embodiment: str | dict = "mgnav"  # the robot: a preset name, a JSON file (stored as its fields) or the fields
 
     def __post_init__(self) -> None:
+        robot = (Embodiment.from_dict(self.embodiment) if isinstance(self.embodiment, dict)
+                 else Embodiment.resolve(self.embodiment))
+        if not isinstance(self.embodiment, dict) and self.embodiment not in PRESETS:
+            object.__setattr__(self, "embodiment", robot.to_dict())  # a file's numbers, so edits make a new run
+        if robot != DEFAULT and self.resolution != DEFAULT.depth_width:
+            raise ConfigError("--resolution is the built-in robot's camera side; another embodiment brings its own camera")
         if self.task not in TASKS:
             raise ConfigError(f"unknown task {self.task!r}; expected one of {', '.join(TASKS)}")
         if self.variant not in VARIANTS:
@@ -81,6 +88,13 @@ class EvalConfig:
                 )
 
     @property
+    def robot(self) -> Embodiment:
+        """The embodiment the agent runs as."""
+        if isinstance(self.embodiment, dict):
+            return Embodiment.from_dict(self.embodiment)
+        return Embodiment.resolve(self.embodiment)
+
+    @property
     def uses_depth(self) -> bool:
         """Whether the agent gets the goal-depth model (never for the foundation-policy row)."""
         return self.goal_placement in NEEDS_DEPTH
@@ -100,4 +114,6 @@ class EvalConfig:
     def to_json(self) -> dict:
         d = asdict(self)
         d["scene_seeds"] = list(self.scene_seeds)
+        if d["embodiment"] == DEFAULT.name:
+            del d["embodiment"]  # folders written before embodiments existed hold the built-in robot's runs
         return d

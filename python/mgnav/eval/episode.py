@@ -8,6 +8,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from mgnav.embodiment import DEFAULT
 from mgnav.eval.config import EvalConfig
 from mgnav.scene_setup import PreparedScene
 
@@ -21,13 +22,15 @@ class Models(Protocol):
     depth_model: Any
 
 
-def make_agent(config: EvalConfig, scene: PreparedScene, models: Models):
-    """The agent of one episode: the one place evaluation constructs it."""
+def make_agent(config: EvalConfig, scene: PreparedScene, models: Models, embodiment=None):
+    """The agent of one episode: the one place evaluation constructs it. `embodiment`: what its observations
+    come from (default the configuration's robot)."""
     from mgnav.agent import MGNavAgent
 
     return MGNavAgent(scene.memory, models.encoder, models.policy, segmenter=scene.segmenter,
                       object_embedder=models.object_embedder, localizer=scene.localizer,
-                      config=config.agent_config(), depth_model=models.depth_model)
+                      config=config.agent_config(), depth_model=models.depth_model,
+                      embodiment=embodiment or config.robot)
 
 
 def run_episode(config: EvalConfig, scene: PreparedScene, index: int, models: Models, recorder=None) -> dict[str, Any]:
@@ -37,13 +40,15 @@ def run_episode(config: EvalConfig, scene: PreparedScene, index: int, models: Mo
 
     episode = scene.episodes[index]
     seed = scene.scene.seed
-    env = NavEnv(task=config.task, scene_seeds=(seed,), resolution=config.resolution, max_steps=config.max_steps,
-                 obstacles=config.obstacles)
-    agent = make_agent(config, scene, models)
+    robot = config.robot
+    world = scene.world_for(robot)
+    env = NavEnv(task=config.task, scene_seeds=(seed,), resolution=None if robot != DEFAULT else config.resolution,
+                 max_steps=config.max_steps, obstacles=config.obstacles, embodiment=robot)
+    agent = make_agent(config, scene, models, env.embodiment)
     goal_key = env.goal_key
     t0 = time.perf_counter()
     obs, info = env.reset(seed=episode_seed(config.seed, seed, index),
-                          options={"episode": episode, "world": scene.world})
+                          options={"episode": episode, "world": world})
     world_s = time.perf_counter() - t0
     start_pose = None
     if config.localization == "start-pose":
@@ -63,8 +68,8 @@ def run_episode(config: EvalConfig, scene: PreparedScene, index: int, models: Mo
         world_s += time.perf_counter() - t1
         positions.append(env.state.position[[0, 2]].round(3).tolist())
         done = terminated or truncated
-    obstacles = [[round(v, 3) for v in part.footprint_aabb()] for parts in scene.world.obstacles for part in parts]
-    scene.world.clear_obstacles()
+    obstacles = [[round(v, 3) for v in part.footprint_aabb()] for parts in world.obstacles for part in parts]
+    world.clear_obstacles()
     return _record(config, scene, episode, info, agent, first_plan, obstacles, world_s, positions)
 
 

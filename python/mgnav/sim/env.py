@@ -70,7 +70,8 @@ class NavEnv(gym.Env):
             e = e.replace(rgb_width=side, rgb_height=h_side, depth_width=side, depth_height=h_side,
                           rgb_hfov=e.rgb_hfov if hfov is None else float(hfov),
                           depth_hfov=e.depth_hfov if hfov is None else float(hfov))
-        self.embodiment = e
+        # The built-in world renders RGB and depth with one camera, the depth sensor's: say so to the agent.
+        self.embodiment = e.replace(rgb_width=e.depth_width, rgb_height=e.depth_height, rgb_hfov=e.depth_hfov)
         self.resolution, self.hfov = e.depth_width, e.depth_hfov  # kept for callers that read them
         self.max_steps, self.success_distance, self.obstacles = int(max_steps), float(success_distance), int(obstacles)
         self.render_mode = render_mode
