@@ -38,7 +38,15 @@ import numpy as np
 from mgnav.embodiment import DEFAULT
 from mgnav.errors import EpisodeError
 from mgnav.sim.categories import CATEGORIES
-from mgnav.sim.episodes import Episode, Goal, ImageGoal, ViewPoint, difficulty_of
+from mgnav.sim.episodes import (
+    Episode,
+    Goal,
+    ImageGoal,
+    ViewPoint,
+    difficulty_of,
+    episodes_from_json,
+    read_episode_json,
+)
 
 SCENE_DATASET = "mgnav"
 SCENES_PREFIX = "data/scene_datasets/"  # habitat-lab's DEFAULT_SCENE_PATH_PREFIX, replaced by its scenes_dir
@@ -386,14 +394,7 @@ def _instance_episode(d: dict[str, Any], all_goals: dict[str, Any], seed: int) -
 
 def load_habitat_episodes(path: str | os.PathLike[str], scene_map: Mapping[str, int] | None = None) -> list[Episode]:
     """Read a habitat-lab episode file (.json or .json.gz) into our episodes (see `from_habitat`)."""
-    path = Path(path)
-    try:
-        raw = path.read_bytes()
-        data = json.loads(gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw)
-    except FileNotFoundError as exc:
-        raise EpisodeError(f"episode file {str(path)!r} does not exist") from exc
-    except (OSError, EOFError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise EpisodeError(f"episode file {str(path)!r} does not parse: {exc}") from exc
+    data = read_episode_json(path)
     return from_habitat(data, source=f"episode file {str(path)!r}", scene_map=scene_map)
 
 
@@ -407,14 +408,7 @@ __all__ = [
 
 def load_episode_file(path: str | os.PathLike[str]) -> list[Episode]:
     """Any episode file `mgnav eval --episodes-file` takes: the project's layout or habitat-lab's."""
-    from mgnav.sim.episodes import load_episodes
-
-    path = Path(path)
-    try:
-        raw = path.read_bytes()
-        data = json.loads(gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw)
-    except (OSError, EOFError, UnicodeDecodeError, json.JSONDecodeError):
-        return load_episodes(path)  # its own, precise error
+    data = read_episode_json(path)
     if is_habitat_dataset(data):
         return from_habitat(data, source=f"episode file {str(path)!r}")
-    return load_episodes(path)
+    return episodes_from_json(data, path)

@@ -230,16 +230,22 @@ def save_episodes(path: str | os.PathLike[str], episodes: Sequence[Episode]) -> 
     atomic_write_bytes(path, gzip.compress(data, mtime=0) if path.suffix == ".gz" else data)
 
 
-def load_episodes(path: str | os.PathLike[str]) -> list[Episode]:
+def read_episode_json(path: str | os.PathLike[str]) -> Any:
+    """The JSON of an episode file, gzipped or not, in any layout; `EpisodeError` when it cannot be read."""
     path = Path(path)
     try:
         raw = path.read_bytes()
-        data = json.loads(gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw)
+        return json.loads(gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw)
     except FileNotFoundError as exc:
         raise EpisodeError(f"episode file {str(path)!r} does not exist") from exc
     except (OSError, EOFError, UnicodeDecodeError, json.JSONDecodeError, gzip.BadGzipFile, zlib.error,
             RecursionError) as exc:
         raise EpisodeError(f"episode file {str(path)!r} does not parse: {exc}") from exc
+
+
+def episodes_from_json(data: Any, path: str | os.PathLike[str]) -> list[Episode]:
+    """The episodes of a file in the project's layout, already read (`read_episode_json`)."""
+    path = Path(path)
     if not isinstance(data, dict) or "episodes" not in data or not isinstance(data["episodes"], list):
         raise EpisodeError(f"episode file {str(path)!r} has no 'episodes' list")
     if data.get("version") != EPISODE_VERSION:
@@ -248,6 +254,10 @@ def load_episodes(path: str | os.PathLike[str]) -> list[Episode]:
     if task not in TASKS:
         raise EpisodeError(f"episode file {str(path)!r} has unknown task {task!r}")
     return [Episode.from_dict(e, task) for e in data["episodes"]]
+
+
+def load_episodes(path: str | os.PathLike[str]) -> list[Episode]:
+    return episodes_from_json(read_episode_json(path), path)
 
 
 # ---- generation ----------------------------------------------------------------------------------------------
