@@ -16,13 +16,9 @@ one); what differs is the units and the sizes:
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import shutil
-import tempfile
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
 import cv2
@@ -204,47 +200,29 @@ def write_tour(out: str | os.PathLike[str], positions: np.ndarray, yaws: np.ndar
     """Render every pose with `render(position, yaw) -> {"rgb", "depth" (metres), optional "instance"}` and write a
     tour folder in the project's layout (`mgnav.sim.tour`), atomically; returns the loaded `Tour`. The frames must
     have the embodiment's size; `mgnav build --tour` and the agent read it as any recorded tour."""
-    from tqdm import tqdm
-
-    from mgnav.sim.render import yaw_quaternion
-    from mgnav.sim.tour import TOUR_VERSION, Tour, _replace_dir
+    from mgnav.sim.tour import write_tour_folder
 
     positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     yaws = np.asarray(yaws, dtype=np.float64).reshape(-1)
     if len(positions) != len(yaws) or not len(yaws):
         raise InvalidInputError(f"positions ({len(positions)}) and yaws ({len(yaws)}) must be non-empty and of one length")
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
     shape = (embodiment.rgb_height, embodiment.rgb_width)
-    try:
-        for sub in ("rgb", "depth", "instance"):
-            (tmp / sub).mkdir()
-        for i in tqdm(range(len(yaws)), desc="tour frames", disable=not progress):
-            frame = render(positions[i], float(yaws[i]))
-            rgb, depth = np.asarray(frame["rgb"]), np.asarray(frame["depth"], dtype=np.float32)
-            if rgb.shape[:2] != shape or depth.shape[:2] != shape:
-                raise InvalidInputError(f"frame {i}: rgb {rgb.shape} / depth {depth.shape}, expected {shape} (the embodiment's)")
-            embodiment.replace(normalized_depth=False).check_depth(depth, f"frame {i} depth")
-            cv2.imwrite(str(tmp / "rgb" / f"{i:06d}.png"), np.ascontiguousarray(rgb[:, :, 2::-1]))
-            mm = np.clip(np.round(depth.reshape(shape) * 1000.0), 0, 65535).astype(np.uint16)
-            cv2.imwrite(str(tmp / "depth" / f"{i:06d}.png"), mm)
-            inst = np.asarray(frame.get("instance", np.full(shape, -1)), dtype=np.int32).reshape(shape)
-            np.save(tmp / "instance" / f"{i:06d}.npy", inst)
-        np.save(tmp / "poses.npy", np.concatenate([positions, np.array([yaw_quaternion(y) for y in yaws])], axis=1))
-        k = embodiment.intrinsics("rgb")
-        meta = {
-            "version": TOUR_VERSION, "scene_id": scene_id, "scene_seed": int(scene_seed), "frames": int(len(yaws)),
-            "width": embodiment.rgb_width, "height": embodiment.rgb_height, "hfov": embodiment.rgb_hfov,
-            "camera_height": embodiment.sensor_height, "intrinsics": k.matrix().tolist(), "depth_scale": 1000.0,
-            "rooms": [-1] * len(yaws), "at_stop": [bool(s) for s in (at_stop if at_stop is not None else np.zeros(len(yaws), bool))],
-        }
-        (tmp / "meta.json").write_text(json.dumps(meta))
-        _replace_dir(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    return Tour.load(out)
+    metric = embodiment.replace(normalized_depth=False)
+
+    def frame(i: int):
+        got = render(positions[i], float(yaws[i]))
+        rgb, depth = np.asarray(got["rgb"]), np.asarray(got["depth"], dtype=np.float32)
+        if rgb.shape[:2] != shape or depth.shape[:2] != shape:
+            raise InvalidInputError(f"frame {i}: rgb {rgb.shape} / depth {depth.shape}, expected {shape} (the embodiment's)")
+        metric.check_depth(depth, f"frame {i} depth")
+        instance = np.asarray(got.get("instance", np.full(shape, -1)), dtype=np.int32).reshape(shape)
+        return rgb, depth.reshape(shape), instance
+
+    camera = {"width": embodiment.rgb_width, "height": embodiment.rgb_height, "hfov": embodiment.rgb_hfov,
+              "camera_height": embodiment.sensor_height, "intrinsics": embodiment.intrinsics("rgb").matrix().tolist()}
+    stops = at_stop if at_stop is not None else np.zeros(len(yaws), bool)
+    return write_tour_folder(out, positions, yaws, frame, camera, [-1] * len(yaws), stops, scene_id, scene_seed,
+                             progress)
 
 
 __all__ = ["ACTION_NAMES", "ActionAdapter", "fit_frame", "from_habitat_action", "habitat_to_mgnav", "to_habitat_action",

@@ -136,8 +136,25 @@ def plan_tour(world: World, config: TourConfig | None = None) -> tuple[np.ndarra
 
 def record_tour(world: World, out: str | os.PathLike[str], config: TourConfig | None = None, progress: bool = True) -> Tour:
     """Plan a tour of `world`, render every frame and write the folder `out` atomically."""
-    out = Path(out)
     positions, yaws, rooms, at_stop = plan_tour(world, config)
+
+    def frame(i: int):
+        obs = world.render(positions[i], yaws[i])
+        return obs["rgb"], obs["depth"][:, :, 0], obs["instance"]
+
+    cam = world.camera
+    camera = {"width": cam.width, "height": cam.height, "hfov": cam.hfov, "camera_height": world.agent.camera_height,
+              "intrinsics": cam.intrinsics().tolist()}
+    return write_tour_folder(out, positions, yaws, frame, camera, rooms.tolist(), at_stop,
+                             world.scene.scene_id, world.scene.seed, progress)
+
+
+def write_tour_folder(out: str | os.PathLike[str], positions: np.ndarray, yaws: np.ndarray, frame, camera: dict,
+                      rooms: list[int], at_stop, scene_id: str, scene_seed: int, progress: bool = True) -> Tour:
+    """Write a tour folder atomically: `frame(i) -> (rgb uint8 (H, W, 3+), depth metres (H, W), instance ids
+    (H, W))` for each pose, `camera` the meta's width, height, hfov, camera_height and intrinsics. Used by
+    `record_tour` and by tours recorded in other simulators (`mgnav.habitat.observations.write_tour`)."""
+    out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     clean_stale_temps(out.parent)  # folders of recordings killed hours ago (younger ones may be live)
     tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
@@ -146,26 +163,21 @@ def record_tour(world: World, out: str | os.PathLike[str], config: TourConfig | 
         for sub in ("rgb", "depth", "instance"):
             (tmp / sub).mkdir()
         for i in tqdm(range(len(positions)), desc="tour frames", disable=not progress):
-            obs = world.render(positions[i], yaws[i])
-            cv2.imwrite(str(tmp / "rgb" / f"{i:06d}.png"), obs["rgb"][:, :, ::-1])
-            mm = np.clip(np.round(obs["depth"][:, :, 0] * 1000.0), 0, 65535).astype(np.uint16)
+            rgb, depth, instance = frame(i)
+            cv2.imwrite(str(tmp / "rgb" / f"{i:06d}.png"), np.ascontiguousarray(rgb[:, :, 2::-1]))
+            mm = np.clip(np.round(depth * 1000.0), 0, 65535).astype(np.uint16)
             cv2.imwrite(str(tmp / "depth" / f"{i:06d}.png"), mm)
-            np.save(tmp / "instance" / f"{i:06d}.npy", obs["instance"].astype(np.int32))
+            np.save(tmp / "instance" / f"{i:06d}.npy", np.asarray(instance).astype(np.int32))
         poses = np.concatenate([positions, np.array([yaw_quaternion(y) for y in yaws])], axis=1)
         np.save(tmp / "poses.npy", poses)
-        cam = world.camera
         meta = {
             "version": TOUR_VERSION,
-            "scene_id": world.scene.scene_id,
-            "scene_seed": world.scene.seed,
+            "scene_id": scene_id,
+            "scene_seed": int(scene_seed),
             "frames": int(len(positions)),
-            "width": cam.width,
-            "height": cam.height,
-            "hfov": cam.hfov,
-            "camera_height": world.agent.camera_height,
-            "intrinsics": cam.intrinsics().tolist(),
+            **{k: camera[k] for k in ("width", "height", "hfov", "camera_height", "intrinsics")},
             "depth_scale": 1000.0,
-            "rooms": rooms.tolist(),
+            "rooms": list(rooms),
             "at_stop": [bool(s) for s in at_stop],
         }
         (tmp / "meta.json").write_text(json.dumps(meta))
