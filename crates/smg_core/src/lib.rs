@@ -4,7 +4,7 @@
 //!
 //! Modules depend on each other one way only (`tests/module_graph.rs` fails on a cycle):
 //! `error` <- `alloc`, `config`, `rows`, `kernels` <- `codes` <- `graph` <- `build`, `io`, `plan`, `retrieval`;
-//! `schedule` and `spatial` use nothing but `error`.
+//! `schedule`, `spatial` and `render` (the world's rasterizer) use nothing but `error`.
 
 pub mod alloc;
 pub mod error;
@@ -22,6 +22,7 @@ pub mod plan;
 pub mod retrieval;
 pub mod schedule;
 
+pub mod render;
 pub mod spatial;
 
 pub use error::{CoreError, Result};

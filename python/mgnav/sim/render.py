@@ -21,6 +21,9 @@ from mgnav.sim.scene import Part, Scene
 from mgnav.sim.textures import texture_path
 
 MIN_RESOLUTION, MAX_RESOLUTION = 16, 1024
+# The light of every rendering (TinyRenderer's arguments; the Rust rasterizer takes the same): direction
+# (normalised by both), ambient and diffuse coefficients; no specular, no shadows.
+LIGHT = {"direction": (0.4, 1.0, 0.3), "ambient": 0.62, "diffuse": 0.42}
 
 
 @dataclass(frozen=True)
@@ -82,7 +85,7 @@ def _box_mesh(h: tuple[float, float, float], tile: float, hidden: tuple[str, ...
     return verts, idx, uvs, normals
 
 
-def _room_containing(scene: Scene, center: tuple[float, float, float]) -> int | None:
+def room_containing(scene: Scene, center: tuple[float, float, float]) -> int | None:
     """The room whose wall lines strictly contain the point (walls and surfaces sit inside their room)."""
     for room in scene.rooms:
         x0, z0, x1, z1 = room.bounds
@@ -133,7 +136,7 @@ class SceneRenderer:
             for part in obj.parts:
                 self.add_part(part, instance=obj.id, room=obj.room)
         for part in scene.walls + scene.surfaces:
-            self.add_part(part, instance=-1, room=_room_containing(scene, part.center))
+            self.add_part(part, instance=-1, room=room_containing(scene, part.center))
 
     # ---- bodies ---------------------------------------------------------------------------------------------
 
@@ -198,7 +201,7 @@ class SceneRenderer:
             self._cull(np.asarray(eye_t), np.asarray(fwd), np.asarray(up), yaw, pitch)
         _, _, rgba, zbuf, seg = pb.getCameraImage(
             cam.width, cam.height, view, self._projection, renderer=pb.ER_TINY_RENDERER, shadow=0,
-            lightDirection=(0.4, 1.0, 0.3), lightAmbientCoeff=0.62, lightDiffuseCoeff=0.42, lightSpecularCoeff=0.0,
+            lightDirection=LIGHT["direction"], lightAmbientCoeff=LIGHT["ambient"], lightDiffuseCoeff=LIGHT["diffuse"], lightSpecularCoeff=0.0,
             physicsClientId=self.client,
         )
         rgba = np.asarray(rgba, dtype=np.uint8).reshape(cam.height, cam.width, 4)
