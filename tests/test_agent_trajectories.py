@@ -7,8 +7,12 @@ model is the goal camera's rendered depth, so the episodes exercise the agent's 
 localization, tracking, re-planning, progress, detours, every way of ending the last leg) without trained weights
 and without floating-point noise from a network.
 
-A deliberate change of the agent's behaviour re-records the fixture: `python tests/test_agent_trajectories.py`
-(writes tests/data/agent_trajectories.json; say why in the commit).
+Each case runs in a world rendered by pybullet's TinyRenderer (the original recording, tests/data/
+agent_trajectories.json) and by the Rust rasterizer (tests/data/agent_trajectories_rust.json), so a change of
+either renderer that moves an action shows here.
+
+A deliberate change of the agent's behaviour re-records the fixtures: `python tests/test_agent_trajectories.py
+--renderer pybullet` and `... --renderer rust` (say why in the commit).
 """
 
 from __future__ import annotations
@@ -28,7 +32,8 @@ from mgnav.policy import PolicyStep
 from mgnav.sim import NavEnv, World, generate_episodes, generate_scene, record_tour
 from mgnav.smg import SmgConfig
 
-FIXTURE = Path(__file__).parent / "data" / "agent_trajectories.json"
+FIXTURES = {"pybullet": Path(__file__).parent / "data" / "agent_trajectories.json",
+            "rust": Path(__file__).parent / "data" / "agent_trajectories_rust.json"}
 SCENE_SEED = 1000
 RESOLUTION = 64
 MAX_STEPS = 70
@@ -96,27 +101,28 @@ class GoalCameraDepth:
         return self.depth[..., 0]
 
 
-def build_scene(root: Path):
-    world = World(generate_scene(SCENE_SEED), resolution=RESOLUTION)
+def build_scene(root: Path, renderer: str):
+    world = World(generate_scene(SCENE_SEED), resolution=RESOLUTION, renderer=renderer)
     tour = record_tour(world, root / "tour", progress=False)
     encoder = load_encoder("classical")
     segmenter = make_segmenter("gt-perfect", categories=world.instance_categories)
     memory = build_memory(tour, encoder, segmenter, SmgConfig(spacing=1.0, radius=0.5), cache_dir=root / "cache")
     episodes = {task: generate_episodes(task, [world], 3, seed=0, progress=False)
                 for task in ("imagenav", "instance-imagenav")}
-    return world, memory, encoder, segmenter, episodes
+    return world, memory, encoder, segmenter, episodes, renderer
 
 
 def run_case(scene, case) -> dict:
     name, task, index, variant, last_leg, obstacles = case
-    world, memory, encoder, segmenter, episodes = scene
+    world, memory, encoder, segmenter, episodes, renderer = scene
     leg = AUTO[task] if last_leg == "auto" and variant != "policy-only" else ("none" if last_leg == "auto" else last_leg)
     episode = episodes[task][index]
     depth = GoalCameraDepth(world, episode) if leg in ("depth", "local", "view") else None
     agent = MGNavAgent(None if variant == "policy-only" else memory, encoder, ScriptedPolicy(), segmenter=segmenter,
                        object_embedder=ObjectEmbedder(encoder), config=AgentConfig.from_flat(**flat_settings(variant, leg)),
                        depth_model=depth)
-    env = NavEnv(task=task, scene_seeds=(SCENE_SEED,), resolution=RESOLUTION, max_steps=MAX_STEPS, obstacles=obstacles)
+    env = NavEnv(task=task, scene_seeds=(SCENE_SEED,), resolution=RESOLUTION, max_steps=MAX_STEPS, obstacles=obstacles,
+                 renderer=renderer)
     obs, _ = env.reset(seed=index, options={"episode": episode, "world": world})
     agent.reset(obs[env.goal_key], goal_instances=obs["goal_instance"])
     actions, poses = [], []
@@ -137,16 +143,16 @@ def run_case(scene, case) -> dict:
     return {"actions": actions, "poses": poses, "stopped": actions[-1] == STOP, "state": summary}
 
 
-@pytest.fixture(scope="module")
-def scene(tmp_path_factory):
-    built = build_scene(tmp_path_factory.mktemp("trajectories"))
+@pytest.fixture(scope="module", params=sorted(FIXTURES))
+def scene(tmp_path_factory, request):
+    built = build_scene(tmp_path_factory.mktemp(f"trajectories-{request.param}"), request.param)
     yield built
     built[0].close()
 
 
 @pytest.mark.parametrize("case", CASES, ids=[c[0] for c in CASES])
 def test_trajectory_is_unchanged(scene, case):
-    recorded = json.loads(FIXTURE.read_text())[case[0]]
+    recorded = json.loads(FIXTURES[scene[-1]].read_text())[case[0]]
     got = run_case(scene, case)
     assert got["actions"] == recorded["actions"], f"{case[0]}: the action sequence changed"
     assert got["state"] == recorded["state"], f"{case[0]}: what the agent believes changed"
@@ -156,8 +162,9 @@ def test_trajectory_is_unchanged(scene, case):
             np.testing.assert_allclose(a, b, atol=2e-3, err_msg=f"{case[0]} step {step}: believed pose")
 
 
-def test_the_cases_cover_what_they_claim():
-    recorded = json.loads(FIXTURE.read_text())
+@pytest.mark.parametrize("renderer", sorted(FIXTURES))
+def test_the_cases_cover_what_they_claim(renderer):
+    recorded = json.loads(FIXTURES[renderer].read_text())
     assert set(recorded) == {c[0] for c in CASES}
     assert any(r["stopped"] for r in recorded.values()) and not all(r["stopped"] for r in recorded.values())
 
@@ -165,13 +172,14 @@ def test_the_cases_cover_what_they_claim():
 if __name__ == "__main__":
     import tempfile
 
+    which = sys.argv[sys.argv.index("--renderer") + 1] if "--renderer" in sys.argv else "pybullet"
     with tempfile.TemporaryDirectory() as tmp:
-        built = build_scene(Path(tmp))
+        built = build_scene(Path(tmp), which)
         out = {}
         for case in CASES:
             out[case[0]] = run_case(built, case)
             print(case[0], len(out[case[0]]["actions"]), "steps", out[case[0]]["stopped"], out[case[0]]["state"])
         built[0].close()
     if "--dry" not in sys.argv:
-        FIXTURE.parent.mkdir(exist_ok=True)
-        FIXTURE.write_text(json.dumps(out, indent=None, separators=(",", ":")) + "\n")
+        FIXTURES[which].parent.mkdir(exist_ok=True)
+        FIXTURES[which].write_text(json.dumps(out, indent=None, separators=(",", ":")) + "\n")

@@ -17,7 +17,7 @@ from mgnav.sim import SceneConfig, generate_scene
 def test_cache_layout_is_the_one_eval_results_name(prepared_scene, scene_cache, scene_tour, scene_memory,
                                                    scene_episodes):
     p = prepared_scene
-    assert p.tour_dir == tour_dir(scene_cache, 1000) == scene_cache / "tours" / "mgnav_01000-v1"
+    assert p.tour_dir == tour_dir(scene_cache, 1000) == scene_cache / "tours" / "mgnav_01000-rust-v1"
     assert scene_tour.root == p.tour_dir and scene_tour.meta["scene_id"] == scene_id(1000)
     assert p.memory_key == f"memory/mgnav_01000/{load_encoder('classical').name}-gt-d1-r0.5"
     assert scene_memory.graph.num_nodes > 1 and p.localizer is not None

@@ -150,14 +150,15 @@ def test_rust_collisions_agree_with_pybullet_contacts(world) -> None:
 
 
 def test_culling_never_changes_an_image() -> None:
-    """Portal + frustum culling hides bodies no pixel can show: images with and without it are identical."""
+    """Portal + frustum culling hides bodies no pixel can show: images with and without it are identical
+    (TinyRenderer's culling; the rasterizer's is tested in test_sim_raster.py)."""
     scene = generate_scene(1)  # eight rooms: most of the scene is hidden from any one room
-    with World(scene, resolution=32) as w:
+    with World(scene, resolution=32, renderer="pybullet") as w:
         rng = np.random.default_rng(5)
         poses = [(w.sample_navigable(rng), rng.uniform(-math.pi, math.pi), rng.uniform(-0.4, 0.4)) for _ in range(25)]
         culled = [w.render(p, y, pitch) for p, y, pitch in poses]
         assert w.renderer._hidden  # culling did hide something
-    with World(scene, resolution=32) as w:
+    with World(scene, resolution=32, renderer="pybullet") as w:
         w.renderer.set_culling(False)
         for (p, y, pitch), a in zip(poses, culled):
             b = w.render(p, y, pitch)

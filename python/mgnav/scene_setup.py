@@ -16,7 +16,10 @@ same cache (default `~/.cache/mgnav`, or `$MGNAV_CACHE`):
 
 `<scene>` is `mgnav_01000` for seed 1000; a hand-made scene adds a digest of its contents to its name, so two
 scenes of one name never share entries. A resolution other than the default 128 px adds `-px<N>` to the tour,
-memory and episode keys (the default keys are those `mgnav eval` has always used). Writers publish atomically, so
+memory and episode keys (the default keys are those `mgnav eval` has always used). Tours and memories made
+with the Rust rasterizer (the default renderer) add `-rust`; the unsuffixed keys hold TinyRenderer's
+(`renderer="pybullet"`), which made every cache entry written before the rasterizer existed. Episodes are
+places and goals, not images: both renderers share them. Writers publish atomically, so
 many processes may prepare the same scene at once.
 """
 
@@ -61,6 +64,7 @@ class SceneSetup:
     spacing: float = 1.0  # SMG node spacing d (m)
     radius: float = 0.5  # SMG region radius r (m)
     memory: bool = True  # False: no tour and no memory (the policy-only row needs none)
+    renderer: str = "rust"  # "rust" (the rasterizer) or "pybullet" (TinyRenderer, the reference)
 
     def __post_init__(self) -> None:
         from mgnav.sim.episodes import TASKS
@@ -71,6 +75,8 @@ class SceneSetup:
             raise ConfigError(f"episodes must be a whole number >= 0, got {self.episodes!r}")
         if not isinstance(self.resolution, int) or self.resolution < 1:
             raise ConfigError(f"resolution must be a positive number of pixels, got {self.resolution!r}")
+        if self.renderer not in ("rust", "pybullet"):
+            raise ConfigError(f"renderer must be 'rust' or 'pybullet', got {self.renderer!r}")
         if not isinstance(self.segmenter, str) or not self.segmenter:
             raise ConfigError(f"segmenter must be a segmenter spec such as 'gt', got {self.segmenter!r}")
 
@@ -101,7 +107,7 @@ class PreparedScene:
 
             for old in self._robot_worlds.values():  # one at a time: worlds hold a renderer each
                 old.close()
-            self._robot_worlds = {embodiment: World(self.scene, embodiment=embodiment)}
+            self._robot_worlds = {embodiment: World(self.scene, embodiment=embodiment, renderer=self.world.renderer_name)}
         return self._robot_worlds[embodiment]
 
     @property
@@ -182,9 +188,10 @@ def prepare_scene(
         encoder = load_encoder(encoder)
     key = _scene_key(scene)
     px = "" if setup.resolution == DEFAULT_RESOLUTION else f"-px{setup.resolution}"
-    tours = cache / "tours" / f"{key}{px}-v{_tour_version()}"
+    rs = renderer_suffix(setup.renderer)
+    tours = cache / "tours" / f"{key}{px}{rs}-v{_tour_version()}"
 
-    world = World(scene, resolution=setup.resolution)
+    world = World(scene, resolution=setup.resolution, renderer=setup.renderer)
     try:
         from mgnav.perception import make_segmenter
 
@@ -192,7 +199,7 @@ def prepare_scene(
         memory, memory_dir, tour = None, None, None
         if setup.memory:
             name = f"{encoder.name}-{setup.segmenter}-d{setup.spacing:g}-r{setup.radius:g}".replace("/", "_")
-            memory_dir = cache / "memory" / key / f"{name}{px}"
+            memory_dir = cache / "memory" / key / f"{name}{px}{rs}"
             memory, tour = _memory(world, tours, memory_dir, encoder, segmenter, setup, cache)
         episodes = _episodes(world, key + px, setup, cache)
     except BaseException:
@@ -202,9 +209,14 @@ def prepare_scene(
                          cache=cache, tour_dir=tours, memory_dir=memory_dir, _tour=tour)
 
 
-def tour_dir(cache: str | os.PathLike, seed: int) -> Path:
-    """Where the tour of built-in scene `seed` (at the default resolution) is cached."""
-    return Path(cache) / "tours" / f"{scene_id(seed)}-v{_tour_version()}"
+def renderer_suffix(renderer: str) -> str:
+    """The part of tour and memory keys that names the renderer (none for TinyRenderer's, the older entries)."""
+    return "" if renderer == "pybullet" else f"-{renderer}"
+
+
+def tour_dir(cache: str | os.PathLike, seed: int, renderer: str = "rust") -> Path:
+    """Where the tour of built-in scene `seed` (at the default resolution, made with `renderer`) is cached."""
+    return Path(cache) / "tours" / f"{scene_id(seed)}{renderer_suffix(renderer)}-v{_tour_version()}"
 
 
 def _tour_version() -> int:

@@ -47,6 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the robot: a preset (%s) or a JSON file of Embodiment fields; the world renders with "
                              "its camera and moves with its body and actions, the agent reads its frames "
                              "(default: mgnav, the built-in robot)" % ", ".join(PRESETS))
+    parser.add_argument("--renderer", choices=("rust", "pybullet"), default="rust",
+                        help="the world's renderer: rust (the rasterizer, default) or pybullet (TinyRenderer, the reference)")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -77,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
         localization=args.localization,
         goal_placement=args.goal_placement,
         embodiment=args.embodiment,
+        renderer=args.renderer,
     )
     summary = evaluate(config, args.out, workers=args.workers, backend=args.backend,
                        ray_address=args.ray_address, cache=args.cache, progress=not args.no_progress)

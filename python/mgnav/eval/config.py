@@ -47,6 +47,7 @@ class EvalConfig:
     episodes_file: str | None = None
     extra: dict = field(default_factory=dict)
     embodiment: str | dict = "mgnav"  # the robot: a preset name, a JSON file (stored as its fields) or the fields
+    renderer: str = "rust"  # the world's renderer: "rust" (the rasterizer) or "pybullet" (TinyRenderer)
 
     def __post_init__(self) -> None:
         robot = (Embodiment.from_dict(self.embodiment) if isinstance(self.embodiment, dict)
@@ -55,6 +56,8 @@ class EvalConfig:
             object.__setattr__(self, "embodiment", robot.to_dict())  # a file's numbers, so edits make a new run
         if robot != DEFAULT and self.resolution != DEFAULT.depth_width:
             raise ConfigError("--resolution is the built-in robot's camera side; another embodiment brings its own camera")
+        if self.renderer not in ("rust", "pybullet"):
+            raise ConfigError(f"unknown renderer {self.renderer!r}; expected rust or pybullet")
         if self.task not in TASKS:
             raise ConfigError(f"unknown task {self.task!r}; expected one of {', '.join(TASKS)}")
         if self.variant not in VARIANTS:
@@ -109,6 +112,7 @@ class EvalConfig:
         """The configuration stored in a results folder's config.json (extra keys such as weight digests are
         the folder's, not the configuration's)."""
         known = {k: v for k, v in data.items() if k in cls.__dataclass_fields__}
+        known.setdefault("renderer", "pybullet")  # folders written before the rasterizer rendered with TinyRenderer
         return cls(**{**known, "scene_seeds": tuple(known.get("scene_seeds", ()))})
 
     def to_json(self) -> dict:

@@ -57,6 +57,7 @@ class EpisodeWorker:
             spacing=c.spacing,
             radius=c.radius,
             memory=c.variant != "policy-only",
+            renderer=c.renderer,
         )
 
     def scene(self, seed: int) -> PreparedScene:

@@ -19,6 +19,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--hfov", type=float, default=DEFAULT.depth_hfov, help="horizontal field of view in degrees")
     parser.add_argument("--step", type=float, default=0.25, help="metres between frames while walking")
     parser.add_argument("--look-around", type=int, default=12, help="views per stop")
+    parser.add_argument("--renderer", choices=("rust", "pybullet"), default="rust",
+                        help="rust (the rasterizer, default) or pybullet (TinyRenderer, the reference)")
     parser.add_argument("--picture", type=Path, default=None, help="also write a top-down map of the tour with a strip of its views")
 
 
@@ -30,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
 
     scene = Scene.load(args.scene) if args.scene is not None else generate_scene(args.scene_seed)
     config = TourConfig(step=args.step, look_around=args.look_around)
-    with World(scene, resolution=args.resolution, hfov=args.hfov) as world:
+    with World(scene, resolution=args.resolution, hfov=args.hfov, renderer=args.renderer) as world:
         tour = record_tour(world, args.out, config)
     if args.picture is not None:
         from mgnav.sim.cli_scene import write_png

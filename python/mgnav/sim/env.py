@@ -28,6 +28,7 @@ from mgnav.embodiment import Embodiment
 from mgnav.errors import ConfigError, EpisodeError, InvalidInputError, SceneError
 from mgnav.sim.episodes import Episode, check_task, imagenav_episode, instance_imagenav_episode, render_goal, _bin_for
 from mgnav.sim.generate import generate_scene
+from mgnav.sim.raster import DEFAULT_RENDERER, check_renderer
 from mgnav.sim.metrics import MAX_STEPS, SUCCESS_DISTANCE, EpisodeTracker
 from mgnav.sim.sensors import OdometryNoise, PoseSensors
 from mgnav.sim.world import STOP, AgentState, World
@@ -51,11 +52,14 @@ class NavEnv(gym.Env):
         odometry_noise: OdometryNoise | None = None,
         render_mode: str | None = None,
         embodiment: Embodiment | None = None,
+        renderer: str = DEFAULT_RENDERER,
     ) -> None:
         """`embodiment` (default the built-in robot) is the camera the worlds render with and the body they move;
         `resolution` (a square side) and `hfov` override its depth camera's. Depth is delivered as the embodiment's
-        sensor delivers it: normalised to [0, 1] over its range when `normalized_depth`."""
+        sensor delivers it: normalised to [0, 1] over its range when `normalized_depth`. `renderer` ("rust" or
+        "pybullet") renders the worlds the env builds itself."""
         self.task = check_task(task)
+        self.renderer = check_renderer(renderer)
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
         if not len(scene_seeds):
@@ -103,7 +107,7 @@ class NavEnv(gym.Env):
         if seed not in self._own_worlds:
             for old in self._own_worlds.values():  # one owned world at a time: worlds hold a renderer each
                 old.close()
-            self._own_worlds = {seed: World(generate_scene(seed), embodiment=self.embodiment)}
+            self._own_worlds = {seed: World(generate_scene(seed), embodiment=self.embodiment, renderer=self.renderer)}
         return self._own_worlds[seed]
 
     def _new_episode(self) -> tuple[World, Episode]:

@@ -1,6 +1,7 @@
-"""`World`: one scene, rendered by pybullet and collided / measured by the Rust core.
+"""`World`: one scene, rendered and collided / measured by the Rust core.
 
-The `Scene` is turned into a pybullet rendering client (render.py) and a `mgnav._core.CollisionWorld` built
+The `Scene` is turned into a renderer (the Rust rasterizer, raster.py, by default; pybullet's TinyRenderer,
+render.py, with `renderer="pybullet"`) and a `mgnav._core.CollisionWorld` built
 from the same parts; a `NavGrid` (occupancy of the agent's body inflated by its radius, 5 cm cells) gives
 geodesic distances, navigable samples and shortest paths. Motion uses the Rust `move_agent` with Habitat-like
 sliding. The navigable space is the grid component around the most open cell, so samples and episodes never land
@@ -13,6 +14,7 @@ import math
 from collections import OrderedDict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -20,7 +22,8 @@ from mgnav._core import CollisionWorld, NavGrid
 from mgnav.embodiment import DEFAULT as _ROBOT
 from mgnav.embodiment import Embodiment
 from mgnav.errors import InvalidInputError, SceneError
-from mgnav.sim.render import CameraConfig, SceneRenderer, yaw_quaternion
+from mgnav.sim.raster import DEFAULT_RENDERER, check_renderer, make_renderer
+from mgnav.sim.render import CameraConfig, yaw_quaternion
 from mgnav.sim.scene import Material, Part, Scene
 
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
@@ -119,7 +122,7 @@ class _Obstacle:
 
 
 class World:
-    """A scene's rendering, collision and geodesic services. Close it (or use `with`) to free pybullet."""
+    """A scene's rendering, collision and geodesic services. Close it (or use `with`) to free its renderer."""
 
     def __init__(
         self,
@@ -131,11 +134,14 @@ class World:
         grid: GridConfig | None = None,
         max_depth: float | None = None,
         embodiment: Embodiment | None = None,
+        renderer: str = DEFAULT_RENDERER,
     ) -> None:
         """Renders with `embodiment`'s depth camera (default the built-in robot) and moves its body; `resolution`
-        ((W, H) or a side), `hfov`, `max_depth` and `agent` override single parts of it."""
+        ((W, H) or a side), `hfov`, `max_depth` and `agent` override single parts of it. `renderer` is "rust"
+        (the rasterizer) or "pybullet" (TinyRenderer, the reference it reproduces)."""
         if not isinstance(scene, Scene):
             raise InvalidInputError(f"World needs a Scene, got {type(scene).__name__}")
+        self.renderer_name = check_renderer(renderer)
         e = self.embodiment = embodiment or _ROBOT
         if resolution is None:
             resolution = (e.depth_width, e.depth_height)
@@ -163,7 +169,7 @@ class World:
         self._fields: OrderedDict[bytes, np.ndarray] = OrderedDict()
         self._obstacles: list[_Obstacle] = []
         self.obstacle_grid: NavGrid | None = None
-        self._renderer: SceneRenderer | None = SceneRenderer(scene, self.camera)
+        self._renderer: Any = make_renderer(self.renderer_name, scene, self.camera)
 
     # ---- construction ----------------------------------------------------------------------------------------
 
@@ -195,7 +201,7 @@ class World:
         return np.isfinite(field_)
 
     @property
-    def renderer(self) -> SceneRenderer:
+    def renderer(self) -> Any:
         if self._renderer is None:
             raise InvalidInputError("this World is closed")
         return self._renderer
