@@ -177,6 +177,27 @@ class CollisionWorld:
         self, bounds: _Floats, resolution: float, y_min: float, y_max: float, inflate: float = 0.0
     ) -> _U8: ...
 
+class Rasterizer:
+    """The world's z-buffer renderer: boxes and vertical cylinders drawn as pybullet's TinyRenderer draws them."""
+
+    def __init__(self, light: Tuple[float, float, float] = ..., ambient: float = 0.62, diffuse: float = 0.42) -> None: ...
+    def add_texture(self, image: _U8) -> int: ...
+    def add_box(
+        self, center: _Floats, half_extents: _Floats, yaw: float, color: _Floats, texture: int = ..., tile: float = 1.0,
+        hidden: Sequence[str] = ..., instance: int = ..., room: int = ...,
+    ) -> int: ...
+    def add_cylinder(
+        self, center: _Floats, radius: float, half_height: float, color: _Floats, texture: int = ..., instance: int = ...,
+        room: int = ...,
+    ) -> int: ...
+    def remove(self, handle: int) -> None: ...
+    def __len__(self) -> int: ...
+    def render(
+        self, eye: _Floats, yaw: float, pitch: float, width: int, height: int, hfov: float, near: float, far: float,
+        max_depth: float, rgb: _U8, depth: _F32, instance: npt.NDArray[np.int32], visible_rooms: Optional[Sequence[int]] = None,
+        cull: bool = True,
+    ) -> None: ...
+
 class NavGrid:
     """An occupancy grid on the floor plane with geodesics, shortest paths and clearance; points are (x, z)."""
 

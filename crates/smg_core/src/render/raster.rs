@@ -254,6 +254,13 @@ fn draw_triangle(v: &[CamVertex; 3], t: &mut Target<'_, '_>) {
     let l = t.shading.light;
     let tint = t.look.color;
     let edges = [(-a1 - a2, -b1 - b2, 1.0 - c1 - c2), (a1, b1, c1), (a2, b2, c2)];
+    // a flat face (every box face) has one normal: its light term is the same at every pixel
+    let flat = v[0].n == v[1].n && v[1].n == v[2].n;
+    let flat_diffuse = {
+        let n = v[0].n;
+        let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        if len > 0.0 { ((n[0] * l[0] + n[1] * l[1] + n[2] * l[2]) / len).max(0.0) } else { 0.0 }
+    };
     for py in (min_y as usize)..=(max_y as usize) {
         let fy = py as f32;
         let row = t.height - 1 - py;
@@ -291,12 +298,16 @@ fn draw_triangle(v: &[CamVertex; 3], t: &mut Target<'_, '_>) {
             t.frame.depth[idx] = z;
             t.frame.instance[idx] = t.instance;
             let (b0, b1, b2) = (q0 * z, q1 * z, q2 * z);
-            let mut n = [0f32; 3];
-            for k in 0..3 {
-                n[k] = b0 * v[0].n[k] + b1 * v[1].n[k] + b2 * v[2].n[k];
-            }
-            let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
-            let diffuse = if len > 0.0 { ((n[0] * l[0] + n[1] * l[1] + n[2] * l[2]) / len).max(0.0) } else { 0.0 };
+            let diffuse = if flat {
+                flat_diffuse
+            } else {
+                let mut n = [0f32; 3];
+                for k in 0..3 {
+                    n[k] = b0 * v[0].n[k] + b1 * v[1].n[k] + b2 * v[2].n[k];
+                }
+                let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                if len > 0.0 { ((n[0] * l[0] + n[1] * l[1] + n[2] * l[2]) / len).max(0.0) } else { 0.0 }
+            };
             let texel = match t.texture {
                 Some(tex) => {
                     let u = b0 * v[0].uv[0] + b1 * v[1].uv[0] + b2 * v[2].uv[0];
