@@ -19,7 +19,7 @@ def test_cache_layout_is_the_one_eval_results_name(prepared_scene, scene_cache, 
     p = prepared_scene
     assert p.tour_dir == tour_dir(scene_cache, 1000) == scene_cache / "tours" / "mgnav_01000-rust-v1"
     assert scene_tour.root == p.tour_dir and scene_tour.meta["scene_id"] == scene_id(1000)
-    assert p.memory_key == f"memory/mgnav_01000/{load_encoder('classical').name}-gt-d1-r0.5"
+    assert p.memory_key == f"memory/mgnav_01000/{load_encoder('classical').name}-gt-d1-r0.5-rust"
     assert scene_memory.graph.num_nodes > 1 and p.localizer is not None
     assert (scene_cache / "episodes" / "imagenav-mgnav_01000-seed0-n3.json").is_file()
     assert len(scene_episodes) == 3 and {e.scene_id for e in scene_episodes} == {scene_id(1000)}
@@ -56,7 +56,12 @@ def test_hand_made_scenes_and_other_resolutions_get_their_own_keys(tmp_path):
         with prepare_scene(scene, memory=False, resolution=32, cache=tmp_path) as p:
             assert p.memory is None and p.episodes == [] and p.memory_key is None
             keys.append(p.tour_dir.name)
-    assert keys[0] != keys[1] and all(k.startswith("flat-") and k.endswith("-px32-v1") for k in keys)
+    assert keys[0] != keys[1] and all(k.startswith("flat-") and k.endswith("-px32-rust-v1") for k in keys)
+    # TinyRenderer's tours keep the keys written before the rasterizer: the two renderers never share one
+    with prepare_scene(one, memory=False, resolution=32, cache=tmp_path, renderer="pybullet") as p:
+        assert p.tour_dir.name == keys[0].replace("-rust", "") and p.world.renderer_name == "pybullet"
+    with pytest.raises(ConfigError, match="renderer"):
+        prepare_scene(one, memory=False, cache=tmp_path, renderer="vulkan")
 
 
 @pytest.mark.parametrize("scene, settings, message", [
