@@ -162,9 +162,7 @@ impl PyRasterizer {
         let (scene, shading) = (&self.inner, self.shading);
         py.detach(|| {
             let mut frame = Frame { rgb, depth, instance };
-            scene.render(&camera, &pose, &shading, mask.as_deref(), cull, &mut frame)?;
-            frame.finish(camera.max_depth);
-            Ok(())
+            scene.render(&camera, &pose, &shading, mask.as_deref(), cull, &mut frame)
         })
         .py()
     }

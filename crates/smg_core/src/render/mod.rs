@@ -88,7 +88,7 @@ impl RenderScene {
         self.live == 0
     }
 
-    /// Renders one view into `frame`. `visible_rooms[r]` false hides parts of room `r` (portal culling done by
+    /// Renders one view into `frame` (depth in metres, clipped at the camera's `max_depth`). `visible_rooms[r]` false hides parts of room `r` (portal culling done by
     /// the caller); `cull` off draws every part (the images are the same, only slower).
     pub fn render(&self, camera: &Camera, pose: &Pose, shading: &Shading, visible_rooms: Option<&[bool]>, cull: bool, frame: &mut Frame<'_>) -> Result<()> {
         camera.check()?;
@@ -106,6 +106,7 @@ impl RenderScene {
             let tex = part.look.texture.map(|t| &self.textures[t]);
             raster::draw_mesh(&part.mesh, &part.look, tex, part.instance, camera, pose, shading, frame, &mut scratch);
         }
+        frame.finish(camera.max_depth);
         Ok(())
     }
 }

@@ -112,17 +112,19 @@ impl Frame<'_> {
         Ok(())
     }
 
-    pub fn clear(&mut self, camera: &Camera) {
+    /// While drawing, `depth` holds 1 / depth (0 = nothing drawn), so rejected fragments cost no division.
+    pub(crate) fn clear(&mut self, camera: &Camera) {
         let _ = camera;
         self.rgb.fill(255);
-        self.depth.fill(f32::INFINITY);
+        self.depth.fill(0.0);
         self.instance.fill(-1);
     }
 
-    /// Depth readings clipped at the sensor's range (background included), as render.py does.
-    pub fn finish(&mut self, max_depth: f32) {
+    /// Metric depth from the drawn 1 / depth, clipped at the sensor's range (background included), as
+    /// render.py does.
+    pub(crate) fn finish(&mut self, max_depth: f32) {
         for d in self.depth.iter_mut() {
-            *d = d.min(max_depth);
+            *d = if *d > 0.0 { (1.0 / *d).min(max_depth) } else { max_depth };
         }
     }
 }
@@ -161,7 +163,7 @@ struct Target<'f, 'a> {
     height: usize,
     sx: f32,
     sy: f32,
-    far: f32,
+    inv_far: f32,
     look: Look,
     texture: Option<&'f Texture>,
     instance: i32,
@@ -184,7 +186,7 @@ pub fn draw_mesh(mesh: &Mesh, look: &Look, texture: Option<&Texture>, instance: 
         height: camera.height,
         sx: camera.width as f32 / 2.0,
         sy: camera.height as f32 / 2.0,
-        far: camera.far,
+        inv_far: 1.0 / camera.far,
         look: *look,
         texture,
         instance,
@@ -290,12 +292,13 @@ fn draw_triangle(v: &[CamVertex; 3], t: &mut Target<'_, '_>) {
             }
             let (q0, q1, q2) = (w0 * iz[0], w1 * iz[1], w2 * iz[2]);
             let s = q0 + q1 + q2;
-            let z = 1.0 / s;
             let idx = base + px;
-            if z >= t.frame.depth[idx] || z > t.far {
+            // nearer means a larger 1 / depth; ties keep the part drawn first
+            if s <= t.frame.depth[idx] || s < t.inv_far {
                 continue;
             }
-            t.frame.depth[idx] = z;
+            t.frame.depth[idx] = s;
+            let z = 1.0 / s;
             t.frame.instance[idx] = t.instance;
             let (b0, b1, b2) = (q0 * z, q1 * z, q2 * z);
             let diffuse = if flat {
@@ -339,7 +342,6 @@ mod tests {
         let (mut rgb, mut depth, mut inst) = (vec![0u8; W * W * 3], vec![0f32; W * W], vec![0i32; W * W]);
         let mut frame = Frame { rgb: &mut rgb, depth: &mut depth, instance: &mut inst };
         scene.render(&cam, pose, &Shading::default(), None, true, &mut frame).unwrap();
-        frame.finish(cam.max_depth);
         (rgb, depth, inst)
     }
 
