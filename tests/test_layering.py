@@ -34,7 +34,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("perception", ("mgnav.perception",)),
     ("policy", ("mgnav.policy",)),
     ("agent", ("mgnav.memory", "mgnav.scene_setup", "mgnav.agent", "mgnav.scan_match", "mgnav.view_align", "mgnav.goal_object",
-               "mgnav.detour")),
+               "mgnav.detour", "mgnav.habitat.evaluation")),
     ("apps", ("mgnav.eval", "mgnav.viz", "mgnav.bench", "mgnav.cli_build", "mgnav.cli_localize", "mgnav.cli_demo",
               "mgnav.serve", "mgnav.client")),
     ("lab", ("mgnav.lab",)),

@@ -7,7 +7,7 @@ import json
 
 from mgnav.agent import VARIANTS
 from mgnav.embodiment import DEFAULT, PRESETS
-from mgnav.eval.config import AUTO_GOAL_PLACEMENT, BACKENDS, GOAL_PLACEMENT, LOCALIZATION, TASKS
+from mgnav.eval.config import AUTO_GOAL_PLACEMENT, BACKENDS, GOAL_PLACEMENT, LOCALIZATION, SIMULATORS, TASKS
 
 HELP = "evaluate MG-Nav (SR, SPL, SoftSPL) on built-in ImageNav / InstanceImageNav episodes, resumably"
 
@@ -47,6 +47,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the robot: a preset (%s) or a JSON file of Embodiment fields; the world renders with "
                              "its camera and moves with its body and actions, the agent reads its frames "
                              "(default: mgnav, the built-in robot)" % ", ".join(PRESETS))
+    parser.add_argument("--simulator", choices=SIMULATORS, default="builtin",
+                        help="builtin: the project's own world; habitat: habitat-sim (an official install, docs/habitat.md), "
+                             "the same tour -> memory -> episodes flow on its scenes")
+    parser.add_argument("--scene-dataset", metavar="FILE", help="habitat: the scene_dataset_config.json the scenes are in")
+    parser.add_argument("--scene-map", metavar="NAME=SEED,...", default="",
+                        help="habitat: scene names of --episodes-file (HM3D / MP3D) and the scene seeds they run as")
+    parser.add_argument("--tour-points", type=int, default=12, help="habitat: navmesh waypoints of each scene's tour")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -56,11 +63,16 @@ def run(args: argparse.Namespace) -> int:
     from mgnav.errors import ConfigError
     from mgnav.eval.config import EvalConfig, parse_seeds
     from mgnav.eval.runner import evaluate
+    from mgnav.habitat.datasets import parse_scene_map
 
     if not 1 <= args.workers <= 1024:
         raise ConfigError(f"--workers must be within [1, 1024], got {args.workers}")
     if args.policy != "shipped" and not Path(args.policy).is_file():
         raise ConfigError(f"--policy {args.policy!r} is neither 'shipped' nor an existing checkpoint file")
+    if args.simulator == "habitat":  # before the results folder is made: one line naming what is missing
+        from mgnav.habitat.evaluation import check_habitat_run
+
+        check_habitat_run(args.scene_dataset, args.episodes_file)
     config = EvalConfig(
         task=args.task,
         episodes=args.episodes,
@@ -77,9 +89,14 @@ def run(args: argparse.Namespace) -> int:
         localization=args.localization,
         goal_placement=args.goal_placement,
         embodiment=args.embodiment,
+        simulator=args.simulator,
+        scene_dataset=args.scene_dataset,
+        scene_map=parse_scene_map(args.scene_map),
+        tour_points=args.tour_points,
     )
     summary = evaluate(config, args.out, workers=args.workers, backend=args.backend,
                        ray_address=args.ray_address, cache=args.cache, progress=not args.no_progress)
     shown = {k: summary[k] for k in ("episodes", "sr", "spl", "soft_spl", "distance_to_goal") if k in summary}
     print(json.dumps(shown))
     return 0
+

@@ -13,6 +13,7 @@ from mgnav.sim.seeds import EVAL_SEED_START, parse_seeds  # noqa: F401  (re-expo
 TASKS = ("imagenav", "instance-imagenav")
 MAX_EPISODES = 1_000_000  # one run; a larger count is a typo (a million episodes take weeks on a cluster)
 BACKENDS = ("local", "ray")
+SIMULATORS = ("builtin", "habitat")  # habitat: habitat-sim behind the same episode interface (mgnav.habitat.evaluation)
 LOCALIZATION = ("visual", "start-pose")
 GOAL_PLACEMENT = ("auto", "depth", "local", "object", "view", "none")  # "auto" and the agent's LAST_LEGS
 # What "auto" means per task. InstanceImageNav goal images are close views of one object (0.4-1.3 m from it):
@@ -47,6 +48,10 @@ class EvalConfig:
     episodes_file: str | None = None
     extra: dict = field(default_factory=dict)
     embodiment: str | dict = "mgnav"  # the robot: a preset name, a JSON file (stored as its fields) or the fields
+    simulator: str = "builtin"  # the next four are habitat's (`--simulator habitat`, docs/habitat.md)
+    scene_dataset: str | None = None  # habitat-sim scene_dataset_config.json
+    scene_map: dict = field(default_factory=dict)  # habitat scene name -> scene seed (HM3D / MP3D episode files)
+    tour_points: int = 12  # navmesh waypoints of a habitat tour
 
     def __post_init__(self) -> None:
         robot = (Embodiment.from_dict(self.embodiment) if isinstance(self.embodiment, dict)
@@ -72,6 +77,12 @@ class EvalConfig:
         if self.variant == "policy-only" and self.goal_placement != "none":
             raise ConfigError(f"--goal-placement {self.goal_placement} has no effect on the policy-only variant, "
                               "which never places the goal; leave it at auto (or none)")
+        if self.simulator not in SIMULATORS:
+            raise ConfigError(f"unknown simulator {self.simulator!r}; expected one of {', '.join(SIMULATORS)}")
+        if self.simulator == "builtin" and (self.scene_dataset or self.scene_map or self.tour_points != 12):
+            raise ConfigError("--scene-dataset, --scene-map and --tour-points are for --simulator habitat")
+        if not 1 <= self.tour_points <= 1000:
+            raise ConfigError(f"--tour-points must be within [1, 1000], got {self.tour_points}")
         if not 1 <= self.max_steps <= 10_000:
             raise ConfigError(f"--max-steps must be within [1, 10000], got {self.max_steps}")
         if self.obstacles < 0:
@@ -116,4 +127,7 @@ class EvalConfig:
         d["scene_seeds"] = list(self.scene_seeds)
         if d["embodiment"] == DEFAULT.name:
             del d["embodiment"]  # folders written before embodiments existed hold the built-in robot's runs
+        if d["simulator"] == "builtin":  # likewise folders written before simulators could be chosen
+            for key in ("simulator", "scene_dataset", "scene_map", "tour_points"):
+                del d[key]
         return d

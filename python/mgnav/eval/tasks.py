@@ -43,7 +43,7 @@ def _file_episode_ids(config: EvalConfig) -> dict[int, list[str]]:
     from mgnav.habitat.datasets import load_episode_file  # the project's layout or habitat-lab's
 
     by_scene: dict[str, list[str]] = {}
-    for e in load_episode_file(config.episodes_file):
+    for e in load_episode_file(config.episodes_file, config.scene_map or None):
         by_scene.setdefault(e.scene_id, []).append(e.episode_id)
     return {seed: by_scene.get(scene_id(seed), []) for seed in config.scene_seeds}
 

@@ -67,7 +67,12 @@ class EpisodeWorker:
         if self._scene is not None:
             self._scene.close()
             self._scene = None
-        scene = prepare_scene(seed, self.setup(seed), encoder=self.encoder, cache=self.cache)
+        if self.config.simulator == "habitat":  # habitat-sim behind the same scene and env interface
+            from mgnav.habitat.evaluation import prepare_habitat_scene
+
+            scene = prepare_habitat_scene(seed, self.setup(seed), self.config, encoder=self.encoder, cache=self.cache)
+        else:
+            scene = prepare_scene(seed, self.setup(seed), encoder=self.encoder, cache=self.cache)
         scene.localizer  # noqa: B018  (built once per scene, not per episode)
         self._scene = scene
         return scene

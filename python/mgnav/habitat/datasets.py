@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from mgnav.embodiment import DEFAULT
-from mgnav.errors import EpisodeError
+from mgnav.errors import ConfigError, EpisodeError
 from mgnav.sim.categories import CATEGORIES
 from mgnav.sim.episodes import (
     Episode,
@@ -402,13 +402,40 @@ __all__ = [
     "HABITAT_SCHEMA", "HABITAT_LAYOUTS", "SEMANTIC_ID_OFFSET", "SCENE_DATASET_CONFIG",
     "check_fields", "check_habitat_dataset", "scene_path", "scene_seed_of", "to_habitat", "to_habitat_imagenav",
     "to_habitat_instance_imagenav", "save_habitat_episodes", "is_habitat_dataset", "from_habitat", "load_habitat_episodes",
-    "load_episode_file",
+    "load_episode_file", "habitat_scene_paths", "parse_scene_map",
 ]
 
 
-def load_episode_file(path: str | os.PathLike[str]) -> list[Episode]:
-    """Any episode file `mgnav eval --episodes-file` takes: the project's layout or habitat-lab's."""
+def load_episode_file(path: str | os.PathLike[str], scene_map: Mapping[str, int] | None = None) -> list[Episode]:
+    """Any episode file `mgnav eval --episodes-file` takes: the project's layout or habitat-lab's (its scenes
+    mapped to seeds by `scene_seed_of`, `scene_map` included)."""
     data = read_episode_json(path)
     if is_habitat_dataset(data):
-        return from_habitat(data, source=f"episode file {str(path)!r}")
+        return from_habitat(data, source=f"episode file {str(path)!r}", scene_map=scene_map)
     return episodes_from_json(data, path)
+
+
+def parse_scene_map(text: str) -> dict[str, int]:
+    """`--scene-map TEEsavR23oF=1000,2azQ1b91cZZ=1001`: habitat scene names and the scene seeds they run as."""
+    out: dict[str, int] = {}
+    for item in filter(None, (t.strip() for t in str(text).split(","))):
+        name, sep, seed = item.partition("=")
+        if not sep or not name.strip() or not seed.strip().isdigit():
+            raise ConfigError(f"--scene-map entry {item!r} is not NAME=SEED (e.g. TEEsavR23oF=1000)")
+        out[name.strip()] = int(seed)
+    return out
+
+
+def habitat_scene_paths(path: str | os.PathLike[str], scene_map: Mapping[str, int] | None = None) -> dict[int, str]:
+    """Scene seed -> the habitat `scene_id` (asset path) its episodes name in a habitat-lab episode file (empty
+    for a file in the project's layout, whose scenes are built-in names)."""
+    data = read_episode_json(path)
+    if not is_habitat_dataset(data):
+        return {}
+    out: dict[int, str] = {}
+    for ep in data["episodes"]:
+        sid = ep.get("scene_id") if isinstance(ep, dict) else None
+        seed = scene_seed_of(sid, scene_map) if isinstance(sid, str) else None
+        if seed is not None:
+            out.setdefault(seed, sid)
+    return out

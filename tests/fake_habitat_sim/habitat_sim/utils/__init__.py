@@ -1,0 +1,1 @@
+from habitat_sim.utils import common  # noqa: F401
