@@ -193,6 +193,20 @@ def test_tour_walks_the_navmesh_with_the_sims_actions(fake_hs, tmp_path):
     assert again.meta["scene_id"] == "mgnav_01000" and again.meta["scene_seed"] == SEED
 
 
+def test_categories_of_an_annotated_scene_come_from_its_semantic_names(fake_hs):
+    from mgnav.habitat.env import HabitatEnv
+    from mgnav.sim import generate_scene
+
+    scene = generate_scene(SEED)
+    fake_hs.SCENES[HM3D_SCENE] = scene
+    env = HabitatEnv(HM3D_SCENE, scene_seed=SEED)  # an HM3D name run as seed 1000: not a built-in scene
+    try:
+        assert env.builtin_seed is None and env.scene_seed == SEED
+        assert env.instance_categories.tolist() == scene.object_categories()
+    finally:
+        env.close()
+
+
 def _hm3d_episode_file(path: Path, n: int = 1) -> None:
     """One built-in ImageNav episode of scene 1000 in habitat-lab's layout, its scene named as an HM3D asset."""
     from mgnav.habitat.datasets import to_habitat_imagenav

@@ -161,7 +161,8 @@ class HabitatEnv:
         if self.max_steps < 1 or self.success_distance <= 0:
             raise InvalidInputError(f"max_steps >= 1 and success_distance > 0 needed, got {max_steps}, {success_distance}")
         self.scene_id = str(scene_id)
-        found = scene_seed_of(self.scene_id)
+        self.builtin_seed = scene_seed_of(self.scene_id)  # an exported built-in scene (None: HM3D, MP3D, ...)
+        found = self.builtin_seed
         self.scene_seed = int(scene_seed if scene_seed is not None else (found if found is not None else -1))
         shared = same_camera(self.embodiment, self.tour_embodiment)
         self._tour_prefix = "" if shared else TOUR_PREFIX
@@ -309,10 +310,10 @@ class HabitatEnv:
     def instance_categories(self) -> np.ndarray:
         """Category id per object id (the ground-truth segmenter's lookup): the built-in scene's, or from the
         scene's semantic annotation by category name (-1 where the project has no such category)."""
-        if self.scene_seed >= 0:
+        if self.builtin_seed is not None:
             from mgnav.sim.generate import generate_scene
 
-            return np.asarray(generate_scene(self.scene_seed).object_categories(), dtype=np.int32)
+            return np.asarray(generate_scene(self.builtin_seed).object_categories(), dtype=np.int32)
         from mgnav.sim.categories import CATEGORIES
 
         objects = getattr(getattr(self.sim, "semantic_scene", None), "objects", None) or []

@@ -102,11 +102,22 @@ def habitat_scene(seed: int, config) -> tuple[str, str]:
 
         paths = habitat_scene_paths(config.episodes_file, config.scene_map or None)
         if seed in paths:
-            return paths[seed], dataset
+            return resolve_scene_path(paths[seed]), dataset
     if config.scene_dataset is None:
         raise ConfigError(f"--simulator habitat: scene {scene_id(seed)} is a scene handle, and handles need --scene-dataset "
                           f"(the scene_dataset_config.json of `mgnav export habitat {seed} --out DIR`)")
     return scene_id(seed), dataset
+
+
+def resolve_scene_path(path: str) -> str:
+    """An episode file's scene path as habitat-lab resolves it: relative to `data/scene_datasets/` (its
+    default scenes_dir) unless it exists as given or already starts there."""
+    from mgnav.habitat.datasets import SCENES_PREFIX
+
+    if os.path.isabs(path) or path.startswith(SCENES_PREFIX) or os.path.exists(path):
+        return path
+    prefixed = SCENES_PREFIX + path
+    return prefixed if os.path.exists(prefixed) else path
 
 
 def _digest(*parts: Any) -> str:

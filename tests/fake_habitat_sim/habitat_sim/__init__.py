@@ -74,6 +74,29 @@ def _yaw(rotation) -> float:
     return 2.0 * math.atan2(rotation.y, rotation.w)
 
 
+class _Category:
+    def __init__(self, name: str) -> None:
+        self._name = name
+
+    def name(self, mapping: str = "") -> str:
+        return self._name
+
+
+class _SemanticObject:
+    def __init__(self, semantic_id: int, category: str) -> None:
+        self.semantic_id, self.id, self.category = semantic_id, f"obj_{semantic_id}", _Category(category)
+
+
+class _SemanticScene:
+    """habitat_sim's SemanticScene: `objects`, each with `semantic_id` and `category.name()` (semantic id =
+    object id + 1 in the fake, as in scenes `mgnav export habitat` writes)."""
+
+    def __init__(self, scene) -> None:
+        from mgnav.sim.categories import CATEGORIES
+
+        self.objects = [_SemanticObject(o.id + 1, CATEGORIES[o.category_id]) for o in scene.objects]
+
+
 class _Agent:
     """habitat_sim.Agent: get_state / set_state / act over the built-in world's motion."""
 
@@ -144,6 +167,7 @@ class Simulator:
         self.pathfinder = PathFinder(self._body)
         self.pathfinder.seed(config.sim_cfg.random_seed)
         self.agents = [_Agent(a, self) for a in config.agents]
+        self.semantic_scene = _SemanticScene(scene)
         self.closed = False
 
     def get_agent(self, agent_id: int) -> _Agent:
