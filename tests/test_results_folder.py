@@ -119,7 +119,7 @@ def test_episodes_file_ids_resume(tmp_path, monkeypatch):
     config = EvalConfig(task="imagenav", episodes=3, scene_seeds=(1000,), episodes_file="eps.json")
     episodes = [SimpleNamespace(scene_id=s, episode_id=e) for s, e in
                 [("mgnav_01000", "ep-a"), ("mgnav_01001", "other"), ("mgnav_01000", "ep-b"), ("mgnav_01000", "ep-c")]]
-    monkeypatch.setattr(mgnav.habitat.datasets, "load_episode_file", lambda path: episodes)
+    monkeypatch.setattr(mgnav.habitat.datasets, "load_episode_file", lambda path, scene_map=None: episodes)
     keys = [t.key for t in runner.plan_tasks(config)]
     assert keys == [("mgnav_01000", "ep-a"), ("mgnav_01000", "ep-b"), ("mgnav_01000", "ep-c")]
     assert [t.key for t in runner.plan_tasks(EvalConfig(task="imagenav", episodes=2, scene_seeds=(1000,)))] == \

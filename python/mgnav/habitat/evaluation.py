@@ -29,6 +29,9 @@ from mgnav.errors import ConfigError
 from mgnav.scene_setup import DEFAULT_RESOLUTION, PreparedScene, SceneSetup, scene_id
 
 
+TOUR_SEED = 0  # the tour's waypoints are the scene's, not the run's: runs of any --seed share one memory
+
+
 @dataclass(frozen=True)
 class SceneRef:
     """What the evaluation reads of a prepared scene's `scene` (`seed`, `scene_id`)."""
@@ -150,7 +153,7 @@ def prepare_habitat_scene(seed: int, setup: SceneSetup, config, *, encoder: Any,
                 encoder = load_encoder(encoder)
             mem_name = f"{encoder.name}-{setup.segmenter}-d{setup.spacing:g}-r{setup.radius:g}".replace("/", "_")
             memory_dir = cache / "memory" / key / mem_name
-            memory, tour = _memory(env, tours, memory_dir, encoder, segmenter, setup, cache, config.tour_points, config.seed)
+            memory, tour = _memory(env, tours, memory_dir, encoder, segmenter, setup, cache, config.tour_points)
         episodes = _episodes(seed, setup, config, cache)
     except BaseException:
         env.close()
@@ -159,14 +162,14 @@ def prepare_habitat_scene(seed: int, setup: SceneSetup, config, *, encoder: Any,
                                 cache=cache, tour_dir=tours, memory_dir=memory_dir, _tour=tour, env=env)
 
 
-def _memory(env, tour_dir: Path, memory_dir: Path, encoder, segmenter, setup: SceneSetup, cache: Path, points: int, seed: int):
+def _memory(env, tour_dir: Path, memory_dir: Path, encoder, segmenter, setup: SceneSetup, cache: Path, points: int):
     from mgnav.memory import GRAPH_FILE, SceneMemory, build_memory
     from mgnav.sim import Tour
     from mgnav.smg import SmgConfig
 
     if (memory_dir / GRAPH_FILE).exists():
         return SceneMemory.load(memory_dir), None
-    tour = Tour.load(tour_dir) if (tour_dir / "meta.json").exists() else env.record_tour(tour_dir, points=points, seed=seed)
+    tour = Tour.load(tour_dir) if (tour_dir / "meta.json").exists() else env.record_tour(tour_dir, points=points, seed=TOUR_SEED)
     memory = build_memory(tour, encoder, segmenter, SmgConfig(spacing=setup.spacing, radius=setup.radius),
                           cache_dir=cache / "embeddings", metadata={"scene_id": env.scene_id, "simulator": "habitat"})
     memory.save(memory_dir)
