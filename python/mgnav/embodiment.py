@@ -193,6 +193,10 @@ class Embodiment:
     def turn_radians(self) -> float:
         return math.radians(self.turn_angle)
 
+    def turns_for(self, degrees: float) -> int:
+        """Turns in place that sweep at least `degrees` (12 for a full turn at 30 degrees, 36 at 10)."""
+        return max(0, math.ceil(degrees / self.turn_angle - 1e-9))
+
     # ---- observations ----------------------------------------------------------------------------------------
 
     def depth_to_metres(self, depth: np.ndarray) -> np.ndarray:

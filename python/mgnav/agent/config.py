@@ -39,7 +39,9 @@ class LoopConfig:
 class PoseConfig:
     """The map pose of the odometry origin: a panorama match at the start, then tracking."""
 
-    initial_spin: int = 12  # views taken turning in place at the start, for global localization (0: none)
+    initial_spin: int = 12  # views taken turning in place at the start, for global localization (0: none), at
+    # the built-in robot's turn angle (12 x 30 degrees: a full turn); a robot turning by other angles takes the
+    # views that sweep the same angle (`PoseTracker.spin_views`)
     panorama_min_inliers: float = 0.5  # panorama match quality below which the keyframe guess is used instead
     first_fix_min_inliers: float = 0.5  # quality a tracked view needs to replace a keyframe guess (when the
     # panorama gave no pose); below it a tracked view is ignored

@@ -15,7 +15,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from mgnav.embodiment import Embodiment
+from mgnav.embodiment import DEFAULT, Embodiment
 from mgnav.errors import InvalidInputError
 
 
@@ -27,7 +27,9 @@ def model_input_size(policy: Any) -> tuple[int, int] | None:
     return int(size[0]), int(size[1])
 
 
-UNITS_FRAMES = 12  # views of an episode whose depth together must look metric (see FramePrep._check_units)
+# Views of an episode whose depth together must look metric (see FramePrep._check_units): a full turn in place,
+# the built-in robot's here; `FramePrep.units_frames` is its own robot's.
+UNITS_FRAMES = DEFAULT.turns_for(360.0)
 
 
 class FramePrep:
@@ -36,6 +38,7 @@ class FramePrep:
     def __init__(self, embodiment: Embodiment, size: tuple[int, int] | None) -> None:
         self.embodiment = embodiment
         self.size = size  # (H, W); None keeps every frame's own size
+        self.units_frames = embodiment.turns_for(360.0)
         self.reset()
 
     def observation(self, observation: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, Any]:
@@ -61,7 +64,7 @@ class FramePrep:
         if e.normalized_depth:
             e.check_depth(depth, "observation['depth']")  # a reading above 1 already proves the units wrong
             return
-        if self._seen >= UNITS_FRAMES:
+        if self._seen >= self.units_frames:
             return
         # A metric camera facing a wall reads below 1 m, so one frame proves nothing: the first views of an
         # episode (the initial spin turns all the way round) must reach past 1 m somewhere.
@@ -72,8 +75,8 @@ class FramePrep:
         if finite.size:
             self._lo, self._hi = min(self._lo, float(finite.min())), max(self._hi, float(finite.max()))
         self._seen += 1
-        if self._seen == UNITS_FRAMES and np.isfinite(self._hi):
-            e.check_depth(np.array([self._lo, self._hi], np.float32), f"depth of the first {UNITS_FRAMES} views")
+        if self._seen == self.units_frames and np.isfinite(self._hi):
+            e.check_depth(np.array([self._lo, self._hi], np.float32), f"depth of the first {self.units_frames} views")
 
     def goal(self, rgb: np.ndarray) -> np.ndarray:
         """An RGB frame (observation or goal image) at the input size (area-resized, as training sees)."""

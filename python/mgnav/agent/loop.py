@@ -75,6 +75,11 @@ class MGNavAgent:
             localizer = localizer.for_embodiment(self.embodiment)
         self.localizer = localizer
         self.frames = FramePrep(self.embodiment, model_input_size(policy))
+        from mgnav.policy.tracking import TrackingConfig
+
+        # Steps toward a waypoint are the robot's own: aim one step ahead, turn when off by over half a turn.
+        self.tracking = TrackingConfig(lookahead_m=self.embodiment.forward_step,
+                                       turn_threshold_deg=self.embodiment.turn_angle / 2)
         if hasattr(policy, "set_embodiment"):
             policy.set_embodiment(self.embodiment)
         self._pending_start = None  # start_pose of a reset() without a goal (habitat-lab style)
@@ -118,7 +123,7 @@ class MGNavAgent:
                 self.graph.unblock_edge(a, b)
         self.scheduler.reset()
         self.policy.reset()
-        ep.pose = PoseTracker(c.pose, ep, self.memory, self.localizer, start_pose)
+        ep.pose = PoseTracker(c.pose, ep, self.memory, self.localizer, start_pose, self.embodiment)
         ep.progress = Progress(c.progress, ep, self)
         if c.variant == "policy-only":  # the foundation policy alone: no graph, so no goal to place
             ep.leg = NoLastLeg(self, ep)
@@ -247,7 +252,7 @@ class MGNavAgent:
         ep = self.episode
         s = ep.state
         if not local_due and ep.waypoints is not None:
-            return waypoints_to_action(ep.waypoints)  # between policy calls, keep tracking the last plan
+            return waypoints_to_action(ep.waypoints, self.tracking)  # between policy calls, keep tracking the last plan
         target = ep.progress.target()
         with ep.timed("policy"):
             if s.mode == "point-goal" and target is not None:
@@ -263,7 +268,7 @@ class MGNavAgent:
             if ep.leg.at_stop(rgb, depth):
                 return self._local_step(rgb, depth, True)  # drive the hop (or stop if already there)
             return STOP
-        return waypoints_to_action(step.waypoints)
+        return waypoints_to_action(step.waypoints, self.tracking)
 
 
 def _check_rgb(image, name: str) -> np.ndarray:

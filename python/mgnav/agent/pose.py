@@ -13,6 +13,7 @@ import numpy as np
 from mgnav import frames
 from mgnav.agent.config import PoseConfig
 from mgnav.agent.state import Episode
+from mgnav.embodiment import DEFAULT, Embodiment
 from mgnav.errors import InvalidInputError
 
 
@@ -29,10 +30,15 @@ def odometry_pose(observation: dict[str, Any]) -> tuple[float, float, float]:
 class PoseTracker:
     """One episode's map pose of the odometry origin (`episode.state.map_from_odom`). `localizer` gives metric
     poses (`global_pose(views)`, `track(depth, belief)`), None without a scan map; `start_pose`, a map-frame
-    (x, z, yaw), is an oracle for ablations and is never overridden."""
+    (x, z, yaw), is an oracle for ablations and is never overridden. `embodiment` sets the spin: as many turns
+    as sweep `initial_spin` built-in turns, of which the views about one built-in turn apart are matched (the
+    panorama the matcher was tuned on, at the same cost)."""
 
-    def __init__(self, config: PoseConfig, episode: Episode, memory, localizer, start_pose=None) -> None:
+    def __init__(self, config: PoseConfig, episode: Episode, memory, localizer, start_pose=None,
+                 embodiment: Embodiment = DEFAULT) -> None:
         self.config = config
+        self.spin_views = embodiment.turns_for(config.initial_spin * DEFAULT.turn_angle)
+        self.match_every = max(1, round(DEFAULT.turn_angle / embodiment.turn_angle))
         self.episode = episode
         self.memory = memory
         self.localizer = localizer
@@ -44,7 +50,7 @@ class PoseTracker:
 
     def start_spin(self) -> None:
         """Turns in place for a panorama first, unless the start pose is given or nothing can match it."""
-        if not self.oracle and self.config.initial_spin > 1 and self.localizer is not None:
+        if not self.oracle and self.spin_views > 1 and self.localizer is not None:
             self.spin = []
 
     def spinning(self, rgb: np.ndarray, depth, odom) -> bool:
@@ -53,9 +59,9 @@ class PoseTracker:
         if self.spin is None:
             return False
         self.spin.append((rgb, depth, odom))
-        if len(self.spin) < self.config.initial_spin:
+        if len(self.spin) < self.spin_views:
             return True
-        views, self.spin = self.spin, None
+        views, self.spin = self.spin[::self.match_every], None
         with self.episode.timed("pose"):
             found = self.localizer.global_pose([(d, o) for _, d, o in views])
         if found is not None and found[1] >= self.config.panorama_min_inliers:

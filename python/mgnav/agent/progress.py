@@ -12,6 +12,7 @@ import numpy as np
 
 from mgnav.agent.config import ProgressConfig
 from mgnav.agent.state import Episode
+from mgnav.embodiment import DEFAULT
 
 if TYPE_CHECKING:
     from mgnav.agent.loop import MGNavAgent
@@ -28,6 +29,10 @@ class Progress:
         self.agent = agent
         self.ref: tuple[int, float, int] | None = None  # (next node, best distance, at step)
         self.detour: tuple[int, np.ndarray, int] | None = None  # (toward node or -1, way, planned at step)
+        # The step counts are the built-in robot's: a robot with finer turns gets the extra steps of turning
+        # round (half a full turn), so turning toward the node is not taken for a stall.
+        e = getattr(agent, "embodiment", DEFAULT)
+        self.turn_slack = max(0, e.turns_for(180.0) - DEFAULT.turns_for(180.0))
 
     def forget(self) -> None:
         """A new target: progress and detour start over."""
@@ -57,7 +62,7 @@ class Progress:
             self.ref = (nxt, dist, ep.steps)
             return
         detouring = self.detour is not None and self.detour[0] == nxt
-        patience = c.detour_steps if c.detour and not detouring else c.stall_steps
+        patience = (c.detour_steps if c.detour and not detouring else c.stall_steps) + self.turn_slack
         if ep.steps - self.ref[2] < patience:
             return
         self.ref = None

@@ -42,7 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "up to it; none: the image-goal policy drives the last leg, as in the paper; auto "
                              "(default): the task's choice (%s)"
                              % ", ".join(f"{t}: {g}" for t, g in AUTO_GOAL_PLACEMENT.items()))
-    parser.add_argument("--max-steps", type=int, default=DEFAULT.max_steps, help="episode step limit (Habitat: 500)")
+    parser.add_argument("--max-steps", type=int, default=None,
+                        help="episode step limit (default: the embodiment's, %d for the built-in robot)" % DEFAULT.max_steps)
     parser.add_argument("--embodiment", default="mgnav", metavar="NAME|FILE",
                         help="the robot: a preset (%s) or a JSON file of Embodiment fields; the world renders with "
                              "its camera and moves with its body and actions, the agent reads its frames "

@@ -36,7 +36,7 @@ class EvalConfig:
     segmenter: str = "default"
     policy: str = "shipped"
     resolution: int = DEFAULT.depth_width
-    max_steps: int = DEFAULT.max_steps
+    max_steps: int | None = None  # None: the embodiment's step limit (config.json stores the resolved value)
     localization: str = "visual"  # "visual": retrieval + scan matching; "start-pose": the start pose on the map is given
     goal_placement: str = "auto"  # "depth": the goal image placed on the tour's scan map by its predicted depth,
     # and on the agent's own recent scans at a policy stop; "local": only the latter; "object": the goal
@@ -53,6 +53,8 @@ class EvalConfig:
                  else Embodiment.resolve(self.embodiment))
         if not isinstance(self.embodiment, dict) and self.embodiment not in PRESETS:
             object.__setattr__(self, "embodiment", robot.to_dict())  # a file's numbers, so edits make a new run
+        if self.max_steps is None:
+            object.__setattr__(self, "max_steps", robot.max_steps)
         if robot != DEFAULT and self.resolution != DEFAULT.depth_width:
             raise ConfigError("--resolution is the built-in robot's camera side; another embodiment brings its own camera")
         if self.task not in TASKS:

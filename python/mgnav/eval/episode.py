@@ -1,16 +1,28 @@
 """One evaluation episode: the agent of a configuration driven through one episode of a prepared scene in the
-built-in world, and the record of what happened (the line `mgnav eval` appends to `episodes.jsonl`)."""
+built-in world, and the record of what happened (the line `mgnav eval` appends to `episodes.jsonl`).
+
+Episodes are generated for the built-in robot; another body (`--embodiment`) may not fit where one starts (a
+taller body under a shelf, a wider one against a wall). Such a start is moved to the nearest point of that body's
+navigable space within `START_SNAP_M`, same yaw (`start_moved_m` in the record); an episode whose start finds no
+such point, or whose goal that body cannot reach, is recorded as failed with `skipped` saying why, and the run goes
+on. Success, SPL and SoftSPL are measured on the evaluated body's own navigable space (its world's grid)."""
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import time
 from typing import Any, Protocol
 
 import numpy as np
 
 from mgnav.embodiment import DEFAULT
+from mgnav.errors import EpisodeError, SceneError
 from mgnav.eval.config import EvalConfig
 from mgnav.scene_setup import PreparedScene
+
+
+START_SNAP_M = 0.5  # metres a start may move onto the evaluated body's navigable space (a few body radii)
 
 
 class Models(Protocol):
@@ -42,14 +54,22 @@ def run_episode(config: EvalConfig, scene: PreparedScene, index: int, models: Mo
     seed = scene.scene.seed
     robot = config.robot
     world = scene.world_for(robot)
+    t0 = time.perf_counter()
+    fitted = fit_start(world, episode)
+    if isinstance(fitted, str):
+        return skipped_record(config, scene, episode, fitted)
+    episode, moved = fitted
     env = NavEnv(task=config.task, scene_seeds=(seed,), resolution=None if robot != DEFAULT else config.resolution,
                  max_steps=config.max_steps, obstacles=config.obstacles, embodiment=robot)
+    try:
+        obs, info = env.reset(seed=episode_seed(config.seed, seed, index),
+                              options={"episode": episode, "world": world})
+    except (EpisodeError, SceneError) as exc:  # e.g. the goal is out of this body's reach
+        world.clear_obstacles()
+        return skipped_record(config, scene, episode, str(exc), moved)
+    world_s = time.perf_counter() - t0
     agent = make_agent(config, scene, models, env.embodiment)
     goal_key = env.goal_key
-    t0 = time.perf_counter()
-    obs, info = env.reset(seed=episode_seed(config.seed, seed, index),
-                          options={"episode": episode, "world": world})
-    world_s = time.perf_counter() - t0
     start_pose = None
     if config.localization == "start-pose":
         start_pose = (episode.start_position[0], episode.start_position[2], episode.start_yaw)
@@ -70,7 +90,68 @@ def run_episode(config: EvalConfig, scene: PreparedScene, index: int, models: Mo
         done = terminated or truncated
     obstacles = [[round(v, 3) for v in part.footprint_aabb()] for parts in world.obstacles for part in parts]
     world.clear_obstacles()
-    return _record(config, scene, episode, info, agent, first_plan, obstacles, world_s, positions)
+    record = _record(config, scene, episode, info, agent, first_plan, obstacles, world_s, positions)
+    if moved:
+        record["start_moved_m"] = round(moved, 3)
+    return record
+
+
+def nearest_start(world, position, max_shift: float = START_SNAP_M) -> np.ndarray | None:
+    """The navigable, collision-free point of `world`'s body nearest to `position` within `max_shift` metres
+    (a grid cell centre at the start's floor height), None when there is none. Deterministic: ties go to the
+    first cell in row-major order."""
+    p = np.asarray(position, dtype=np.float64).reshape(3)
+    grid = world.grid
+    res = float(grid.resolution)
+    centre = np.asarray(grid.to_cell(np.array([[p[0], p[2]]])), dtype=np.int64)[0]
+    reach = int(math.ceil(max_shift / res)) + 1
+    h, w = world.navigable.shape
+    r0, r1 = max(0, centre[0] - reach), min(h, centre[0] + reach + 1)
+    c0, c1 = max(0, centre[1] - reach), min(w, centre[1] + reach + 1)
+    cells = np.argwhere(world.navigable[r0:r1, c0:c1]) + np.array([r0, c0])
+    if not len(cells):
+        return None
+    xz = np.asarray(grid.to_world(cells.astype(np.int64)), dtype=np.float64)
+    dist = np.hypot(xz[:, 0] - p[0], xz[:, 1] - p[2])
+    for k in np.argsort(dist, kind="stable"):
+        if dist[k] > max_shift:
+            break
+        q = np.array([xz[k, 0], p[1], xz[k, 1]])
+        if world.is_navigable(q) and not world.collides(q):
+            return q
+    return None
+
+
+def fit_start(world, episode, max_shift: float = START_SNAP_M):
+    """(episode, metres its start moved) for `world`'s body: the episode itself when its start is navigable
+    there, else a copy starting at `nearest_start`; a reason (str) when no point is near enough."""
+    if world.is_navigable(episode.start_position):
+        return episode, 0.0
+    q = nearest_start(world, episode.start_position, max_shift)
+    if q is None:
+        return (f"start {[round(float(v), 3) for v in episode.start_position]} is off the navigable space of "
+                f"embodiment {world.embodiment.name!r} and no navigable point lies within {max_shift} m")
+    moved = float(np.hypot(q[0] - episode.start_position[0], q[2] - episode.start_position[2]))
+    return dataclasses.replace(episode, start_position=[float(v) for v in q]), moved
+
+
+def skipped_record(config: EvalConfig, scene: PreparedScene, episode, reason: str, moved: float = 0.0) -> dict[str, Any]:
+    """The record of an episode the evaluated body cannot run: a failure (success, SPL and SoftSPL 0), its
+    reason in `skipped`, the same keys as a run episode's so tables and comparisons read it."""
+    record = {
+        "scene_id": episode.scene_id, "episode_id": episode.episode_id, "task": config.task,
+        "variant": config.variant, "success": 0.0, "spl": 0.0, "soft_spl": 0.0, "distance_to_goal": None,
+        "start_distance": None, "path_length": 0.0, "steps": 0, "collisions": 0, "called_stop": False,
+        "goal_node": None, "goal_score": 0.0, "goal_placed": False, "goal_inliers": 0.0, "local_goals": [],
+        "goal_object": False, "approaches": [], "view_alignments": [], "relocalizations": 0, "replans": 0,
+        "blocked_edges": [], "detours": [], "node_path": [], "memory": scene.memory_key, "obstacles": [],
+        "goal_points": [[round(float(p[0]), 3), round(float(p[2]), 3)] for p in episode.success_points()],
+        "time_s": {}, "trajectory": [[round(float(episode.start_position[0]), 3), round(float(episode.start_position[2]), 3)]],
+        "estimated_trajectory": [], "skipped": reason,
+    }
+    if moved:
+        record["start_moved_m"] = round(moved, 3)
+    return record
 
 
 def _record(config: EvalConfig, scene: PreparedScene, episode, info: dict, agent, first_plan: list[int],
