@@ -69,7 +69,7 @@ def _agent(e: Embodiment | str | None = None) -> tuple[MGNavAgent, RecordingPoli
 
 def test_habitat_style_reset_reads_the_goal_from_the_first_observation():
     agent, policy = _agent("habitat-hm3d-iin")
-    assert policy.embodiment == HM3D and agent.embodiment == HM3D
+    assert agent.embodiment == HM3D and policy.embodiment == agent.view  # the frames it is given: model-sized
     agent.reset()
     obs = _obs(HM3D)
     agent.act(obs)
@@ -113,9 +113,9 @@ def test_normalised_depth_with_a_metric_embodiment_is_refused_naming_the_fix():
 
 
 def test_geometry_reads_the_embodiments_camera():
-    tall = DEFAULT.replace(name="tall", sensor_height=1.31, depth_hfov=120.0)
+    tall = DEFAULT.replace(name="tall", sensor_height=1.31, depth_hfov=80.0)  # narrower than the models': not cropped
     scan = ScanConfig().for_embodiment(tall)
-    assert (scan.hfov_deg, scan.camera_height) == (120.0, 1.31)
+    assert (scan.hfov_deg, scan.camera_height) == (80.0, 1.31)
     loc = ScanLocalizer(np.random.default_rng(0).uniform(-2, 2, (200, 2)), np.zeros((1, 2)))
     assert loc.for_embodiment(DEFAULT) is loc and loc.for_embodiment(tall).config == scan
     agent, _ = _agent(tall)

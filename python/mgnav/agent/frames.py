@@ -1,15 +1,19 @@
 """What the agent reads of an observation: its robot's frames, checked, in metres, at the models' input size.
 
-The shipped models take square frames of one size (the policy card's `obs_size`, 128 x 128 at 90 degrees).
-Another camera's frames are resized to it, never cropped: a resize keeps the horizontal field of view, so every
-geometric reader (scan matcher, critic, goal watches) uses the embodiment's hfov with the width of the frame it
-reads and gets that frame's true intrinsics. Depth that arrives normalised is converted to metres with the
-embodiment's range; depth that looks normalised while the embodiment says metres is refused
-(`Embodiment.check_depth`). Frames already at the input size pass through untouched.
+The shipped models take square frames of one size and field of view (the policy card's `obs_size`, 128 x 128,
+and its `hfov`, else the built-in camera's 90 degrees they were trained at). A camera wider than that is cropped
+to its central part of the model's field of view (and the model's aspect), then resized, so the models see
+objects at the scale they were trained on; a narrower camera is only resized (it cannot be widened: its frames
+reach the models zoomed in). `FramePrep.view` is the embodiment of the frames it delivers (the crop's field of
+view, the model's size), and every geometric reader of those frames (scan matcher, critic, goal watches) is given
+it, so each uses the true intrinsics of the frame it reads. Depth that arrives normalised is converted to metres
+with the embodiment's range; depth that looks normalised while the embodiment says metres is refused
+(`Embodiment.check_depth`). Frames already at the input size and field of view pass through untouched.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import cv2
@@ -27,6 +31,39 @@ def model_input_size(policy: Any) -> tuple[int, int] | None:
     return int(size[0]), int(size[1])
 
 
+def model_input_hfov(policy: Any) -> float | None:
+    """Horizontal field of view (degrees) the policy's models were trained at: its card's `hfov`, else the
+    built-in camera's (the shipped models'); None for a policy without a card (frames pass as they are)."""
+    config = getattr(policy, "config", None)
+    if getattr(config, "obs_size", None) is None:
+        return None
+    return float(getattr(config, "hfov", DEFAULT.rgb_hfov))
+
+
+def crop_box(shape: tuple[int, ...], hfov: float, to_hfov: float, aspect: float) -> tuple[int, int, int, int]:
+    """(top, left, height, width) of the centred part of a frame of `shape` (H, W, ...) at `hfov` that spans
+    about `to_hfov` degrees with height / width `aspect`; the whole frame when it is not wider. The box keeps
+    the frame's centre (same parity), so its principal point stays centred."""
+    h, w = int(shape[0]), int(shape[1])
+    if to_hfov >= hfov:
+        return 0, 0, h, w
+    cw = w * math.tan(math.radians(to_hfov) / 2) / math.tan(math.radians(hfov) / 2)
+    ch = min(float(h), cw * aspect)
+
+    def centred(n: int, want: float) -> int:
+        return max(1, n - 2 * round((n - want) / 2))
+
+    bh, bw = centred(h, ch), centred(w, cw)
+    return (h - bh) // 2, (w - bw) // 2, bh, bw
+
+
+def box_hfov(width: int, box_width: int, hfov: float) -> float:
+    """Horizontal field of view of `box_width` central pixels of a `width`-pixel frame at `hfov` degrees."""
+    if box_width == width:
+        return hfov  # exactly: an uncropped frame keeps the embodiment's number
+    return math.degrees(2 * math.atan(box_width / width * math.tan(math.radians(hfov) / 2)))
+
+
 # Views of an episode whose depth together must look metric (see FramePrep._check_units): a full turn in place,
 # the built-in robot's here; `FramePrep.units_frames` is its own robot's.
 UNITS_FRAMES = DEFAULT.turns_for(360.0)
@@ -35,10 +72,38 @@ UNITS_FRAMES = DEFAULT.turns_for(360.0)
 class FramePrep:
     """Turns observations of `embodiment` into the (rgb, metric depth, instance ids) the agent's parts read."""
 
-    def __init__(self, embodiment: Embodiment, size: tuple[int, int] | None) -> None:
-        self.embodiment = embodiment
+    def __init__(self, embodiment: Embodiment, size: tuple[int, int] | None, hfov: float | None = None) -> None:
+        """`size` (H, W) and `hfov` are the models' input (`model_input_size`, `model_input_hfov`); None keeps
+        every frame's own size / field of view."""
+        self.embodiment = e = embodiment
         self.size = size  # (H, W); None keeps every frame's own size
-        self.units_frames = embodiment.turns_for(360.0)
+        self.hfov = hfov if size is not None else None  # without a size nothing is cropped either
+        self.units_frames = e.turns_for(360.0)
+        self.view = self._view()
+        self.reset()
+
+    def _view(self) -> Embodiment:
+        """The embodiment of the delivered frames: cropped fields of view (computed on the embodiment's own
+        frame sizes), the models' input size."""
+        e = self.embodiment
+        if self.size is None:
+            return e
+        rgb_hfov = box_hfov(e.rgb_width, self._box((e.rgb_height, e.rgb_width), e.rgb_hfov)[3], e.rgb_hfov)
+        depth_hfov = box_hfov(e.depth_width, self._box((e.depth_height, e.depth_width), e.depth_hfov)[3], e.depth_hfov)
+        h, w = self.size
+        return e.replace(rgb_width=w, rgb_height=h, depth_width=w, depth_height=h, rgb_hfov=rgb_hfov,
+                         depth_hfov=depth_hfov)
+
+    def _box(self, shape: tuple[int, ...], hfov: float) -> tuple[int, int, int, int]:
+        if self.hfov is None or self.size is None:
+            return 0, 0, int(shape[0]), int(shape[1])
+        return crop_box(shape, hfov, self.hfov, self.size[0] / self.size[1])
+
+    def _crop(self, a: np.ndarray, hfov: float) -> np.ndarray:
+        top, left, bh, bw = self._box(a.shape, hfov)
+        if (bh, bw) == a.shape[:2]:
+            return a
+        return a[top:top + bh, left:left + bw]
         self.reset()
 
     def observation(self, observation: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, Any]:
@@ -47,13 +112,27 @@ class FramePrep:
             raise InvalidInputError("observation has no 'depth'")
         self._check_units(observation["depth"])
         rgb = self.goal(np.asarray(observation["rgb"]))
-        depth = self.embodiment.depth_to_metres(observation["depth"])
+        depth = self._crop(self.embodiment.depth_to_metres(observation["depth"]), self.embodiment.depth_hfov)
         if self.size is not None and depth.shape[:2] != self.size:
             # Nearest keeps every reading a real one (no mixed depths at edges), so geometry stays exact.
             flat = depth[..., 0] if depth.ndim == 3 else depth
-            depth = cv2.resize(flat, (self.size[1], self.size[0]), interpolation=cv2.INTER_NEAREST)[..., None]
+            depth = cv2.resize(np.ascontiguousarray(flat), (self.size[1], self.size[0]), interpolation=cv2.INTER_NEAREST)[..., None]
         instances = observation.get("instance")
         return rgb, depth, None if instances is None else self.labels(instances)
+
+    def depth_on_rgb(self, depth: np.ndarray) -> np.ndarray:
+        """A delivered depth frame seen through the delivered RGB frame's camera (both cameras sit at one place
+        and look one way: a depth camera wider than the RGB one is cropped to the RGB's field of view and resized
+        to its size), so pixel masks of the RGB frame index it; at `view.rgb_hfov`. The frame itself when the
+        cameras agree (or the RGB camera is the wider one, which a crop cannot fix)."""
+        v = self.view
+        if v.rgb_hfov >= v.depth_hfov:
+            return depth
+        top, left, bh, bw = crop_box(depth.shape, v.depth_hfov, v.rgb_hfov, v.rgb_height / v.rgb_width)
+        flat = depth[top:top + bh, left:left + bw]
+        flat = flat[..., 0] if flat.ndim == 3 else flat
+        out = cv2.resize(np.ascontiguousarray(flat), (v.rgb_width, v.rgb_height), interpolation=cv2.INTER_NEAREST)
+        return out[..., None] if depth.ndim == 3 else out
 
     def reset(self) -> None:
         """A new episode: the units check starts over."""
@@ -80,13 +159,16 @@ class FramePrep:
 
     def goal(self, rgb: np.ndarray) -> np.ndarray:
         """An RGB frame (observation or goal image) at the input size (area-resized, as training sees)."""
+        rgb = self._crop(rgb, self.embodiment.rgb_hfov)
         if self.size is None or rgb.shape[:2] == self.size:
             return rgb
-        return cv2.resize(rgb, (self.size[1], self.size[0]), interpolation=cv2.INTER_AREA)
+        return cv2.resize(np.ascontiguousarray(rgb), (self.size[1], self.size[0]), interpolation=cv2.INTER_AREA)
 
     def labels(self, ids: Any) -> np.ndarray:
         """A per-pixel id image (instances) at the input size: nearest, so ids are never blended."""
         a = np.asarray(ids)
+        if a.ndim == 2:
+            a = self._crop(a, self.embodiment.rgb_hfov)  # the RGB camera's buffer
         if self.size is None or a.shape[:2] == self.size or a.ndim != 2:
             return a
         return cv2.resize(a.astype(np.int32), (self.size[1], self.size[0]), interpolation=cv2.INTER_NEAREST)

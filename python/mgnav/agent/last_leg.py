@@ -192,7 +192,9 @@ class ObjectWatch(NoLastLeg, _Approach):
         if self.goal is None or not self.watching():
             return False
         c, s = self.config.object, self.episode.state
-        sighting = self.goal.find(*self.agent.view_objects(rgb, instance_ids), depth, self.agent.embodiment.depth_hfov)
+        # the masks are the RGB camera's: depth seen through it
+        depth = self.agent.frames.depth_on_rgb(depth)
+        sighting = self.goal.find(*self.agent.view_objects(rgb, instance_ids), depth, self.agent.view.rgb_hfov)
         if sighting is None or sighting.similarity < c.min_similarity:
             return False
         if sighting.distance <= c.stop_distance:
@@ -222,7 +224,7 @@ class ViewWatch(MapPlacement, _Approach):
 
         c = self.config.view
         with self.episode.timed("goal placement"):
-            aligner = GoalViewAligner(goal_rgb, self.goal_depth, self.agent.embodiment.rgb_hfov)
+            aligner = GoalViewAligner(goal_rgb, self.goal_depth, self.agent.view.rgb_hfov)
         self.goal_view = GoalViewWatch(aligner, c.min_score, c.confirm_radius)
         self.episode.state.view_alignments = self.goal_view.log
 
@@ -242,8 +244,8 @@ class ViewWatch(MapPlacement, _Approach):
         if s.map_pose is None or self.aligned_at == ep.steps:  # (this view has been aligned already)
             return False
         self.aligned_at = ep.steps
-        with ep.timed("goal placement"):
-            goal = self.goal_view.update(rgb, depth, s.map_pose)
+        with ep.timed("goal placement"):  # the goal view's camera is the RGB one: depth seen through it
+            goal = self.goal_view.update(rgb, self.agent.frames.depth_on_rgb(depth), s.map_pose)
         if goal is None:
             return False
         return self.hop_to(goal, self.goal_view.log[-1][3])

@@ -17,7 +17,7 @@ import numpy as np
 
 from mgnav import frames
 from mgnav.agent.config import RETRIEVAL_MODE, AgentConfig
-from mgnav.agent.frames import FramePrep, model_input_size
+from mgnav.agent.frames import FramePrep, model_input_hfov, model_input_size
 from mgnav.agent.last_leg import LAST_LEGS, NoLastLeg
 from mgnav.agent.pose import PoseTracker, odometry_pose
 from mgnav.agent.progress import Progress
@@ -70,18 +70,20 @@ class MGNavAgent:
         if localizer is None:
             localizer = ScanLocalizer.for_memory(memory)
         self.embodiment = Embodiment.resolve(embodiment) if embodiment is not None else DEFAULT
-        self.scan_config = ScanConfig().for_embodiment(self.embodiment)
+        self.frames = FramePrep(self.embodiment, model_input_size(policy), model_input_hfov(policy))
+        # The frames the parts read may be cropped (a wide camera): geometry uses their own field of view.
+        self.view = self.frames.view
+        self.scan_config = ScanConfig().for_embodiment(self.view)
         if isinstance(localizer, ScanLocalizer):
-            localizer = localizer.for_embodiment(self.embodiment)
+            localizer = localizer.for_embodiment(self.view)
         self.localizer = localizer
-        self.frames = FramePrep(self.embodiment, model_input_size(policy))
         from mgnav.policy.tracking import TrackingConfig
 
         # Steps toward a waypoint are the robot's own: aim one step ahead, turn when off by over half a turn.
         self.tracking = TrackingConfig(lookahead_m=self.embodiment.forward_step,
                                        turn_threshold_deg=self.embodiment.turn_angle / 2)
         if hasattr(policy, "set_embodiment"):
-            policy.set_embodiment(self.embodiment)
+            policy.set_embodiment(self.view)
         self._pending_start = None  # start_pose of a reset() without a goal (habitat-lab style)
         c = self.config.loop
         self.scheduler = DualFrequencyScheduler(c.t_global, c.t_local, c.confidence_threshold, c.hysteresis)

@@ -70,18 +70,18 @@ class NavEnv(gym.Env):
             e = e.replace(rgb_width=side, rgb_height=h_side, depth_width=side, depth_height=h_side,
                           rgb_hfov=e.rgb_hfov if hfov is None else float(hfov),
                           depth_hfov=e.depth_hfov if hfov is None else float(hfov))
-        # The built-in world renders RGB and depth with one camera, the depth sensor's: say so to the agent.
-        self.embodiment = e.replace(rgb_width=e.depth_width, rgb_height=e.depth_height, rgb_hfov=e.depth_hfov)
+        self.embodiment = e  # RGB and depth each with its own camera (`World.rgb_camera`, `World.camera`)
         self.resolution, self.hfov = e.depth_width, e.depth_hfov  # kept for callers that read them
         self.max_steps, self.success_distance, self.obstacles = int(max_steps), float(success_distance), int(obstacles)
         self.render_mode = render_mode
         self.goal_key = "imagegoal" if self.task == "imagenav" else "instance_imagegoal"
-        h, w = e.depth_height, e.depth_width
+        h, w = e.rgb_height, e.rgb_width
         self._max_depth = e.max_depth
         self.observation_space = spaces.Dict(
             {
                 "rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
-                "depth": spaces.Box(0.0, 1.0 if e.normalized_depth else self._max_depth, (h, w, 1), np.float32),
+                "depth": spaces.Box(0.0, 1.0 if e.normalized_depth else self._max_depth,
+                                    (e.depth_height, e.depth_width, 1), np.float32),
                 self.goal_key: spaces.Box(0, 255, (h, w, 3), np.uint8),
                 "gps": spaces.Box(-GPS_RANGE, GPS_RANGE, (2,), np.float32),
                 "compass": spaces.Box(-np.pi, np.pi, (1,), np.float32),
@@ -134,9 +134,11 @@ class NavEnv(gym.Env):
             if world is not None:
                 raise InvalidInputError("options['world'] needs options['episode'] too")
             world, episode = self._new_episode()
-        want = (self.embodiment.depth_width, self.embodiment.depth_height)
-        if (world.camera.width, world.camera.height) != want:
-            raise ConfigError(f"world renders {world.camera.width}x{world.camera.height}, env expects {want[0]}x{want[1]}")
+        e = self.embodiment
+        for what, cam, want in (("depth", world.camera, (e.depth_width, e.depth_height)),
+                                ("RGB", world.rgb_camera, (e.rgb_width, e.rgb_height))):
+            if (cam.width, cam.height) != want:
+                raise ConfigError(f"world renders {what} {cam.width}x{cam.height}, env expects {want[0]}x{want[1]}")
         if self.world is not None and self.world is not world:
             self.world.clear_obstacles()
         self.world, self.episode = world, episode

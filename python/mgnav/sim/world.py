@@ -116,6 +116,7 @@ class _Obstacle:
     parts: list[Part]
     collision_ids: list[int]
     bodies: list[int] = field(default_factory=list)
+    rgb_bodies: list[int] = field(default_factory=list)  # in the RGB camera's renderer, when it has its own
 
 
 class World:
@@ -132,11 +133,14 @@ class World:
         max_depth: float | None = None,
         embodiment: Embodiment | None = None,
     ) -> None:
-        """Renders with `embodiment`'s depth camera (default the built-in robot) and moves its body; `resolution`
-        ((W, H) or a side), `hfov`, `max_depth` and `agent` override single parts of it."""
+        """Renders with `embodiment`'s cameras (default the built-in robot) and moves its body: depth with the
+        depth camera (`camera`), RGB and instances with the RGB camera (`rgb_camera`, a second renderer when its
+        size or hfov differ). `resolution` ((W, H) or a side), `hfov`, `max_depth` and `agent` override single
+        parts of it; `resolution` or `hfov` make one camera of both."""
         if not isinstance(scene, Scene):
             raise InvalidInputError(f"World needs a Scene, got {type(scene).__name__}")
         e = self.embodiment = embodiment or _ROBOT
+        own_size = resolution is None and hfov is None  # the embodiment's cameras, not an override
         if resolution is None:
             resolution = (e.depth_width, e.depth_height)
         width, height = (resolution, resolution) if not isinstance(resolution, (tuple, list)) else resolution
@@ -144,6 +148,10 @@ class World:
         self.agent = agent or AgentConfig.from_embodiment(e)
         self.camera = CameraConfig(width=width, height=height, hfov=e.depth_hfov if hfov is None else hfov,
                                    max_depth=e.max_depth if max_depth is None else max_depth)
+        self.rgb_camera = self.camera
+        if own_size and (e.rgb_width, e.rgb_height, e.rgb_hfov) != (e.depth_width, e.depth_height, e.depth_hfov):
+            self.rgb_camera = CameraConfig(width=e.rgb_width, height=e.rgb_height, hfov=e.rgb_hfov,
+                                           max_depth=self.camera.max_depth)
         self.grid_config = grid or GridConfig()
         self.instance_categories = np.asarray(scene.object_categories(), dtype=np.int32)
         self.collision = CollisionWorld()
@@ -164,6 +172,7 @@ class World:
         self._obstacles: list[_Obstacle] = []
         self.obstacle_grid: NavGrid | None = None
         self._renderer: SceneRenderer | None = SceneRenderer(scene, self.camera)
+        self._rgb_renderer = SceneRenderer(scene, self.rgb_camera) if self.rgb_camera != self.camera else None
 
     # ---- construction ----------------------------------------------------------------------------------------
 
@@ -203,10 +212,15 @@ class World:
     # ---- sensing ---------------------------------------------------------------------------------------------
 
     def render(self, position: Sequence[float] | np.ndarray, yaw: float, pitch: float = 0.0, camera_height: float | None = None) -> dict[str, np.ndarray]:
-        """rgb uint8 (H, W, 3), depth float32 (H, W, 1) metres, instance int32 (H, W) (-1 = no object)."""
+        """rgb uint8 (H, W, 3) and instance int32 (H, W) (-1 = no object) of the RGB camera, depth float32
+        (H', W', 1) metres of the depth camera (one render call per camera when they differ)."""
         pos = np.asarray(position, dtype=np.float64).reshape(3)
         eye = pos + np.array([0.0, self.agent.camera_height if camera_height is None else camera_height, 0.0])
-        return self.renderer.render(eye, float(yaw), float(pitch))
+        view = self.renderer.render(eye, float(yaw), float(pitch))
+        if self._rgb_renderer is not None:
+            colour = self._rgb_renderer.render(eye, float(yaw), float(pitch))
+            view = {**view, "rgb": colour["rgb"], "instance": colour["instance"]}
+        return view
 
     def observe(self, state: AgentState) -> dict[str, np.ndarray]:
         return self.render(state.position, state.yaw)
@@ -357,6 +371,8 @@ class World:
                 self._remove_obstacle(ob)
                 continue
             ob.bodies = [self.renderer.add_part(p, instance=-1) for p in parts]
+            if self._rgb_renderer is not None:
+                ob.rgb_bodies = [self._rgb_renderer.add_part(p, instance=-1) for p in parts]
             self._obstacles.append(ob)
             self.obstacle_grid = grid
             placed += 1
@@ -373,6 +389,8 @@ class World:
             self.collision.remove(i)
         for b in ob.bodies:
             self.renderer.remove_body(b)
+        for b in ob.rgb_bodies:
+            self._rgb_renderer.remove_body(b)
 
     def clear_obstacles(self) -> None:
         for ob in self._obstacles:
@@ -390,6 +408,9 @@ class World:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        if getattr(self, "_rgb_renderer", None) is not None:
+            self._rgb_renderer.close()
+            self._rgb_renderer = None
 
     def __enter__(self) -> World:
         return self
