@@ -7,7 +7,7 @@ import math
 from collections import Counter
 from pathlib import Path
 
-from mgnav.embodiment import DEFAULT
+from mgnav.embodiment import DEFAULT, PRESETS
 
 HELP = "generate ImageNav / InstanceImageNav episodes (the project's or habitat-lab's JSON layout) on a range of scene seeds"
 
@@ -18,14 +18,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, required=True, help="total number of episodes, spread over the scenes")
     parser.add_argument("--out", type=Path, required=True, help="episode file (.json or .json.gz)")
     parser.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
-    parser.add_argument("--resolution", type=int, default=DEFAULT.rgb_width, help="goal image side in pixels")
-    parser.add_argument("--hfov", type=float, default=DEFAULT.rgb_hfov, help="goal camera horizontal field of view")
+    parser.add_argument("--resolution", type=int, default=None,
+                        help="goal image side in pixels (default: the embodiment's RGB camera, %d for the built-in robot)" % DEFAULT.rgb_width)
+    parser.add_argument("--hfov", type=float, default=None,
+                        help="goal camera horizontal field of view (default: the embodiment's, %g for the built-in robot)" % DEFAULT.rgb_hfov)
+    parser.add_argument("--embodiment", default=None, metavar="NAME|FILE",
+                        help="the robot: a preset (%s) or a JSON file of Embodiment fields: its goal camera, camera height "
+                             "and body (navigable space); --resolution / --hfov then override its camera" % ", ".join(PRESETS))
     parser.add_argument("--format", choices=("mgnav", "habitat"), default="mgnav",
                         help="mgnav: the project's layout (default); habitat: habitat-lab's PointNav-v1 (ImageNav) or "
                              "InstanceImageNav-v1 dataset, scene_id paths of `mgnav export habitat`")
 
 
 def run(args: argparse.Namespace) -> int:
+    from mgnav.embodiment import Embodiment
     from mgnav.errors import ConfigError
     from mgnav.sim.episodes import check_task, generate_episodes, save_episodes
     from mgnav.sim.generate import generate_scene
@@ -40,9 +46,10 @@ def run(args: argparse.Namespace) -> int:
     if len(splits) > 1:
         raise ConfigError(f"scene seeds {args.scene_seeds} mix training (0-999) and evaluation (1000+) scenes")
     per_scene = math.ceil(args.episodes / len(seeds))
+    robot = Embodiment.resolve(args.embodiment) if args.embodiment else DEFAULT
     episodes = []
     for seed in seeds:
-        with World(generate_scene(seed), resolution=args.resolution, hfov=args.hfov) as world:
+        with World(generate_scene(seed), resolution=args.resolution, hfov=args.hfov, embodiment=robot) as world:
             episodes += generate_episodes(task, [world], per_scene, seed=args.seed, progress=len(seeds) == 1)
         print(f"scene {seed}: {len(episodes)} episodes so far", flush=True)
     episodes = episodes[: args.episodes]

@@ -286,7 +286,8 @@ def _bin_for(index: int) -> str:
 
 def _image_goal(world: World, base: np.ndarray, yaw: float, coverage: float = 0.0) -> ImageGoal:
     cam = base + np.array([0.0, world.agent.camera_height, 0.0])
-    return ImageGoal(cam.tolist(), list(yaw_quaternion(yaw)), world.camera.hfov, [world.camera.width, world.camera.height], 1.0, coverage)
+    rgb = world.rgb_camera  # goal images are RGB: the RGB camera's intrinsics (the depth camera's may differ)
+    return ImageGoal(cam.tolist(), list(yaw_quaternion(yaw)), rgb.hfov, [rgb.width, rgb.height], 1.0, coverage)
 
 
 def _start_for(world: World, rng: np.random.Generator, targets: np.ndarray, want: str, tries: int) -> tuple[np.ndarray, float] | None:

@@ -2,8 +2,9 @@
 
 Folder layout (written to a temporary sibling folder, then renamed, so a killed run never leaves half a tour)::
 
-    meta.json        version, scene id and seed, frame count, camera (resolution, hfov, camera height, K),
-                     room id and stop flag per frame
+    meta.json        version, scene id and seed, frame count, camera (resolution, hfov, camera height, K) of
+                     the depth images, and under "rgb" the RGB camera's when the embodiment has its own
+                     (absent: RGB is the same camera), room id and stop flag per frame
     poses.npy        (T, 7) float64: agent base position x y z (floor, y = 0) + rotation quaternion x y z w;
                      the camera sits `camera_height` above the base
     rgb/%06d.png     uint8 RGB
@@ -145,6 +146,9 @@ def record_tour(world: World, out: str | os.PathLike[str], config: TourConfig | 
     cam = world.camera
     camera = {"width": cam.width, "height": cam.height, "hfov": cam.hfov, "camera_height": world.agent.camera_height,
               "intrinsics": cam.intrinsics().tolist()}
+    if world.rgb_camera != cam:  # an embodiment with its own RGB camera: depth is `camera`'s, RGB this one's
+        rc = world.rgb_camera
+        camera["rgb"] = {"width": rc.width, "height": rc.height, "hfov": rc.hfov, "intrinsics": rc.intrinsics().tolist()}
     return write_tour_folder(out, positions, yaws, frame, camera, rooms.tolist(), at_stop,
                              world.scene.scene_id, world.scene.seed, progress)
 
@@ -176,6 +180,7 @@ def write_tour_folder(out: str | os.PathLike[str], positions: np.ndarray, yaws: 
             "scene_seed": int(scene_seed),
             "frames": int(len(positions)),
             **{k: camera[k] for k in ("width", "height", "hfov", "camera_height", "intrinsics")},
+            **({"rgb": camera["rgb"]} if "rgb" in camera else {}),  # RGB's own camera, when it has one
             "depth_scale": 1000.0,
             "rooms": list(rooms),
             "at_stop": [bool(s) for s in at_stop],
