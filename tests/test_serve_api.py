@@ -21,7 +21,7 @@ from mgnav.memory import build_memory  # noqa: E402
 from mgnav.perception import load_encoder, make_segmenter  # noqa: E402
 from mgnav.policy import PolicyStep  # noqa: E402
 from mgnav.serve import AgentFactory, BackgroundServer, ModelConfig, ServeConfig, create_app  # noqa: E402
-from mgnav.serve.camera import expected_frame  # noqa: E402
+from mgnav.serve.camera import agent_embodiment, expected_frame  # noqa: E402
 from mgnav.serve.decode import decode_depth  # noqa: E402
 from mgnav.serve.errors import FieldError  # noqa: E402
 from mgnav.serve.probes import run_probes  # noqa: E402
@@ -95,6 +95,14 @@ def _step(client, sid, obs, **kw):
                        instance=obs["instance"], **kw)
 
 
+def test_each_sessions_agent_runs_as_the_served_embodiment(scene):
+    factory = _factory(scene)
+    robot = agent_embodiment("habitat-imagenav")
+    agent, _ = factory.new_agent(factory.load_memory(scene.memory_dir), "imagenav", embodiment=robot)
+    assert agent.embodiment == robot and not robot.normalized_depth  # the server hands it metres
+    assert agent.frames.size == (SIZE, SIZE)  # 256 px frames fitted to the policy's input
+
+
 def test_health_openapi_and_a_short_episode(scene, server, client):
     health = client.health()
     assert health["status"] == "ok" and health["expected_frame"]["width"] == SIZE
@@ -124,16 +132,21 @@ def test_health_openapi_and_a_short_episode(scene, server, client):
     assert err.value.status == 404 and err.value.field == "session_id"
 
 
-def test_the_embodiment_sets_the_frame_and_a_camera_the_agent_cannot_take_is_refused(tmp_path):
+def test_the_embodiment_sets_the_frame_and_any_camera_is_served(tmp_path):
     policy = SimpleNamespace(config=SimpleNamespace(obs_size=(128, 128)))  # the shipped policy's input size
     frame = expected_frame(policy)  # default: the built-in robot
     assert (frame.width, frame.height, frame.hfov_deg, frame.max_depth, frame.depth_unit) == (128, 128, 90.0, 10.0, "metric")
-    for name in ("habitat-imagenav", "habitat-hm3d-iin"):  # 256 px / 360x640: the policy does not resize
-        with pytest.raises(ConfigError, match="does not resize") as err:
-            expected_frame(policy, name)
-        assert "\n" not in str(err.value)
-    with pytest.raises(ConfigError, match="field of view"):
-        expected_frame(policy, Embodiment(rgb_hfov=79.0))
+    assert (frame.depth_width, frame.depth_height, frame.depth_hfov_deg) == (128, 128, 90.0)
+    # other cameras are sent at their own sizes: the agent fits them to its models
+    hm3d = expected_frame(policy, "habitat-hm3d-iin")
+    assert (hm3d.width, hm3d.height, hm3d.hfov_deg, hm3d.depth_hfov_deg, hm3d.depth_unit) == (360, 640, 42.0, 58.0, "normalised")
+    assert agent_embodiment("habitat-hm3d-iin") == Embodiment.preset("habitat-hm3d-iin").replace(normalized_depth=False)
+    two = expected_frame(policy, Embodiment(rgb_width=64, rgb_height=48, depth_width=32, depth_height=24))
+    buf = io.BytesIO()
+    np.save(buf, np.full((24, 32), 2.0, np.float32))
+    assert decode_depth("depth", buf.getvalue(), two).shape == (24, 32, 1)  # depth at the depth camera's size
+    with pytest.raises(FieldError, match="depth camera is expected to give 128x128"):
+        decode_depth("depth", buf.getvalue(), frame)
     with pytest.raises(ConfigError, match="unknown embodiment"):
         ServeConfig(memories=("m",), embodiment="no-such-robot")
     # habitat's normalised depth at the built-in camera's size is supported, from a JSON file as well

@@ -147,8 +147,9 @@ class AgentFactory:
         config = AgentConfig(loop=LoopConfig(variant=variant), last_leg=LastLegConfig(name=goal_placement))
         return config, goal_placement
 
-    def new_agent(self, loaded: LoadedMemory, task: str = "imagenav", goal_placement: str = "auto"):
-        """A fresh agent on `loaded`: its own graph copy and policy wrapper, the shared models."""
+    def new_agent(self, loaded: LoadedMemory, task: str = "imagenav", goal_placement: str = "auto", embodiment=None):
+        """A fresh agent on `loaded`: its own graph copy and policy wrapper, the shared models; `embodiment` the
+        robot whose (decoded, metric) frames it reads (`serve.camera.agent_embodiment`; default the built-in)."""
         from mgnav.agent import NEEDS_DEPTH, MGNavAgent
         from mgnav.smg import SparseMemoryGraph
 
@@ -159,7 +160,7 @@ class AgentFactory:
         depth = self.depth_model if placement in NEEDS_DEPTH else None
         agent = MGNavAgent(memory, self.encoder, session_policy(self.policy), segmenter=loaded.segmenter,
                            object_embedder=self.object_embedder, localizer=loaded.localizer, config=config,
-                           depth_model=depth)
+                           depth_model=depth, embodiment=embodiment)
         return agent, placement
 
 

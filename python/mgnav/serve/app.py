@@ -25,7 +25,7 @@ from starlette.exceptions import HTTPException
 from mgnav.errors import InvalidInputError, MGNavError
 from mgnav.serve import decode
 from mgnav.serve.agents import AgentFactory, LoadedMemory
-from mgnav.serve.camera import expected_frame
+from mgnav.serve.camera import agent_embodiment, expected_frame
 from mgnav.serve.config import ServeConfig
 from mgnav.serve.errors import FieldError, SessionError, error_body
 from mgnav.serve.guards import BodyLimit, TokenGuard
@@ -91,7 +91,8 @@ def create_app(config: ServeConfig, factory: AgentFactory | None = None):
     `factory` (models and memories) is built from `config.models` when not given; the memories of
     `config.memories` are loaded here, once."""
     factory = factory or AgentFactory(config.models)
-    frame = expected_frame(factory.policy, config.embodiment)  # ConfigError: a camera the agent cannot take
+    frame = expected_frame(factory.policy, config.embodiment)
+    robot = agent_embodiment(config.embodiment)  # what each session's agent runs as
     memories: dict[str, LoadedMemory] = {}
     for folder in config.memories:
         loaded = factory.load_memory(folder)
@@ -195,7 +196,7 @@ def create_app(config: ServeConfig, factory: AgentFactory | None = None):
             rgb = decode.decode_rgb("goal", goal_bytes, session_frame)
             ids = decode.decode_instance("goal_instance", instance_bytes, session_frame)
             _needs_instances(loaded, ids, "goal_instance")
-            agent, placement = factory.new_agent(loaded, task, goal_placement)
+            agent, placement = factory.new_agent(loaded, task, goal_placement, embodiment=robot)
             agent.reset(rgb, goal_instances=ids, start_pose=pose)
             return agent, placement
 

@@ -23,8 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="auto (ground truth for built-in memories, else none) | none | gt | gt-perfect | owlv2:DIR,sam:DIR")
     p.add_argument("--embodiment", default="mgnav", metavar="NAME|FILE",
                    help="the robot's camera: a preset of mgnav.embodiment (mgnav, habitat-imagenav, ...) or a JSON "
-                        "file; sets the depth range and units expected; its image size and field of view must be "
-                        "the built-in camera's (default mgnav)")
+                        "file; sets the frame sizes, fields of view, depth range and units expected, and the agent "
+                        "fits frames to its models as mgnav eval --embodiment does (default mgnav)")
     p.add_argument("--max-sessions", type=int, default=8)
     p.add_argument("--idle-timeout", type=float, default=300.0, help="seconds before an idle session is dropped")
     p.add_argument("--max-body-bytes", type=int, default=8 << 20)

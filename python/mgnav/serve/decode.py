@@ -16,10 +16,12 @@ from mgnav.serve.errors import FieldError
 NPY_MAGIC = b"\x93NUMPY"
 
 
-def _size_check(field: str, shape: tuple[int, ...], frame: ExpectedFrame) -> None:
-    if tuple(shape[:2]) != (frame.height, frame.width):
-        raise FieldError(field, f"image is {shape[1]}x{shape[0]} (width x height), the robot's camera is expected "
-                                f"to give {frame.width}x{frame.height}; resize before sending")
+def _size_check(field: str, shape: tuple[int, ...], frame: ExpectedFrame, depth: bool = False) -> None:
+    want = (frame.depth_height, frame.depth_width) if depth else (frame.height, frame.width)
+    if tuple(shape[:2]) != want:
+        raise FieldError(field, f"image is {shape[1]}x{shape[0]} (width x height), the robot's "
+                                f"{'depth' if depth else 'RGB'} camera is expected to give {want[1]}x{want[0]} "
+                                "(--embodiment); send frames at the camera's size")
 
 
 def _load_npy(field: str, data: bytes) -> np.ndarray:
@@ -73,7 +75,7 @@ def decode_depth(field: str, data: bytes | None, frame: ExpectedFrame, seen_far:
         metres = metres[..., 0]
     if metres.ndim != 2:
         raise FieldError(field, f"array of shape {metres.shape}; depth must be one channel (H, W) or (H, W, 1)")
-    _size_check(field, metres.shape, frame)
+    _size_check(field, metres.shape, frame, depth=True)
     bad = int((~np.isfinite(metres)).sum())
     if bad:
         raise FieldError(field, f"{bad} NaN or infinite pixels; send 0 for pixels without a reading")

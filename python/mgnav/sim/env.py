@@ -52,9 +52,10 @@ class NavEnv(gym.Env):
         render_mode: str | None = None,
         embodiment: Embodiment | None = None,
     ) -> None:
-        """`embodiment` (default the built-in robot) is the camera the worlds render with and the body they move;
-        `resolution` (a square side) and `hfov` override its depth camera's. Depth is delivered as the embodiment's
-        sensor delivers it: normalised to [0, 1] over its range when `normalized_depth`."""
+        """`embodiment` (default the built-in robot) is the cameras the worlds render with (RGB and depth each its
+        own) and the body they move; `resolution` (a square side) and `hfov` override both cameras with one. Depth
+        is delivered as the embodiment's sensor delivers it: normalised to [0, 1] over its range when
+        `normalized_depth`."""
         self.task = check_task(task)
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
