@@ -19,6 +19,7 @@ from mgnav.agent.state import Episode as AgentEpisode
 from mgnav.embodiment import DEFAULT, Embodiment
 from mgnav.eval.config import EvalConfig
 from mgnav.eval.episode import START_SNAP_M, fit_start, nearest_start, run_episode
+from mgnav.eval.results import summarize
 from mgnav.policy.tracking import MOVE_FORWARD, TURN_LEFT, waypoints_to_action
 from mgnav.sim import NavEnv, World
 
@@ -61,6 +62,8 @@ def test_an_episode_the_body_cannot_start_is_a_skipped_failure(prepared_scene, s
     assert record["skipped"].startswith("start [1000.0, 0.0, 1000.0] is off the navigable space")
     assert (record["success"], record["spl"], record["steps"]) == (0.0, 0.0, 0)
     assert (record["scene_id"], record["episode_id"]) == (bad.scene_id, bad.episode_id)
+    summary = summarize([record])  # tables and summaries read it as any failed episode
+    assert (summary["sr"], summary["distance_to_goal"]) == (0.0, pytest.approx(bad.geodesic_distance))
 
 
 def test_spl_is_measured_on_the_evaluated_bodys_space(scene_world, scene_episodes):

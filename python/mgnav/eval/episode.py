@@ -137,11 +137,13 @@ def fit_start(world, episode, max_shift: float = START_SNAP_M):
 
 def skipped_record(config: EvalConfig, scene: PreparedScene, episode, reason: str, moved: float = 0.0) -> dict[str, Any]:
     """The record of an episode the evaluated body cannot run: a failure (success, SPL and SoftSPL 0), its
-    reason in `skipped`, the same keys as a run episode's so tables and comparisons read it."""
+    reason in `skipped`, the same keys as a run episode's so tables and comparisons read it. It never moved:
+    its distances are the episode's own start distance (the built-in robot's; this body has none)."""
+    d0 = float(episode.geodesic_distance)
     record = {
         "scene_id": episode.scene_id, "episode_id": episode.episode_id, "task": config.task,
-        "variant": config.variant, "success": 0.0, "spl": 0.0, "soft_spl": 0.0, "distance_to_goal": None,
-        "start_distance": None, "path_length": 0.0, "steps": 0, "collisions": 0, "called_stop": False,
+        "variant": config.variant, "success": 0.0, "spl": 0.0, "soft_spl": 0.0, "distance_to_goal": d0,
+        "start_distance": d0, "path_length": 0.0, "steps": 0, "collisions": 0, "called_stop": False,
         "goal_node": None, "goal_score": 0.0, "goal_placed": False, "goal_inliers": 0.0, "local_goals": [],
         "goal_object": False, "approaches": [], "view_alignments": [], "relocalizations": 0, "replans": 0,
         "blocked_edges": [], "detours": [], "node_path": [], "memory": scene.memory_key, "obstacles": [],
