@@ -17,7 +17,7 @@ import numpy as np
 
 from mgnav import frames
 from mgnav.agent.config import RETRIEVAL_MODE, AgentConfig
-from mgnav.agent.frames import FramePrep, model_input_size
+from mgnav.agent.frames import FramePrep, model_input_hfov, model_input_size
 from mgnav.agent.last_leg import LAST_LEGS, NoLastLeg
 from mgnav.agent.pose import PoseTracker, odometry_pose
 from mgnav.agent.progress import Progress
@@ -70,13 +70,20 @@ class MGNavAgent:
         if localizer is None:
             localizer = ScanLocalizer.for_memory(memory)
         self.embodiment = Embodiment.resolve(embodiment) if embodiment is not None else DEFAULT
-        self.scan_config = ScanConfig().for_embodiment(self.embodiment)
+        self.frames = FramePrep(self.embodiment, model_input_size(policy), model_input_hfov(policy))
+        # The frames the parts read may be cropped (a wide camera): geometry uses their own field of view.
+        self.view = self.frames.view
+        self.scan_config = ScanConfig().for_embodiment(self.view)
         if isinstance(localizer, ScanLocalizer):
-            localizer = localizer.for_embodiment(self.embodiment)
+            localizer = localizer.for_embodiment(self.view)
         self.localizer = localizer
-        self.frames = FramePrep(self.embodiment, model_input_size(policy))
+        from mgnav.policy.tracking import TrackingConfig
+
+        # Steps toward a waypoint are the robot's own: aim one step ahead, turn when off by over half a turn.
+        self.tracking = TrackingConfig(lookahead_m=self.embodiment.forward_step,
+                                       turn_threshold_deg=self.embodiment.turn_angle / 2)
         if hasattr(policy, "set_embodiment"):
-            policy.set_embodiment(self.embodiment)
+            policy.set_embodiment(self.view)
         self._pending_start = None  # start_pose of a reset() without a goal (habitat-lab style)
         c = self.config.loop
         self.scheduler = DualFrequencyScheduler(c.t_global, c.t_local, c.confidence_threshold, c.hysteresis)
@@ -118,7 +125,7 @@ class MGNavAgent:
                 self.graph.unblock_edge(a, b)
         self.scheduler.reset()
         self.policy.reset()
-        ep.pose = PoseTracker(c.pose, ep, self.memory, self.localizer, start_pose)
+        ep.pose = PoseTracker(c.pose, ep, self.memory, self.localizer, start_pose, self.embodiment)
         ep.progress = Progress(c.progress, ep, self)
         if c.variant == "policy-only":  # the foundation policy alone: no graph, so no goal to place
             ep.leg = NoLastLeg(self, ep)
@@ -247,7 +254,7 @@ class MGNavAgent:
         ep = self.episode
         s = ep.state
         if not local_due and ep.waypoints is not None:
-            return waypoints_to_action(ep.waypoints)  # between policy calls, keep tracking the last plan
+            return waypoints_to_action(ep.waypoints, self.tracking)  # between policy calls, keep tracking the last plan
         target = ep.progress.target()
         with ep.timed("policy"):
             if s.mode == "point-goal" and target is not None:
@@ -263,7 +270,7 @@ class MGNavAgent:
             if ep.leg.at_stop(rgb, depth):
                 return self._local_step(rgb, depth, True)  # drive the hop (or stop if already there)
             return STOP
-        return waypoints_to_action(step.waypoints)
+        return waypoints_to_action(step.waypoints, self.tracking)
 
 
 def _check_rgb(image, name: str) -> np.ndarray:
