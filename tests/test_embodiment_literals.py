@@ -50,6 +50,7 @@ ALLOWED: dict[tuple[str, str], str] = {
     ("sim/portals.py", "_MAX_DEPTH"): "a recursion depth of the portal search",
     ("sim/textures.py", "TEXTURE_SIZE"): "texture images' side",
     ("serve/decode.py", "peak > 10.0"): "a ratio to the sensor range",
+    ("bench/sim.py", "for side in (128, 224)"): "the renderer benchmark's two image sizes (issue 21), not a robot's camera",
 }
 
 
