@@ -47,6 +47,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the robot: a preset (%s) or a JSON file of Embodiment fields; the world renders with "
                              "its camera and moves with its body and actions, the agent reads its frames "
                              "(default: mgnav, the built-in robot)" % ", ".join(PRESETS))
+    parser.add_argument("--world", default="default", metavar="default|hard|FILE",
+                        help="the world profile (docs/hard_world.md): default, the clean world; hard: LoCoBot "
+                             "actuation noise with commanded-motion odometry, depth noise and holes, a segmenter that "
+                             "invents, merges, splits and confuses, lighting and paint changed after the tour; or a "
+                             "JSON file of a profile")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -77,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
         localization=args.localization,
         goal_placement=args.goal_placement,
         embodiment=args.embodiment,
+        world=args.world,
     )
     summary = evaluate(config, args.out, workers=args.workers, backend=args.backend,
                        ray_address=args.ray_address, cache=args.cache, progress=not args.no_progress)

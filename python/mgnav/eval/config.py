@@ -47,12 +47,23 @@ class EvalConfig:
     episodes_file: str | None = None
     extra: dict = field(default_factory=dict)
     embodiment: str | dict = "mgnav"  # the robot: a preset name, a JSON file (stored as its fields) or the fields
+    world: str | dict = "default"  # the world profile (mgnav.sim.profile): a preset, a JSON file (stored as its fields)
 
     def __post_init__(self) -> None:
         robot = (Embodiment.from_dict(self.embodiment) if isinstance(self.embodiment, dict)
                  else Embodiment.resolve(self.embodiment))
         if not isinstance(self.embodiment, dict) and self.embodiment not in PRESETS:
             object.__setattr__(self, "embodiment", robot.to_dict())  # a file's numbers, so edits make a new run
+        from mgnav.errors import InvalidInputError
+        from mgnav.sim.profile import PRESETS as WORLDS
+        from mgnav.sim.profile import WorldProfile
+
+        try:
+            world = WorldProfile.resolve(self.world)
+        except InvalidInputError as e:
+            raise ConfigError(f"--world: {e}") from None
+        if not isinstance(self.world, str) or self.world not in WORLDS:
+            object.__setattr__(self, "world", world.to_dict())  # a file's numbers, so edits make a new run
         if robot != DEFAULT and self.resolution != DEFAULT.depth_width:
             raise ConfigError("--resolution is the built-in robot's camera side; another embodiment brings its own camera")
         if self.task not in TASKS:
@@ -95,6 +106,13 @@ class EvalConfig:
         return Embodiment.resolve(self.embodiment)
 
     @property
+    def world_profile(self):
+        """The world profile the episodes run in (mgnav.sim.profile.WorldProfile)."""
+        from mgnav.sim.profile import WorldProfile
+
+        return WorldProfile.resolve(self.world)
+
+    @property
     def uses_depth(self) -> bool:
         """Whether the agent gets the goal-depth model (never for the foundation-policy row)."""
         return self.goal_placement in NEEDS_DEPTH
@@ -116,4 +134,6 @@ class EvalConfig:
         d["scene_seeds"] = list(self.scene_seeds)
         if d["embodiment"] == DEFAULT.name:
             del d["embodiment"]  # folders written before embodiments existed hold the built-in robot's runs
+        if d["world"] == "default":
+            del d["world"]  # nor did folders written before world profiles
         return d

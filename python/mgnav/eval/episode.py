@@ -43,7 +43,8 @@ def run_episode(config: EvalConfig, scene: PreparedScene, index: int, models: Mo
     robot = config.robot
     world = scene.world_for(robot)
     env = NavEnv(task=config.task, scene_seeds=(seed,), resolution=None if robot != DEFAULT else config.resolution,
-                 max_steps=config.max_steps, obstacles=config.obstacles, embodiment=robot)
+                 max_steps=config.max_steps, obstacles=config.obstacles, embodiment=robot,
+                 world_profile=config.world_profile)
     agent = make_agent(config, scene, models, env.embodiment)
     goal_key = env.goal_key
     t0 = time.perf_counter()

@@ -53,7 +53,7 @@ class EpisodeWorker:
             episodes_file=c.episodes_file,
             resolution=c.resolution,
             # every variant perceives objects (keyframe-only retrieval ignores them, the last leg may not)
-            segmenter=c.segmenter if c.segmenter != "default" else "gt",
+            segmenter=c.segmenter if c.segmenter != "default" else c.world_profile.segmenter,
             spacing=c.spacing,
             radius=c.radius,
             memory=c.variant != "policy-only",

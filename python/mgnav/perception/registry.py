@@ -87,7 +87,7 @@ def _resized(enc: VitEncoder, image_size: int, kw: dict) -> VitEncoder:
     return VitEncoder(model, spec, name=f"{enc.name}@{image_size}", **kw)
 
 
-SEGMENTER_SPECS = ("none", "gt", "gt-perfect", "owlv2:FOLDER,sam:FOLDER")
+SEGMENTER_SPECS = ("none", "gt", "gt-hard", "gt-perfect", "owlv2:FOLDER,sam:FOLDER")
 
 
 def make_segmenter(spec: str, categories=None, *, seed: int = 0, device: str | torch.device | None = None):
@@ -95,6 +95,7 @@ def make_segmenter(spec: str, categories=None, *, seed: int = 0, device: str | t
 
         none                       no segmenter (keyframe-only graphs)
         gt                         the world's instance buffer, degraded by the default RealismProfile
+        gt-hard                    the same with the hard world's errors (RealismProfile.hard())
         gt-perfect                 the instance buffer as is (an oracle, for ablations)
         owlv2:FOLDER,sam:FOLDER    OWLv2 boxes + SAM masks from local Hugging Face folders
 
@@ -105,12 +106,12 @@ def make_segmenter(spec: str, categories=None, *, seed: int = 0, device: str | t
 
     if spec == "none":
         return None
-    if spec in ("gt", "gt-perfect"):
+    if spec in ("gt", "gt-hard", "gt-perfect"):
         if categories is None:
             raise ConfigError(f"segmenter {spec!r} needs the instance -> category table of the world")
         from mgnav.sim.categories import CATEGORIES
 
-        profile = RealismProfile() if spec == "gt" else RealismProfile.perfect()
+        profile = {"gt": RealismProfile, "gt-hard": RealismProfile.hard, "gt-perfect": RealismProfile.perfect}[spec]()
         return GroundTruthSegmenter(np.asarray(categories, np.int64), profile, seed=seed, num_categories=len(CATEGORIES))
     if spec.startswith("owlv2:"):
         parts = dict(p.split(":", 1) for p in spec.split(",") if ":" in p)

@@ -31,6 +31,9 @@ from mgnav.sim.generate import generate_scene
 from mgnav.sim.metrics import MAX_STEPS, SUCCESS_DISTANCE, EpisodeTracker
 from mgnav.sim.sensors import OdometryNoise, PoseSensors
 from mgnav.sim.world import STOP, AgentState, World
+from mgnav.sim.world_effects import NO_EFFECTS, episode_effects  # world-profile hook
+from mgnav.sim.profile import DEFAULT as _CLEAN_WORLD
+from mgnav.sim.profile import WorldProfile
 
 INSTANCE_HIGH = 2**31 - 1
 GPS_RANGE = 100.0  # metres; generated apartments are far smaller, so gps never leaves the box
@@ -51,10 +54,12 @@ class NavEnv(gym.Env):
         odometry_noise: OdometryNoise | None = None,
         render_mode: str | None = None,
         embodiment: Embodiment | None = None,
+        world_profile: WorldProfile | str | dict | None = None,
     ) -> None:
         """`embodiment` (default the built-in robot) is the camera the worlds render with and the body they move;
         `resolution` (a square side) and `hfov` override its depth camera's. Depth is delivered as the embodiment's
-        sensor delivers it: normalised to [0, 1] over its range when `normalized_depth`."""
+        sensor delivers it: normalised to [0, 1] over its range when `normalized_depth`. `world_profile`
+        (mgnav.sim.profile; default the clean world) adds actuation, sensor and lighting noise to episodes."""
         self.task = check_task(task)
         if render_mode not in (None, "rgb_array"):
             raise ConfigError(f"render_mode {render_mode!r} is not supported; use None or 'rgb_array'")
@@ -91,6 +96,9 @@ class NavEnv(gym.Env):
         )
         self.action_space = spaces.Discrete(4)
         self._noise = odometry_noise
+        # world-profile hook: the profile's per-episode effects (NO_EFFECTS for the clean world)
+        self.world_profile = _CLEAN_WORLD if world_profile is None else WorldProfile.resolve(world_profile)
+        self._effects = NO_EFFECTS
         self._own_worlds: dict[int, World] = {}
         self.world: World | None = None
         self.episode: Episode | None = None
@@ -156,8 +164,9 @@ class NavEnv(gym.Env):
             raise EpisodeError(f"episode {episode.episode_id}: the goal cannot be reached from the start")
         self.sensors = PoseSensors(self._noise, np.random.default_rng(int(self.np_random.integers(2**31))))
         self.sensors.reset(start)
+        self._effects = episode_effects(self.world_profile, world, self.np_random, start)  # world-profile hook
         self.state = start
-        goal_view = render_goal(world, episode)
+        goal_view = self._effects.goal(render_goal(world, episode))  # world-profile hook
         self._goal = {self.goal_key: goal_view["rgb"], "goal_instance": goal_view["instance"]}
         self._last_distance = self.tracker.d0
         return self._observe(), self._info()
@@ -166,13 +175,13 @@ class NavEnv(gym.Env):
 
     def _observe(self) -> dict[str, np.ndarray]:
         assert self.world is not None and self.state is not None
-        view = self.world.observe(self.state)
+        view = self._effects.observe(self.world.observe(self.state))  # world-profile hook
         goal = {k: v.copy() for k, v in self._goal.items()}  # callers keep observations: never hand out shared arrays
         depth = view["depth"]
         e = self.embodiment
         if e.normalized_depth:  # as habitat-lab's depth sensor: (d - min) / (max - min), clipped to [0, 1]
             depth = np.clip((depth - e.min_depth) / (e.max_depth - e.min_depth), 0.0, 1.0).astype(np.float32)
-        obs = {"rgb": view["rgb"], "depth": depth, "instance": view["instance"], **goal, **self.sensors.read(self.state)}
+        obs = {"rgb": view["rgb"], "depth": depth, "instance": view["instance"], **goal, **self._effects.pose(self.state, self.sensors)}
         self._obs = obs
         return obs
 
@@ -186,7 +195,7 @@ class NavEnv(gym.Env):
         if self.tracker.done:
             raise InvalidInputError("the episode is over; call reset()")
         a = int(np.asarray(action).item()) if np.ndim(action) == 0 else action
-        self.state, collided = self.world.step_action(self.state, a)
+        self.state, collided = self._effects.step(self.world, self.state, a)  # world-profile hook
         self.tracker.update(self.state.position, stop=a == STOP, collided=collided)
         obs = self._observe()
         info = self._info()
