@@ -17,6 +17,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-steps", type=int, default=500)
     parser.add_argument("--no-video", action="store_true", help="skip the MP4 (saves a re-run of one episode)")
     parser.add_argument("--cache", help="cache of tours, embeddings and graphs (default: OUT/cache)")
+    parser.add_argument("--world", default="default", metavar="default|hard|FILE",
+                        help="the world profile the episodes run in (docs/hard_world.md)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -32,12 +34,14 @@ def run(args: argparse.Namespace) -> int:
     cache = Path(args.cache) if args.cache else out / "cache"
     rows = []
     for task in TASKS:
-        config = EvalConfig(task=task, episodes=args.episodes, scene_seeds=(args.scene_seed,), max_steps=args.max_steps)
+        config = EvalConfig(task=task, episodes=args.episodes, scene_seeds=(args.scene_seed,), max_steps=args.max_steps,
+                            world=args.world)
         summary = evaluate(config, out / task, cache=cache)
         rows.append((task, summary))
         episode_pictures(out / task, cache, progress=False)
     # the memory the runs above used (eval's default encoder, segmenter and graph settings), from the cache
-    with prepare_scene(args.scene_seed, encoder=EvalConfig().encoder, cache=cache) as prepared:
+    with prepare_scene(args.scene_seed, encoder=EvalConfig().encoder, cache=cache,
+                       segmenter=config.world_profile.segmenter) as prepared:
         memory = prepared.memory
         write_graph_picture(memory, out / "graph.png", prepared.scene)
     print()

@@ -143,15 +143,17 @@ class GroundTruthSegmenter:
             low, high = (p.score_floor, mid) if confused else (mid, 1.0)
             out.append(Instance(mask=mask, category=category, score=float(low + score * (high - low))))
         if p.structural:
-            out = self._structural_errors(out, ids)
+            out = self._structural_errors(out, ids, rgb)
         return out
 
-    def _structural_errors(self, found: list[Instance], ids: np.ndarray) -> list[Instance]:
-        """Similar labels, merges, splits and inventions, from their own stream (the default's draws stay)."""
+    def _structural_errors(self, found: list[Instance], ids: np.ndarray, rgb: np.ndarray) -> list[Instance]:
+        """Similar labels, merges, splits and inventions, from their own stream (the default's draws stay). The
+        stream also reads the image, so frames of bare wall (one instance buffer) do not all err alike."""
         from mgnav.perception.segment_noise import adjacent, invented_mask, similar_category, split_mask
 
         p = self.profile
-        rng = np.random.default_rng([self.seed, zlib.crc32(np.ascontiguousarray(ids, dtype=np.int32).tobytes()), 1])
+        frame = zlib.crc32(np.ascontiguousarray(rgb).tobytes(), zlib.crc32(np.ascontiguousarray(ids, dtype=np.int32).tobytes()))
+        rng = np.random.default_rng([self.seed, frame, 1])
         mid = (1.0 + p.score_floor) / 2
         out = []
         for inst in found:
@@ -168,7 +170,7 @@ class GroundTruthSegmenter:
             if used[i]:
                 continue
             for j in range(i + 1, len(out)):
-                if used[j] or not adjacent(out[i].mask, out[j].mask, p.erode_px + 1):
+                if used[j] or not adjacent(out[i].mask, out[j].mask, 2 * p.erode_px + 1):  # both were eroded
                     continue
                 if rng.random() < p.merge_rate:
                     big, small = (out[i], out[j]) if out[i].mask.sum() >= out[j].mask.sum() else (out[j], out[i])

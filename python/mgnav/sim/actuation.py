@@ -109,6 +109,8 @@ class ActuationNoise:
 
 def expected_moments(mean: float, std: float, low: float = -math.inf) -> tuple[float, float]:
     """Mean and standard deviation of N(mean, std) truncated as `truncated_normal` truncates it (for tests)."""
+    if std <= 0:
+        return max(mean, low), 0.0
     lo, hi = max(mean - TRUNCATION_SIGMAS * std, low), mean + TRUNCATION_SIGMAS * std
     a, b = (lo - mean) / std, (hi - mean) / std
     pdf = lambda x: math.exp(-0.5 * x * x) / math.sqrt(2 * math.pi)  # noqa: E731
