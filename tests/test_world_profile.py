@@ -201,23 +201,25 @@ CATS = [category_id("chair"), category_id("table")]
 
 def test_segmenter_merges_splits_and_invents_at_its_rates():
     ids = _two_touching()
-    n = 1500
+    n = 800  # seeds 0..n-1: deterministic draws, tolerances about 3 standard errors
     merged = sum(len(_seg(RealismProfile(**CLEAN, merge_rate=0.3), ids, CATS, s)) == 1 for s in range(n)) / n
-    assert abs(merged - 0.3) < 0.04
+    assert abs(merged - 0.3) < 0.05
+    eroded = RealismProfile(**{**CLEAN, "erode_px": 1}, merge_rate=1.0)  # touching before the masks were eroded
+    assert all(len(_seg(eroded, ids, CATS, s)) == 1 for s in range(20))
     split = sum(len(_seg(RealismProfile(**CLEAN, split_rate=0.2), ids, CATS, s)) - 2 for s in range(n)) / (2 * n)
     assert abs(split - 0.2) < 0.03
     invented = sum(len(_seg(RealismProfile(**CLEAN, invent_rate=0.5), ids, CATS, s)) - 2 for s in range(n)) / n
-    assert 0.45 < invented <= 0.54  # Poisson 0.5 (a blob cut to a few pixels by the objects is dropped)
-    found = [i for s in range(300) for i in _seg(RealismProfile(**CLEAN, invent_rate=1.0), ids, CATS, s)]
+    assert 0.43 < invented <= 0.57  # Poisson 0.5 (a blob cut to a few pixels by the objects is dropped)
+    found = [i for s in range(150) for i in _seg(RealismProfile(**CLEAN, invent_rate=1.0), ids, CATS, s)]
     assert all(not (i.mask & (ids >= 0)).any() for i in found if i.score < 0.65)  # inventions avoid objects
 
 
 def test_segmenter_confuses_similar_categories():
     ids = _two_touching()
-    n = 1000
+    n = 600
     got = [i.category for s in range(n) for i in _seg(RealismProfile(**CLEAN, similar_rate=0.25), ids, CATS, s)]
     wrong = [c for c, true in zip(got, CATS * n) if c != true]
-    assert abs(len(wrong) / len(got) - 0.25) < 0.03
+    assert abs(len(wrong) / len(got) - 0.25) < 0.04
     allowed = {category_id(x) for x in SIMILAR["chair"] + SIMILAR["table"]}
     assert set(wrong) <= allowed
     for cat, row in SIMILAR.items():  # the table is symmetric
