@@ -61,7 +61,7 @@ class EvalConfig:
         try:
             world = WorldProfile.resolve(self.world)
         except InvalidInputError as e:
-            raise ConfigError(f"--world: {e}") from None
+            raise InvalidInputError(f"--world: {e}") from None
         if not isinstance(self.world, str) or self.world not in WORLDS:
             object.__setattr__(self, "world", world.to_dict())  # a file's numbers, so edits make a new run
         if robot != DEFAULT and self.resolution != DEFAULT.depth_width:
