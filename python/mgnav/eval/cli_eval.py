@@ -57,6 +57,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scene-map", metavar="NAME=SEED,...", default="",
                         help="habitat: scene names of --episodes-file (HM3D / MP3D) and the scene seeds they run as")
     parser.add_argument("--tour-points", type=int, default=12, help="habitat: navmesh waypoints of each scene's tour")
+    parser.add_argument("--world", default="default", metavar="default|hard|FILE",
+                        help="the world profile (docs/hard_world.md): default, the clean world; hard: LoCoBot "
+                             "actuation noise with commanded-motion odometry, depth noise and holes, a segmenter that "
+                             "invents, merges, splits and confuses, lighting and paint changed after the tour; or a "
+                             "JSON file of a profile")
     parser.add_argument("--no-progress", action="store_true")
 
 
@@ -97,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
         scene_dataset=args.scene_dataset,
         scene_map=parse_scene_map(args.scene_map),
         tour_points=args.tour_points,
+        world=args.world,
     )
     summary = evaluate(config, args.out, workers=args.workers, backend=args.backend,
                        ray_address=args.ray_address, cache=args.cache, progress=not args.no_progress)

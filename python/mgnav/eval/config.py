@@ -53,6 +53,7 @@ class EvalConfig:
     scene_dataset: str | None = None  # habitat-sim scene_dataset_config.json
     scene_map: dict = field(default_factory=dict)  # habitat scene name -> scene seed (HM3D / MP3D episode files)
     tour_points: int = 12  # navmesh waypoints of a habitat tour
+    world: str | dict = "default"  # the world profile (mgnav.sim.profile): a preset, a JSON file (stored as its fields)
 
     def __post_init__(self) -> None:
         robot = (Embodiment.from_dict(self.embodiment) if isinstance(self.embodiment, dict)
@@ -61,6 +62,16 @@ class EvalConfig:
             object.__setattr__(self, "embodiment", robot.to_dict())  # a file's numbers, so edits make a new run
         if self.max_steps is None:
             object.__setattr__(self, "max_steps", robot.max_steps)
+        from mgnav.errors import InvalidInputError
+        from mgnav.sim.profile import PRESETS as WORLDS
+        from mgnav.sim.profile import WorldProfile
+
+        try:
+            world = WorldProfile.resolve(self.world)
+        except InvalidInputError as e:
+            raise InvalidInputError(f"--world: {e}") from None
+        if not isinstance(self.world, str) or self.world not in WORLDS:
+            object.__setattr__(self, "world", world.to_dict())  # a file's numbers, so edits make a new run
         if robot != DEFAULT and self.resolution != DEFAULT.depth_width:
             raise ConfigError("--resolution is the built-in robot's camera side; another embodiment brings its own camera")
         if self.renderer not in ("rust", "pybullet"):
@@ -111,6 +122,13 @@ class EvalConfig:
         return Embodiment.resolve(self.embodiment)
 
     @property
+    def world_profile(self):
+        """The world profile the episodes run in (mgnav.sim.profile.WorldProfile)."""
+        from mgnav.sim.profile import WorldProfile
+
+        return WorldProfile.resolve(self.world)
+
+    @property
     def uses_depth(self) -> bool:
         """Whether the agent gets the goal-depth model (never for the foundation-policy row)."""
         return self.goal_placement in NEEDS_DEPTH
@@ -136,4 +154,6 @@ class EvalConfig:
         if d["simulator"] == "builtin":  # likewise folders written before simulators could be chosen
             for key in ("simulator", "scene_dataset", "scene_map", "tour_points"):
                 del d[key]
+        if d["world"] == "default":
+            del d["world"]  # nor did folders written before world profiles
         return d

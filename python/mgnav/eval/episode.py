@@ -64,7 +64,8 @@ def run_episode(config: EvalConfig, scene: PreparedScene, index: int, models: Mo
             return skipped_record(config, scene, episode, fitted)
         episode, moved = fitted
         env = NavEnv(task=config.task, scene_seeds=(seed,), resolution=None if robot != DEFAULT else config.resolution,
-                     max_steps=config.max_steps, obstacles=config.obstacles, embodiment=robot)
+                     max_steps=config.max_steps, obstacles=config.obstacles, embodiment=robot,
+                     world_profile=config.world_profile)
     try:
         obs, info = env.reset(seed=episode_seed(config.seed, seed, index),
                               options={"episode": episode, "world": world})
