@@ -7,7 +7,7 @@ import math
 from collections import Counter
 from pathlib import Path
 
-from mgnav.embodiment import DEFAULT, PRESETS
+from mgnav.sim.cli_camera import add_camera_arguments, embodiment_from_args
 
 HELP = "generate ImageNav / InstanceImageNav episodes (the project's or habitat-lab's JSON layout) on a range of scene seeds"
 
@@ -18,20 +18,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, required=True, help="total number of episodes, spread over the scenes")
     parser.add_argument("--out", type=Path, required=True, help="episode file (.json or .json.gz)")
     parser.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
-    parser.add_argument("--resolution", type=int, default=None,
-                        help="goal image side in pixels (default: the embodiment's RGB camera, %d for the built-in robot)" % DEFAULT.rgb_width)
-    parser.add_argument("--hfov", type=float, default=None,
-                        help="goal camera horizontal field of view (default: the embodiment's, %g for the built-in robot)" % DEFAULT.rgb_hfov)
-    parser.add_argument("--embodiment", default=None, metavar="NAME|FILE",
-                        help="the robot: a preset (%s) or a JSON file of Embodiment fields: its goal camera, camera height "
-                             "and body (navigable space); --resolution / --hfov then override its camera" % ", ".join(PRESETS))
+    add_camera_arguments(parser, "goal image")
     parser.add_argument("--format", choices=("mgnav", "habitat"), default="mgnav",
                         help="mgnav: the project's layout (default); habitat: habitat-lab's PointNav-v1 (ImageNav) or "
                              "InstanceImageNav-v1 dataset, scene_id paths of `mgnav export habitat`")
 
 
 def run(args: argparse.Namespace) -> int:
-    from mgnav.embodiment import Embodiment
     from mgnav.errors import ConfigError
     from mgnav.sim.episodes import check_task, generate_episodes, save_episodes
     from mgnav.sim.generate import generate_scene
@@ -46,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     if len(splits) > 1:
         raise ConfigError(f"scene seeds {args.scene_seeds} mix training (0-999) and evaluation (1000+) scenes")
     per_scene = math.ceil(args.episodes / len(seeds))
-    robot = Embodiment.resolve(args.embodiment) if args.embodiment else DEFAULT
+    robot = embodiment_from_args(args)
     episodes = []
     for seed in seeds:
         with World(generate_scene(seed), resolution=args.resolution, hfov=args.hfov, embodiment=robot) as world:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mgnav.embodiment import DEFAULT, PRESETS
+from mgnav.sim.cli_camera import add_camera_arguments, embodiment_from_args
 
 HELP = "record a posed tour (every room, looking around at stops) of a scene into a folder"
 
@@ -15,13 +15,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     src.add_argument("--scene-seed", type=int, help="generate the scene from this seed")
     src.add_argument("--scene", type=Path, help="or load it from a scene JSON")
     parser.add_argument("--out", type=Path, required=True, help="tour folder to write (replaced atomically)")
-    parser.add_argument("--resolution", type=int, default=None,
-                        help="image side in pixels (default: the embodiment's camera, %d for the built-in robot)" % DEFAULT.depth_width)
-    parser.add_argument("--hfov", type=float, default=None,
-                        help="horizontal field of view in degrees (default: the embodiment's, %g for the built-in robot)" % DEFAULT.depth_hfov)
-    parser.add_argument("--embodiment", default=None, metavar="NAME|FILE",
-                        help="the robot: a preset (%s) or a JSON file of Embodiment fields: its cameras, camera height "
-                             "and body (navigable space); --resolution / --hfov then override its camera" % ", ".join(PRESETS))
+    add_camera_arguments(parser, "image")
     parser.add_argument("--step", type=float, default=0.25, help="metres between frames while walking")
     parser.add_argument("--look-around", type=int, default=12, help="views per stop")
     parser.add_argument("--renderer", choices=("rust", "pybullet"), default="rust",
@@ -30,7 +24,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from mgnav.embodiment import Embodiment
     from mgnav.sim.generate import generate_scene
     from mgnav.sim.scene import Scene
     from mgnav.sim.tour import TourConfig, record_tour
@@ -38,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
 
     scene = Scene.load(args.scene) if args.scene is not None else generate_scene(args.scene_seed)
     config = TourConfig(step=args.step, look_around=args.look_around)
-    robot = Embodiment.resolve(args.embodiment) if args.embodiment else DEFAULT
+    robot = embodiment_from_args(args)
     with World(scene, resolution=args.resolution, hfov=args.hfov, embodiment=robot, renderer=args.renderer) as world:
         tour = record_tour(world, args.out, config)
     if args.picture is not None:
