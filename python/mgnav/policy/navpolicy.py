@@ -22,6 +22,7 @@ from mgnav.errors import CheckpointError, InvalidInputError
 from mgnav.io_utils import atomic_write
 from mgnav.policy.critic import SelectionConfig, depth_to_points, select_sample
 from mgnav.policy.diffusion import DiffusionSampler
+from mgnav.policy.fast_decoder import FastDecoder
 from mgnav.policy.navdp import NavDPNetwork, PolicyConfig
 
 CHECKPOINT_FORMAT = "mgnav-policy"
@@ -130,7 +131,10 @@ class NavPolicy:
         check_collisions: bool = True,
         batch_samples: bool = True,
         stop_patience: int = 2,  # validated on held-out training scenes 916-925: 1 -> 23%, 2 -> 43%, 3 -> 37% SR
+        fast: bool = True,
     ) -> None:
+        """`fast=False` runs the denoiser and critic through the network's modules (the reference the
+        benchmark measures against); the default `FastDecoder` gives the same numbers with less work."""
         if samples < 1:
             raise InvalidInputError(f"samples must be >= 1, got {samples}")
         if use_adapter and network.adapter is None:
@@ -151,6 +155,7 @@ class NavPolicy:
         self.embodiment = DEFAULT  # the robot whose frames arrive; the agent sets its own
         self._matches = 0
         self.sampler = DiffusionSampler(self.config.diffusion_steps)
+        self.fast = FastDecoder(self.network) if fast else None
         self._queue: torch.Tensor | None = None
         self._generator = torch.Generator(device=self.device)
         self.reset()
@@ -169,7 +174,7 @@ class NavPolicy:
 
     # --- public modes ---
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def pointgoal(self, rgb: Any, depth: Any, goal_fl: Any) -> PolicyStep:
         rgb_a, depth_a = self._check_obs(rgb, depth)
         goal = check_point_goal(goal_fl)
@@ -178,7 +183,7 @@ class NavPolicy:
         cond = self.network.condition(memory, goal_token, None)
         return self._act(cond, depth_a, goal, stop_prob=None)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def imagegoal(self, rgb: Any, depth: Any, goal_rgb: Any) -> PolicyStep:
         rgb_a, depth_a = self._check_obs(rgb, depth)
         goal_a = check_rgb(goal_rgb, self.config.obs_size, "goal_rgb")
@@ -191,7 +196,7 @@ class NavPolicy:
             stop_prob = float(torch.sigmoid(self.network.predict_stop(cond))[0])
         return self._act(cond, depth_a, None, stop_prob)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def nogoal(self, rgb: Any, depth: Any) -> PolicyStep:
         """Exploration: the learned no-goal token (NavDP's third mode)."""
         rgb_a, depth_a = self._check_obs(rgb, depth)
@@ -232,7 +237,8 @@ class NavPolicy:
             )
         return tokens.float()
 
-    def _act(self, cond: torch.Tensor, depth: np.ndarray, goal: np.ndarray | None, stop_prob: float | None) -> PolicyStep:
+    def _sample_reference(self, cond: torch.Tensor) -> tuple[torch.Tensor, np.ndarray]:
+        """The K samples and their critic scores through the network's modules (unbatched: one at a time)."""
         k, c = self.samples, self.config
         groups = [k] if self.batch_samples else [1] * k  # unbatched: the benchmark's baseline
         x0_parts, critic_parts = [], []
@@ -246,8 +252,16 @@ class NavPolicy:
             )
             x0_parts.append(x0)
             critic_parts.append(self.network.predict_critic(x0, cond_n))
-        x0 = torch.cat(x0_parts)
-        critic = torch.cat(critic_parts).cpu().numpy()
+        return torch.cat(x0_parts), torch.cat(critic_parts).cpu().numpy()
+
+    def _act(self, cond: torch.Tensor, depth: np.ndarray, goal: np.ndarray | None, stop_prob: float | None) -> PolicyStep:
+        k, c = self.samples, self.config
+        if self.fast is not None and self.batch_samples:
+            x0 = self.sampler.sample(self.fast.denoiser(cond), (k, c.horizon, c.waypoint_dim),
+                                     generator=self._generator, device=self.device)
+            critic = self.fast.critic(x0, cond).cpu().numpy()
+        else:
+            x0, critic = self._sample_reference(cond)
         samples = (torch.cumsum(x0 * c.step_scale, dim=1)[..., :2]).cpu().numpy().astype(np.float32)
         e = self.embodiment  # the frames are resized, not cropped: the camera's hfov still holds
         points = (depth_to_points(depth, hfov_deg=e.depth_hfov, camera_height=e.sensor_height,
