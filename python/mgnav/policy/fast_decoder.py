@@ -40,8 +40,15 @@ class _Layer:
 
     def kv(self, memory: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """memory (B, S, D) -> keys and values (B, heads, S, head_dim)."""
-        b, s, _ = memory.shape
-        kv = F.linear(memory, *self.ca_kv).view(b, s, 2, self.heads, self.d // self.heads)
+        return self.split_kv(self.kv_rows(memory))
+
+    def kv_rows(self, memory: torch.Tensor) -> torch.Tensor:
+        return F.linear(memory, *self.ca_kv)
+
+    def split_kv(self, kv: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, S, 2D) projected rows -> keys and values (B, heads, S, head_dim)."""
+        b, s, _ = kv.shape
+        kv = kv.view(b, s, 2, self.heads, self.d // self.heads)
         return kv[:, :, 0].transpose(1, 2), kv[:, :, 1].transpose(1, 2)
 
     def forward(self, x: torch.Tensor, k: torch.Tensor, v: torch.Tensor, causal: bool,
@@ -72,18 +79,27 @@ class FastDecoder:
         self.net = network
         self.layers = [_Layer(layer) for layer in network.decoder.layers]
         self.horizon = network.config.horizon
-        self._time_kv: list[tuple[torch.Tensor, torch.Tensor]] | None = None
+        self._time_kv: dict[int, list[tuple[torch.Tensor, torch.Tensor]]] = {}
 
-    def time_kv(self, t: int) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    def time_kv(self, t: int, batch: int, length: int) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """Per layer, the keys and values (1, heads, 1, head_dim) of the time token of step t: a table over the
-        steps, projected in one batch (a single-row projection takes another BLAS path whose sums differ in
-        the last bit from the reference's batched one)."""
-        if self._time_kv is None:
+        steps for `batch` samples and conditions of `length` rows. Each entry is projected inside a block of
+        the reference's own shape (the time token first of `length + 1` rows, `batch` times, sequence-major as
+        `nn.MultiheadAttention` lays it out): BLAS rounds the last bit by where a row falls in the product,
+        and this keeps the reference's numbers."""
+        table = self._time_kv.get((batch, length))
+        if table is None:
             net = self.net
-            steps = torch.arange(net.config.diffusion_steps, device=net.cond_pos_embed.position_embedding.weight.device)
-            tokens = (net.time_emb(steps) + net.cond_pos_embed(1))[:, None, :]  # (steps, 1, D)
-            self._time_kv = [layer.kv(tokens) for layer in self.layers]
-        return [(k[t:t + 1], v[t:t + 1]) for k, v in self._time_kv]
+            device = net.cond_pos_embed.position_embedding.weight.device
+            per_step = []
+            for step in range(net.config.diffusion_steps):
+                tok = net.time_emb(torch.full((batch,), step, dtype=torch.long, device=device))[:, None, :]
+                tok = tok + net.cond_pos_embed(1)
+                block = torch.cat([tok, tok.new_zeros(batch, length, tok.shape[-1])], dim=1).transpose(0, 1)
+                per_step.append([layer.kv_rows(block)[:1, :1] for layer in self.layers])  # (1, 1, 2D)
+            table = self._time_kv[(batch, length)] = [
+                layer.split_kv(torch.cat([rows[i] for rows in per_step])) for i, layer in enumerate(self.layers)]
+        return [(k[t:t + 1], v[t:t + 1]) for k, v in table]
 
     def _run(self, x_t: torch.Tensor, kv: list[tuple[torch.Tensor, torch.Tensor]], causal: bool,
              memory_mask: torch.Tensor | None, head: nn.Linear) -> torch.Tensor:
@@ -102,7 +118,7 @@ class FastDecoder:
 
         def predict(x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
             kv = [(torch.cat([tk, ck], dim=2), torch.cat([tv, cv], dim=2))
-                  for (tk, tv), (ck, cv) in zip(self.time_kv(int(t[0])), cond_kv)]
+                  for (tk, tv), (ck, cv) in zip(self.time_kv(int(t[0]), len(t), condition.shape[1]), cond_kv)]
             return self._run(x_t, kv, True, None, self.net.action_head)
 
         return predict
