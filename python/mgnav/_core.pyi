@@ -26,6 +26,7 @@ _U32 = npt.NDArray[np.uint32]
 _I64 = npt.NDArray[np.int64]
 _U8 = npt.NDArray[np.uint8]
 _Bool = npt.NDArray[np.bool_]
+_F64 = npt.NDArray[np.float64]
 _Int = SupportsIndex
 _Floats = npt.ArrayLike
 _Ints = npt.ArrayLike
@@ -202,4 +203,7 @@ class NavGrid:
 def check_trajectories_points(
     points: _Floats, trajectories: _Floats, radius: float, height: float = 0.88, floor_clearance: float = 0.05
 ) -> Tuple[_F32, _I64]: ...
+def score_scan_seeds(
+    field: _F64, origin: Tuple[float, float], cell: float, seeds: _F64, rotated: _F64
+) -> _F64: ...
 def farthest_point_sampling(positions: _F32, spacing: float) -> list[int]: ...

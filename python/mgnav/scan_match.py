@@ -125,6 +125,9 @@ class ScanLocalizer:
         idx = ((self.points - self.origin) / c.map_cell).astype(int)
         occupied[idx[:, 0], idx[:, 1]] = False
         self.field = distance_transform_edt(occupied) * c.map_cell
+        # The seed score's likelihood of every cell, once per map rather than once per scored point (the same
+        # element-wise exp, so the same numbers).
+        self.likelihood = np.ascontiguousarray(np.exp(-0.5 * (self.field / c.sigma) ** 2))
         # Seeds everywhere the agent could stand, not only along the tour: episode starts can lie a few metres
         # off it, beyond the reach of ICP from the nearest tour position.
         lo, hi = self.points.min(0), self.points.max(0)
@@ -139,8 +142,26 @@ class ScanLocalizer:
         idx = np.floor((points_map - self.origin) / self.config.map_cell).astype(int)
         ix = np.clip(idx[..., 0], 0, self.field.shape[0] - 1)
         iz = np.clip(idx[..., 1], 0, self.field.shape[1] - 1)
-        d = self.field[ix, iz]
-        return np.exp(-0.5 * (d / self.config.sigma) ** 2).mean(-1)
+        return self.likelihood[ix, iz].mean(-1)
+
+    def score_seeds_numpy(self, seeds: np.ndarray, rotated: np.ndarray) -> np.ndarray:
+        """Scores (S * Y,) of every position seed (S, 2) x heading of the scan (Y, N, 2): the reference of
+        `mgnav._core.score_scan_seeds`, a block of positions at a time."""
+        return np.concatenate([self._score(seeds[a:a + 256, None, None, :] + rotated[None]).reshape(-1)
+                               for a in range(0, len(seeds), 256)])
+
+    def score_seeds(self, seeds: np.ndarray, rotated: np.ndarray) -> np.ndarray:
+        """`score_seeds_numpy`'s numbers from the Rust core (GIL released), when the extension has it."""
+        try:
+            from mgnav import _core
+
+            fn = getattr(_core, "score_scan_seeds", None)
+        except ImportError:  # pragma: no cover - the extension is always built in an install
+            fn = None
+        if fn is None:
+            return self.score_seeds_numpy(seeds, rotated)
+        return fn(self.likelihood, (float(self.origin[0]), float(self.origin[1])), float(self.config.map_cell),
+                  np.ascontiguousarray(seeds, dtype=np.float64), np.ascontiguousarray(rotated, dtype=np.float64))
 
     def _icp(self, scan_fl: np.ndarray, pose: tuple[float, float, float]) -> tuple[tuple[float, float, float], float]:
         """Refines a map pose of a robot-frame scan; returns (pose, inlier fraction)."""
@@ -230,8 +251,7 @@ class ScanLocalizer:
         fv = np.stack([-np.sin(yaws), -np.cos(yaws)], 1)  # forward vectors (Y, 2)
         lv = np.stack([-np.cos(yaws), np.sin(yaws)], 1)
         rotated = coarse[None, :, :1] * fv[:, None, :] + coarse[None, :, 1:2] * lv[:, None, :]  # (Y, N, 2)
-        scores = np.concatenate([self._score(seeds[a:a + 256, None, None, :] + rotated[None]).reshape(-1)
-                                 for a in range(0, len(seeds), 256)])  # a block of positions at a time
+        scores = self.score_seeds(seeds, rotated)
         best, tried = None, []
         for flat in np.argsort(scores)[::-1]:
             s, y = divmod(int(flat), c.yaw_seeds)

@@ -4,7 +4,7 @@
 //!
 //! Modules depend on each other one way only (`tests/module_graph.rs` fails on a cycle):
 //! `error` <- `alloc`, `config`, `rows`, `kernels` <- `codes` <- `graph` <- `build`, `io`, `plan`, `retrieval`;
-//! `schedule` and `spatial` use nothing but `error`.
+//! `schedule`, `spatial` and `scan` (the scan matcher's seed scoring) use nothing but `error`.
 
 pub mod alloc;
 pub mod error;
@@ -21,6 +21,7 @@ pub mod io;
 pub mod plan;
 pub mod retrieval;
 pub mod schedule;
+pub mod scan;
 
 pub mod spatial;
 

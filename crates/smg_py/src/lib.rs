@@ -11,6 +11,7 @@ mod schedule;
 
 mod collision;
 mod grid;
+mod scan;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -19,5 +20,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     schedule::register(m)?;
     collision::register(m)?;
     grid::register(m)?;
+    scan::register(m)?;
     Ok(())
 }
