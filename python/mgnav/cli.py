@@ -47,6 +47,7 @@ GROUPS: dict[str, tuple[str, dict[str, str]]] = {
             "sim": "mgnav.bench.sim",
             "perception": "mgnav.bench.perception",
             "policy": "mgnav.bench.policy",
+            "agent": "mgnav.bench.agent",
         },
     ),
 }
