@@ -36,10 +36,19 @@ impl LikelihoodField<'_> {
     /// The cell value under a map point, indices clamped to the raster (numpy: floor, int, clip, gather).
     #[inline]
     fn at(&self, x: f64, z: f64) -> f64 {
-        let i = (((x - self.origin[0]) / self.cell).floor() as i64).clamp(0, self.rows as i64 - 1) as usize;
-        let j = (((z - self.origin[1]) / self.cell).floor() as i64).clamp(0, self.cols as i64 - 1) as usize;
+        let i = floor_index((x - self.origin[0]) / self.cell).clamp(0, self.rows as i64 - 1) as usize;
+        let j = floor_index((z - self.origin[1]) / self.cell).clamp(0, self.cols as i64 - 1) as usize;
         self.values[i * self.cols + j]
     }
+}
+
+/// `floor(v) as i64` without the libm call the baseline x86-64 target makes for `f64::floor`: truncate, then
+/// step down where truncation rounded up (exact for every finite v within i64; NaN gives 0, as numpy's clip
+/// of its NaN index does).
+#[inline]
+fn floor_index(v: f64) -> i64 {
+    let t = v as i64;
+    if (t as f64) > v { t - 1 } else { t }
 }
 
 /// numpy's pairwise summation of a contiguous float64 run (`np.add.reduce` over the last axis): eight
@@ -119,6 +128,13 @@ mod tests {
         let rotated = [[0.5, 0.5], [1.5, 1.5], [-5.0, 0.5], [9.0, 9.0]]; // two headings of two points
         let got = score_seeds(&field, &[[0.0, 0.0], [1.0, 0.0]], &rotated, 2).unwrap();
         assert_eq!(got, vec![1.5, 1.5, 2.5, 1.5]);
+    }
+
+    #[test]
+    fn floor_index_is_floor() {
+        for v in [-2.5, -2.0, -1e-300, -0.0, 0.0, 0.3, 1.0, 7.999999999, 1e15 + 0.5, -1e15 - 0.5] {
+            assert_eq!(floor_index(v), v.floor() as i64, "{v}");
+        }
     }
 
     #[test]
