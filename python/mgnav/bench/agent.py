@@ -88,10 +88,13 @@ def run(args: argparse.Namespace) -> int:
     print(f"old: {summary['old']}\nnew: {summary['new']}")
     print("| case | calls old/new | old p50 | old p90 | new p50 | new p90 | ratio (p50) |")
     print("|---|---|---|---|---|---|---|")
+    def ms(v: float) -> str:
+        return "-" if np.isnan(v) else f"{v:.1f} ms"
+
     for r in rows:
-        ratio = "-" if r["ratio_p50"] is None else f"{r['ratio_p50']:.2f}x"
-        print(f"| {r['case']} | {r['calls'][0]}/{r['calls'][1]} | {r['old_p50_ms']:.1f} ms | {r['old_p90_ms']:.1f} ms "
-              f"| {r['new_p50_ms']:.1f} ms | {r['new_p90_ms']:.1f} ms | {ratio} |")
+        ratio = "-" if r["ratio_p50"] is None or np.isnan(r["ratio_p50"]) else f"{r['ratio_p50']:.2f}x"
+        print(f"| {r['case']} | {r['calls'][0]}/{r['calls'][1]} | {ms(r['old_p50_ms'])} | {ms(r['old_p90_ms'])} "
+              f"| {ms(r['new_p50_ms'])} | {ms(r['new_p90_ms'])} | {ratio} |")
     print(f"episode wall (agent + world): old {old['wall_s']:.1f} s, new {new['wall_s']:.1f} s "
           f"({old['wall_s'] / new['wall_s']:.2f}x); same action sequences: {'yes' if same else 'no'}")
     for side in ("old", "new"):
