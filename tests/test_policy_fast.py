@@ -4,7 +4,10 @@ samples, critic scores, choice and stop decision for both modes, and the same no
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
+
+from mgnav.errors import InvalidInputError
 
 from mgnav.policy import NavDPNetwork, PolicyConfig
 from mgnav.policy.navpolicy import NavPolicy
@@ -39,10 +42,5 @@ def test_fast_decoder_matches_reference_over_an_episode():
 
 def test_fast_denoiser_serves_one_condition_only():
     fast, _ = _policies()
-    cond = torch.zeros(2, 5, fast.config.token_dim)
-    try:
-        fast.fast.denoiser(cond)
-    except ValueError as exc:
-        assert "(1, C, D)" in str(exc)
-    else:  # pragma: no cover
-        raise AssertionError("a batch of conditions was accepted")
+    with pytest.raises(InvalidInputError, match=r"\(1, C, D\)"):
+        fast.fast.denoiser(torch.zeros(2, 5, fast.config.token_dim))

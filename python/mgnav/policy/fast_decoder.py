@@ -15,6 +15,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from mgnav.errors import InvalidInputError
+
 
 class _Layer:
     """The weights of one `nn.TransformerDecoderLayer` (norm_first, GELU, batch_first), as plain tensors."""
@@ -72,14 +74,16 @@ class _Layer:
 
 
 class FastDecoder:
-    """Denoiser and critic of one `NavDPNetwork` for inference; build it with `FastDecoder(network)` after the
-    weights are loaded (it keeps references to them, so later in-place loads are seen)."""
+    """Denoiser and critic of one `NavDPNetwork` for inference. Build it after the weights are loaded: it keeps
+    references to them, but its time-token table is computed from them at first use (`NavPolicy` builds one
+    per policy; training never goes through it)."""
 
     def __init__(self, network) -> None:
         self.net = network
         self.layers = [_Layer(layer) for layer in network.decoder.layers]
         self.horizon = network.config.horizon
-        self._time_kv: dict[int, list[tuple[torch.Tensor, torch.Tensor]]] = {}
+        self._time_kv: dict[tuple[int, int], list[tuple[torch.Tensor, torch.Tensor]]] = {}
+        self._masks: dict[int, torch.Tensor] = {}
 
     def time_kv(self, t: int, batch: int, length: int) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """Per layer, the keys and values (1, heads, 1, head_dim) of the time token of step t: a table over the
@@ -113,7 +117,7 @@ class FastDecoder:
     def denoiser(self, condition: torch.Tensor):
         """`(x_t (K, W, dim), t (K,) one step for all) -> predicted noise` over one (1, C, D) condition."""
         if condition.shape[0] != 1:
-            raise ValueError(f"the fast denoiser serves one condition (1, C, D), got {tuple(condition.shape)}")
+            raise InvalidInputError(f"the fast denoiser serves one condition (1, C, D), got {tuple(condition.shape)}")
         cond_kv = [layer.kv(condition) for layer in self.layers]
 
         def predict(x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
@@ -130,8 +134,11 @@ class FastDecoder:
 
         net = self.net
         n_cond = 1 + condition.shape[1]
-        mask = torch.zeros(self.horizon, n_cond, device=condition.device)
-        mask[:, : 1 + GOAL_SLOTS] = float("-inf")
+        mask = self._masks.get(n_cond)
+        if mask is None:
+            mask = torch.zeros(self.horizon, n_cond, device=condition.device)
+            mask[:, : 1 + GOAL_SLOTS] = float("-inf")
+            self._masks[n_cond] = mask
         memory = torch.cat([torch.zeros_like(condition[:, :1]) + net.cond_pos_embed(1), condition], dim=1)
         kv = [layer.kv(memory) for layer in self.layers]
         x = F.linear(displacements, net.input_embed.weight, net.input_embed.bias) + net.out_pos_embed(self.horizon)
