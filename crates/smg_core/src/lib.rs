@@ -4,7 +4,8 @@
 //!
 //! Modules depend on each other one way only (`tests/module_graph.rs` fails on a cycle):
 //! `error` <- `alloc`, `config`, `rows`, `kernels` <- `codes` <- `graph` <- `build`, `io`, `plan`, `retrieval`;
-//! `schedule`, `spatial` and `render` (the world's rasterizer) use nothing but `error`.
+//! `schedule`, `spatial`, `render` (the world's rasterizer) and `scan` (the scan matcher's seed scoring) use
+//! nothing but `error`.
 
 pub mod alloc;
 pub mod error;
@@ -21,6 +22,7 @@ pub mod io;
 pub mod plan;
 pub mod retrieval;
 pub mod schedule;
+pub mod scan;
 
 pub mod render;
 pub mod spatial;

@@ -12,6 +12,7 @@ mod schedule;
 mod collision;
 mod grid;
 mod render;
+mod scan;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -21,5 +22,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     collision::register(m)?;
     grid::register(m)?;
     render::register(m)?;
+    scan::register(m)?;
     Ok(())
 }
