@@ -263,7 +263,7 @@ class NavPolicy:
         else:
             x0, critic = self._sample_reference(cond)
         samples = (torch.cumsum(x0 * c.step_scale, dim=1)[..., :2]).cpu().numpy().astype(np.float32)
-        e = self.embodiment  # the frames are resized, not cropped: the camera's hfov still holds
+        e = self.embodiment  # the view of the frames the agent hands in (agent.frames.FramePrep.view): their true hfov
         points = (depth_to_points(depth, hfov_deg=e.depth_hfov, camera_height=e.sensor_height,
                                   max_height=e.height + 0.1) if self.check_collisions else None)
         best, scores, colliding = select_sample(samples, critic, points, goal, self.selection)
