@@ -9,22 +9,13 @@ between the two renders (mean and min). The table of docs/renderer.md.
 from __future__ import annotations
 
 import argparse
-import math
 
 import numpy as np
 
 from mgnav.perception import load_encoder
 from mgnav.sim import generate_scene
-from mgnav.sim.raster import RasterRenderer
+from mgnav.sim.raster import RasterRenderer, reference_views
 from mgnav.sim.render import CameraConfig, SceneRenderer
-
-
-def fixed_views(scene, per_room: int = 3):
-    for room in scene.rooms:
-        cx, cz = room.center
-        for k in range(per_room):
-            yaw = -math.pi + 2 * math.pi * (k + 0.37 * room.id) / per_room
-            yield np.array([cx, 0.88, cz]), yaw, (-0.3, 0.0, 0.25)[k % 3]
 
 
 def agreement(seed: int, size: int, encoder) -> str:
@@ -32,7 +23,7 @@ def agreement(seed: int, size: int, encoder) -> str:
     camera = CameraConfig(width=size, height=size)
     ref, ours = SceneRenderer(scene, camera), RasterRenderer(scene, camera)
     try:
-        pairs = [(ref.render(*v), ours.render(*v)) for v in fixed_views(scene)]
+        pairs = [(ref.render(*v), ours.render(*v)) for v in reference_views(scene)]
     finally:
         ref.close()
         ours.close()

@@ -12,28 +12,17 @@ import pytest
 
 from mgnav.errors import InvalidInputError
 from mgnav.sim import World, generate_scene
-from mgnav.sim.raster import Frame, RasterRenderer, make_renderer
+from mgnav.sim.raster import Frame, RasterRenderer, make_renderer, reference_views
 from mgnav.sim.render import CameraConfig, SceneRenderer
 
 CAMERA = CameraConfig(width=64, height=64)
-
-
-def fixed_views(scene, n_per_room: int = 3) -> list[tuple[np.ndarray, float, float]]:
-    """Views from each room's centre, turned evenly, a few tilted; the camera at the robot's height."""
-    views = []
-    for room in scene.rooms:
-        cx, cz = room.center
-        for k in range(n_per_room):
-            yaw = -math.pi + 2 * math.pi * (k + 0.37 * room.id) / n_per_room
-            views.append((np.array([cx, 0.88, cz]), yaw, (-0.3, 0.0, 0.25)[k % 3]))
-    return views
 
 
 @pytest.fixture(scope="module")
 def pair():
     scene = generate_scene(1000)
     ref, ours = SceneRenderer(scene, CAMERA), RasterRenderer(scene, CAMERA)
-    views = fixed_views(scene)
+    views = reference_views(scene)
     yield [(ref.render(*v), ours.render(*v)) for v in views]
     ref.close()
     ours.close()

@@ -75,8 +75,10 @@ class SceneSetup:
             raise ConfigError(f"episodes must be a whole number >= 0, got {self.episodes!r}")
         if not isinstance(self.resolution, int) or self.resolution < 1:
             raise ConfigError(f"resolution must be a positive number of pixels, got {self.resolution!r}")
-        if self.renderer not in ("rust", "pybullet"):
-            raise ConfigError(f"renderer must be 'rust' or 'pybullet', got {self.renderer!r}")
+        from mgnav.sim.raster import RENDERERS
+
+        if self.renderer not in RENDERERS:
+            raise ConfigError(f"renderer must be {' or '.join(map(repr, RENDERERS))}, got {self.renderer!r}")
         if not isinstance(self.segmenter, str) or not self.segmenter:
             raise ConfigError(f"segmenter must be a segmenter spec such as 'gt', got {self.segmenter!r}")
 

@@ -28,6 +28,7 @@ import numpy as np
 
 from mgnav.bench import Row, add_common_arguments, best_of, report
 from mgnav.embodiment import DEFAULT
+from mgnav.sim.raster import DEFAULT_RENDERER, RENDERERS
 
 HELP = "simulator speed: scene generation, rasterizer vs TinyRenderer, env steps with RGB-D + segmentation, geodesic fields"
 
@@ -36,7 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_common_arguments(parser)
     parser.add_argument("--resolution", type=int, default=DEFAULT.depth_width, help="image side for the step benchmark")
     parser.add_argument("--scene-seed", type=int, default=1000, help="scene of the render and step benchmarks")
-    parser.add_argument("--renderer", choices=("rust", "pybullet"), default="rust", help="the renderer of the env-step rows")
+    parser.add_argument("--renderer", choices=RENDERERS, default=DEFAULT_RENDERER, help="the renderer of the env-step rows")
     parser.add_argument("--profile", action="store_true", help="also print cProfile's top entries of the env steps")
 
 

@@ -7,6 +7,7 @@ import json
 
 from mgnav.agent import VARIANTS
 from mgnav.embodiment import DEFAULT, PRESETS
+from mgnav.sim.raster import DEFAULT_RENDERER, RENDERERS
 from mgnav.eval.config import AUTO_GOAL_PLACEMENT, BACKENDS, GOAL_PLACEMENT, LOCALIZATION, SIMULATORS, TASKS
 
 HELP = "evaluate MG-Nav (SR, SPL, SoftSPL) on built-in ImageNav / InstanceImageNav episodes, resumably"
@@ -48,7 +49,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the robot: a preset (%s) or a JSON file of Embodiment fields; the world renders with "
                              "its camera and moves with its body and actions, the agent reads its frames "
                              "(default: mgnav, the built-in robot)" % ", ".join(PRESETS))
-    parser.add_argument("--renderer", choices=("rust", "pybullet"), default="rust",
+    parser.add_argument("--renderer", choices=RENDERERS, default=DEFAULT_RENDERER,
                         help="the world's renderer: rust (the rasterizer, default) or pybullet (TinyRenderer, the reference)")
     parser.add_argument("--simulator", choices=SIMULATORS, default="builtin",
                         help="builtin: the project's own world; habitat: habitat-sim (an official install, docs/habitat.md), "

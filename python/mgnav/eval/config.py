@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass, field
 from mgnav.agent import NEEDS_DEPTH, VARIANTS, AgentConfig, LastLegConfig, LoopConfig
 from mgnav.embodiment import DEFAULT, PRESETS, Embodiment
 from mgnav.errors import ConfigError
+from mgnav.sim.raster import DEFAULT_RENDERER, RENDERERS
 from mgnav.sim.seeds import EVAL_SEED_START, parse_seeds  # noqa: F401  (re-exported for the CLI)
 
 TASKS = ("imagenav", "instance-imagenav")
@@ -48,7 +49,7 @@ class EvalConfig:
     episodes_file: str | None = None
     extra: dict = field(default_factory=dict)
     embodiment: str | dict = "mgnav"  # the robot: a preset name, a JSON file (stored as its fields) or the fields
-    renderer: str = "rust"  # the world's renderer: "rust" (the rasterizer) or "pybullet" (TinyRenderer)
+    renderer: str = DEFAULT_RENDERER  # the world's renderer: "rust" (the rasterizer) or "pybullet" (TinyRenderer)
     simulator: str = "builtin"  # the next four are habitat's (`--simulator habitat`, docs/habitat.md)
     scene_dataset: str | None = None  # habitat-sim scene_dataset_config.json
     scene_map: dict = field(default_factory=dict)  # habitat scene name -> scene seed (HM3D / MP3D episode files)
@@ -74,8 +75,8 @@ class EvalConfig:
             object.__setattr__(self, "world", world.to_dict())  # a file's numbers, so edits make a new run
         if robot != DEFAULT and self.resolution != DEFAULT.depth_width:
             raise ConfigError("--resolution is the built-in robot's camera side; another embodiment brings its own camera")
-        if self.renderer not in ("rust", "pybullet"):
-            raise ConfigError(f"unknown renderer {self.renderer!r}; expected rust or pybullet")
+        if self.renderer not in RENDERERS:
+            raise ConfigError(f"unknown renderer {self.renderer!r}; expected {' or '.join(RENDERERS)}")
         if self.task not in TASKS:
             raise ConfigError(f"unknown task {self.task!r}; expected one of {', '.join(TASKS)}")
         if self.variant not in VARIANTS:

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from mgnav.sim.cli_camera import add_camera_arguments, embodiment_from_args
+from mgnav.sim.raster import DEFAULT_RENDERER, RENDERERS
 
 HELP = "record a posed tour (every room, looking around at stops) of a scene into a folder"
 
@@ -18,7 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_camera_arguments(parser, "image")
     parser.add_argument("--step", type=float, default=0.25, help="metres between frames while walking")
     parser.add_argument("--look-around", type=int, default=12, help="views per stop")
-    parser.add_argument("--renderer", choices=("rust", "pybullet"), default="rust",
+    parser.add_argument("--renderer", choices=RENDERERS, default=DEFAULT_RENDERER,
                         help="rust (the rasterizer, default) or pybullet (TinyRenderer, the reference)")
     parser.add_argument("--picture", type=Path, default=None, help="also write a top-down map of the tour with a strip of its views")
 

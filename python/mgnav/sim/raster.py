@@ -13,6 +13,7 @@ two calls); `render` keeps a set of buffers per camera and returns fresh copies,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -141,3 +142,18 @@ def make_renderer(name: str, scene: Scene, camera: CameraConfig | None = None) -
     if check_renderer(name) == "pybullet":
         return SceneRenderer(scene, camera)
     return RasterRenderer(scene, camera)
+
+
+def reference_views(scene: Scene, per_room: int = 3) -> list[tuple[np.ndarray, float, float]]:
+    """(eye, yaw, pitch) of the fixed views the two renderers are held together on (tests/test_sim_raster.py,
+    scripts/renderer_agreement.py): each room's centre at the built-in camera's height, turned evenly, pitches
+    -0.3 / 0 / 0.25 in turn."""
+    from mgnav.embodiment import DEFAULT
+
+    views = []
+    for room in scene.rooms:
+        cx, cz = room.center
+        for k in range(per_room):
+            yaw = -math.pi + 2 * math.pi * (k + 0.37 * room.id) / per_room
+            views.append((np.array([cx, DEFAULT.sensor_height, cz]), yaw, (-0.3, 0.0, 0.25)[k % 3]))
+    return views
