@@ -62,10 +62,13 @@ proptest! {
                     prop_assert!(!w.agent_collides(&AGENT, &(start + m * (hit.toi - eps))), "overlap before toi");
                 }
                 prop_assert!(w.agent_clearance(&AGENT, &(start + m * hit.toi)) < 2e-3, "no contact at toi");
-                // Unless the contact is grazing, the agent is inside just after it.
+                // Unless the contact is grazing, the agent is inside just after it. Checked with the closed-form
+                // clearance (exact for boxes): GJK's intersection test can miss a penetration of about a millimetre
+                // between the cylinder's side and a parallel box face.
                 let head_on = hit.normal.dot(&m.normalize()) < -0.2;
                 if head_on && hit.toi + eps <= 1.0 {
-                    prop_assert!(w.agent_collides(&AGENT, &(start + m * (hit.toi + eps))), "no overlap after toi");
+                    let after = start + m * (hit.toi + eps);
+                    prop_assert!(w.agent_clearance(&AGENT, &after) == 0.0, "no overlap after toi");
                 }
             }
         }
