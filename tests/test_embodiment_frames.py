@@ -1,5 +1,5 @@
 """Frames of any camera reach the models at their card's size and field of view: a wider camera is cropped to
-its central part of the model's field of view, a narrower one only resized, and the geometric parts are given the
+its central part of the model's field of view, a narrower one only cut to the model's aspect, and the geometric parts are given the
 field of view of the frames they read."""
 
 from __future__ import annotations
@@ -27,7 +27,10 @@ def test_crop_box_spans_the_models_field_of_view_centred():
     assert (h, w) == (148, 148) and (top, left) == (54, 54)  # 256 tan 45 / tan 60 = 147.8, same parity as 256
     assert box_hfov(256, w, 120.0) == pytest.approx(90.0, abs=0.2)
     assert crop_box((128, 128), 90.0, 90.0, 1.0) == (0, 0, 128, 128)
-    assert crop_box((640, 360), 42.0, 90.0, 1.0) == (0, 0, 640, 360)  # narrower: never widened
+    # narrower: never widened, but cut to the model's aspect (squashing would make the pixels non-square)
+    assert crop_box((640, 360), 42.0, 90.0, 1.0) == (140, 0, 360, 360)
+    top, left, h, w = crop_box((480, 640), 79.0, 90.0, 1.0)
+    assert (top, left, h, w) == (0, 80, 480, 480) and box_hfov(640, w, 79.0) < 79.0
     # a landscape frame cropped to a square input keeps the model's aspect
     top, left, h, w = crop_box((480, 640), 120.0, 90.0, 1.0)
     assert h == w and top == (480 - h) // 2 and left == (640 - w) // 2
@@ -46,9 +49,13 @@ def test_a_wide_camera_is_cropped_before_resizing_and_the_view_says_so():
     assert out_depth.shape == (64, 64, 1) and (out_depth == 2.0).all() and (out_ids == 7).all()
     assert prep.view.rgb_hfov == pytest.approx(90.0, abs=0.2) and prep.view.depth_hfov == pytest.approx(90.0, abs=0.2)
     assert (prep.view.depth_width, prep.view.sensor_height) == (64, WIDE.sensor_height)
-    # a narrower camera is resized only and keeps its field of view
+    # a narrower portrait camera keeps its width and field of view and loses rows: square pixels reach the models
     narrow = FramePrep(HM3D, (64, 64), 90.0)
     assert (narrow.view.rgb_hfov, narrow.view.depth_hfov) == (HM3D.rgb_hfov, HM3D.depth_hfov)
+    tall = np.zeros((HM3D.depth_height, HM3D.depth_width, 1), np.float32)
+    tall[140:500] = 0.5  # the central square, normalised
+    _, out_depth, _ = narrow.observation({"rgb": np.zeros((640, 360, 3), np.uint8), "depth": tall})
+    assert out_depth.shape == (64, 64, 1) and np.allclose(out_depth, HM3D.min_depth + 0.5 * (HM3D.max_depth - HM3D.min_depth))
     # the built-in camera at the shipped input is left exactly as it is
     assert FramePrep(DEFAULT, (DEFAULT.depth_height, DEFAULT.depth_width), DEFAULT.rgb_hfov).view == DEFAULT
 

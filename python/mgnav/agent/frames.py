@@ -3,8 +3,8 @@
 The shipped models take square frames of one size and field of view (the policy card's `obs_size`, 128 x 128,
 and its `hfov`, else the built-in camera's 90 degrees they were trained at). A camera wider than that is cropped
 to its central part of the model's field of view (and the model's aspect), then resized, so the models see
-objects at the scale they were trained on; a narrower camera is only resized (it cannot be widened: its frames
-reach the models zoomed in). `FramePrep.view` is the embodiment of the frames it delivers (the crop's field of
+objects at the scale they were trained on; a narrower camera is only cropped to the model's aspect, then resized
+(it cannot be widened: its frames reach the models zoomed in). `FramePrep.view` is the embodiment of the frames it delivers (the crop's field of
 view, the model's size), and every geometric reader of those frames (scan matcher, critic, goal watches) is given
 it, so each uses the true intrinsics of the frame it reads. Depth that arrives normalised is converted to metres
 with the embodiment's range; depth that looks normalised while the embodiment says metres is refused
@@ -41,14 +41,16 @@ def model_input_hfov(policy: Any) -> float | None:
 
 
 def crop_box(shape: tuple[int, ...], hfov: float, to_hfov: float, aspect: float) -> tuple[int, int, int, int]:
-    """(top, left, height, width) of the centred part of a frame of `shape` (H, W, ...) at `hfov` that spans
-    about `to_hfov` degrees with height / width `aspect`; the whole frame when it is not wider. The box keeps
-    the frame's centre (same parity), so its principal point stays centred."""
+    """(top, left, height, width) of the centred part of a frame of `shape` (H, W, ...) at `hfov` with height /
+    width `aspect` that spans about `to_hfov` degrees, or less where the frame is narrower (a crop cannot widen
+    it). Always the model's aspect: a frame of another shape squashed to the input would have non-square pixels,
+    and every geometric reader assumes square ones. The box keeps the frame's centre (same parity), so its
+    principal point stays centred."""
     h, w = int(shape[0]), int(shape[1])
-    if to_hfov >= hfov:
-        return 0, 0, h, w
-    cw = w * math.tan(math.radians(to_hfov) / 2) / math.tan(math.radians(hfov) / 2)
-    ch = min(float(h), cw * aspect)
+    cw = w * min(1.0, math.tan(math.radians(to_hfov) / 2) / math.tan(math.radians(hfov) / 2))
+    ch = cw * aspect
+    if ch > h:  # too short for that width: the full height, and the width that keeps the aspect
+        ch, cw = float(h), h / aspect
 
     def centred(n: int, want: float) -> int:
         return max(1, n - 2 * round((n - want) / 2))
