@@ -48,6 +48,10 @@ def test_agent_collision_cast_and_slide(wall: CollisionWorld) -> None:
     assert 1.0 - RADIUS - 0.01 < end[0] < 1.0 - RADIUS
     assert end[2] == pytest.approx(0.5, abs=0.01)
     assert not wall.agent_collides(end, RADIUS, HEIGHT)
+    # habitat-sim's allow_sliding: false stops short of the wall on the line of the motion
+    stopped, collided = wall.move_agent(np.zeros(3, np.float32), np.array([1.0, 0.0, 0.5]), RADIUS, HEIGHT, slide=False)
+    assert collided and 1.0 - RADIUS - 0.01 < stopped[0] < 1.0 - RADIUS
+    assert stopped[2] == pytest.approx(stopped[0] / 2, abs=1e-3) and not wall.agent_collides(stopped, RADIUS, HEIGHT)
     end, collided = wall.move_agent([0.0, 0.0, 0.0], [-0.25, 0.0, 0.0], RADIUS, HEIGHT)
     assert not collided
     np.testing.assert_allclose(end, [-0.25, 0.0, 0.0])

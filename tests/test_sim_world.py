@@ -92,6 +92,27 @@ def test_motion_turns_moves_and_slides(world) -> None:
             world.step_action(s, bad)
 
 
+def test_a_body_without_sliding_stops_where_a_sliding_one_slides() -> None:
+    from mgnav.embodiment import DEFAULT
+
+    scene = generate_scene(11, SMALL)
+    with World(scene, resolution=64) as sliding, World(scene, resolution=64, embodiment=DEFAULT.replace(sliding=False)) as stiff:
+        assert sliding.agent.sliding and not stiff.agent.sliding
+        rng = np.random.default_rng(2)
+        stiff_moves, sliding_moves = [], []
+        for _ in range(20):  # walk straight from random poses until the stiff body meets something
+            t = AgentState(stiff.sample_navigable(rng), float(rng.uniform(-math.pi, math.pi)))
+            for _ in range(40):
+                t, stuck = stiff.step_action(t, MOVE_FORWARD)
+                if stuck:
+                    break
+            if stuck:  # one more step into the wall from there, by each body
+                stiff_moves.append(np.linalg.norm(stiff.step_action(t, MOVE_FORWARD)[0].position - t.position))
+                sliding_moves.append(np.linalg.norm(sliding.step_action(t, MOVE_FORWARD)[0].position - t.position))
+        assert len(stiff_moves) >= 5 and max(stiff_moves) < 0.02
+        assert max(sliding_moves) > 0.05  # a slanted contact slides on
+
+
 def test_resolution_out_of_range() -> None:
     scene = generate_scene(11, SMALL)
     for bad in (0, 8, 4096):

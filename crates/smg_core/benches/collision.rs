@@ -66,7 +66,7 @@ fn collision(c: &mut Criterion) {
     }
     let step = Vector3::new(0.0, 0.0, -2.0);
     c.bench_function("cast_agent 2 m step, 200 boxes", |b| b.iter(|| world.cast_agent(&AGENT, black_box(&free), &step)));
-    c.bench_function("move_agent 2 m step, 200 boxes", |b| b.iter(|| world.move_agent(&AGENT, black_box(&free), &step)));
+    c.bench_function("move_agent 2 m step, 200 boxes", |b| b.iter(|| world.move_agent(&AGENT, black_box(&free), &step, true)));
 
     let waypoints = trajectories([free.x, 0.0, free.z]);
     c.bench_function("check_trajectories 16x24, 200 boxes", |b| {

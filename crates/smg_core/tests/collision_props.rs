@@ -1,7 +1,7 @@
 //! Property tests of the collision queries and grid geodesics.
 
 use proptest::prelude::*;
-use smg_core::spatial::collision::{check_trajectories_points, Agent, CollisionWorld, FloorRect, Point3, PointObstacles, Vector3};
+use smg_core::spatial::collision::{check_trajectories_points, SKIN, Agent, CollisionWorld, FloorRect, Point3, PointObstacles, Vector3};
 use smg_core::spatial::grid::NavGrid;
 
 const AGENT: Agent = Agent { radius: 0.18, height: 0.88 };
@@ -35,7 +35,13 @@ proptest! {
         let mut pos = Point3::new(x, 0.0, z);
         prop_assume!(!w.agent_collides(&AGENT, &pos));
         for m in motions {
-            let (end, _) = w.move_agent(&AGENT, &pos, &m);
+            let (end, _) = w.move_agent(&AGENT, &pos, &m, true);
+            let (stopped, _) = w.move_agent(&AGENT, &pos, &m, false);
+            prop_assert!(!w.agent_collides(&AGENT, &stopped), "stopped inside at {stopped:?} moving {m:?} from {pos:?}");
+            // Without sliding the agent moves along the motion (off it by at most the contact skin, where a
+            // grazing contact leaves no free point on it), and never past it.
+            let along = (stopped - pos).dot(&m) / m.norm_squared();
+            prop_assert!((stopped - (pos + m * along)).norm() <= SKIN + 1e-4 && along <= 1.0 + 1e-5);
             prop_assert!(!w.agent_collides(&AGENT, &end), "ended inside at {end:?} moving {m:?} from {pos:?}");
             // Sliding never takes the agent further than the motion asked for.
             prop_assert!((end - pos).norm() <= m.norm() + 1e-4);

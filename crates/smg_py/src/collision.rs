@@ -226,7 +226,9 @@ impl PyCollisionWorld {
         })
     }
 
-    /// Habitat-like sliding move: `(new_position (3,), collided)`; never ends inside geometry when starting free.
+    /// Habitat-like move: `(new_position (3,), collided)`; sliding along what it meets unless `slide` is false
+    /// (then it stops before the contact); never ends inside geometry when starting free.
+    #[pyo3(signature = (position, motion, radius, height, slide = true))]
     fn move_agent<'py>(
         &self,
         py: Python<'py>,
@@ -234,9 +236,10 @@ impl PyCollisionWorld {
         motion: &Bound<'py, PyAny>,
         radius: f64,
         height: f64,
+        slide: bool,
     ) -> PyResult<(Bound<'py, PyArray1<f32>>, bool)> {
         let (a, p, m) = (agent(radius, height)?, point(position, "position")?, point(motion, "motion")?.coords);
-        let (end, collided) = self.inner.move_agent(&a, &p, &m);
+        let (end, collided) = self.inner.move_agent(&a, &p, &m, slide);
         Ok((vec3_out(py, [end.x, end.y, end.z]), collided))
     }
 

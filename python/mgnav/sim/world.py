@@ -4,8 +4,8 @@ The `Scene` is turned into a renderer (the Rust rasterizer, raster.py, by defaul
 render.py, with `renderer="pybullet"`) and a `mgnav._core.CollisionWorld` built
 from the same parts; a `NavGrid` (occupancy of the agent's body inflated by its radius, 5 cm cells) gives
 geodesic distances, navigable samples and shortest paths. Motion uses the Rust `move_agent` with Habitat-like
-sliding. The navigable space is the grid component around the most open cell, so samples and episodes never land
-in a pocket the agent cannot leave.
+sliding (or none, as the embodiment says). The navigable space is the grid component around the most open cell,
+so samples and episodes never land in a pocket the agent cannot leave.
 """
 
 from __future__ import annotations
@@ -37,10 +37,11 @@ class AgentConfig:
     camera_height: float = _ROBOT.sensor_height
     forward_step: float = _ROBOT.forward_step
     turn_angle: float = _ROBOT.turn_radians
+    sliding: bool = _ROBOT.sliding  # a blocked move slides along the wall (habitat-sim's allow_sliding)
 
     @classmethod
     def from_embodiment(cls, e: Embodiment) -> AgentConfig:
-        return cls(e.radius, e.height, e.sensor_height, e.forward_step, e.turn_radians)
+        return cls(e.radius, e.height, e.sensor_height, e.forward_step, e.turn_radians, e.sliding)
 
     def __post_init__(self) -> None:
         if not (0 < self.radius < 1 and 0 < self.height < 3 and 0 < self.camera_height < 3):
@@ -258,7 +259,8 @@ class World:
         return self._move(state, motion, state.yaw + yaw_rate * dt)
 
     def _move(self, state: AgentState, motion: np.ndarray, yaw: float) -> tuple[AgentState, bool]:
-        new_pos, collided = self.collision.move_agent(state.position, motion, self.agent.radius, self.agent.height)
+        a = self.agent
+        new_pos, collided = self.collision.move_agent(state.position, motion, a.radius, a.height, a.sliding)
         return AgentState(np.asarray(new_pos, dtype=np.float64), yaw), bool(collided)
 
     # ---- navigable space and geodesics -------------------------------------------------------------------------

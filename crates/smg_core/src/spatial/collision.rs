@@ -357,8 +357,9 @@ impl CollisionWorld {
     /// contact plane (walls count as vertical planes, the slide stays on the floor plane), up to [`MAX_SLIDES`]
     /// times. Every accepted pose is checked free, so an agent that starts outside the geometry never ends inside
     /// it. An agent that starts inside may only leave by a move whose end is free.
+    /// Without `slide` (habitat-sim's `allow_sliding: false`) the agent stops just before the first contact.
     /// Returns the end base position and whether any contact happened.
-    pub fn move_agent(&self, agent: &Agent, base: &Point3<f32>, motion: &Vector3<f32>) -> (Point3<f32>, bool) {
+    pub fn move_agent(&self, agent: &Agent, base: &Point3<f32>, motion: &Vector3<f32>, slide: bool) -> (Point3<f32>, bool) {
         if self.agent_collides(agent, base) {
             let end = base + motion;
             return (if self.agent_collides(agent, &end) { *base } else { end }, true);
@@ -366,7 +367,7 @@ impl CollisionWorld {
         let mut pos = *base;
         let mut rest = *motion;
         let mut collided = false;
-        for _ in 0..=MAX_SLIDES {
+        for _ in 0..=(if slide { MAX_SLIDES } else { 0 }) {
             let len = rest.norm();
             if len < 1e-6 {
                 break;
@@ -382,9 +383,11 @@ impl CollisionWorld {
             let horizontal = Vector3::new(hit.normal.x, 0.0, hit.normal.z);
             let plane = if horizontal.norm() > 1e-3 { horizontal.normalize() } else { hit.normal };
             // Back off from the contact along the normal (keeps a gap even for grazing motion), else along the
-            // motion; if neither is free, stay where we are (known free).
+            // motion (first, without sliding: the agent stays on the line it was sent along); if neither is
+            // free, stay where we are (known free).
             let contact = pos + rest * hit.toi;
-            let candidates = [contact + plane * SKIN, pos + rest * ((hit.toi * len - SKIN).max(0.0) / len)];
+            let (normal_off, motion_off) = (contact + plane * SKIN, pos + rest * ((hit.toi * len - SKIN).max(0.0) / len));
+            let candidates = if slide { [normal_off, motion_off] } else { [motion_off, normal_off] };
             if let Some(free) = candidates.iter().find(|c| !self.agent_collides(agent, c)) {
                 pos = *free;
             }
@@ -762,11 +765,20 @@ mod tests {
     #[test]
     fn move_slides_along_the_wall() {
         let w = wall_world();
-        let (end, collided) = w.move_agent(&agent(), &Point3::new(0.0, 0.0, 0.0), &Vector3::new(2.0, 0.0, 1.0));
+        let (end, collided) = w.move_agent(&agent(), &Point3::new(0.0, 0.0, 0.0), &Vector3::new(2.0, 0.0, 1.0), true);
         assert!(collided);
         assert!(!w.agent_collides(&agent(), &end));
         assert!(end.x < 0.8 && end.x > 0.79, "end {end:?}");
         assert!((end.z - 1.0).abs() < 1e-2, "the z part of the motion survives the slide: {end:?}");
+    }
+
+    #[test]
+    fn move_without_sliding_stops_at_the_wall() {
+        let w = wall_world();
+        let (end, collided) = w.move_agent(&agent(), &Point3::new(0.0, 0.0, 0.0), &Vector3::new(2.0, 0.0, 1.0), false);
+        assert!(collided && !w.agent_collides(&agent(), &end));
+        // On the line of the motion, just short of the contact: nothing of it is turned along the wall.
+        assert!(end.x < 0.8 && end.x > 0.78 && (end.z - end.x / 2.0).abs() < 1e-3, "end {end:?}");
     }
 
     #[test]
