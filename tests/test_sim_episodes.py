@@ -53,6 +53,25 @@ def test_imagenav_goal_image_is_rendered_at_goal(world, episodes) -> None:
     assert np.median(render_goal(world, ep)["depth"]) >= 0.8
 
 
+def test_goal_images_of_another_robot(world, episodes) -> None:
+    """An ImageNav goal is seen by the evaluated robot's own camera at the goal (habitat-lab's ImageGoalSensor);
+    an InstanceImageNav goal image keeps its stored camera, whoever is evaluated."""
+    from mgnav.embodiment import DEFAULT
+    from mgnav.sim.episodes import yaw_from_quaternion
+
+    tall = DEFAULT.replace(name="tall", sensor_height=1.25, rgb_width=64, rgb_height=64, depth_width=64, depth_height=64)
+    with World(world.scene, embodiment=tall) as other:
+        ep = episodes["imagenav"][0]
+        yaw = yaw_from_quaternion(ep.image_goal.rotation)
+        goal = render_goal(other, ep)["rgb"]
+        assert np.array_equal(goal, other.render(np.asarray(ep.goal.position), yaw)["rgb"])
+        assert not np.array_equal(goal, render_goal(world, ep)["rgb"])  # 0.37 m higher: another picture
+        inst = episodes["instance-imagenav"][0]
+        cam = np.asarray(inst.image_goal.position)
+        stored = other.render(cam - [0, tall.sensor_height, 0], yaw_from_quaternion(inst.image_goal.rotation))
+        assert np.array_equal(render_goal(other, inst)["rgb"], stored["rgb"])
+
+
 def test_habitat_layout_round_trip(tmp_path, episodes) -> None:
     for task, eps in episodes.items():
         path = tmp_path / f"{task}.json.gz"

@@ -273,9 +273,15 @@ class EpisodeConfig:
 
 
 def render_goal(world: World, episode: Episode) -> dict[str, np.ndarray]:
-    """Render the goal image of `episode` (rgb, depth, instance) from its stored camera parameters."""
+    """Render the goal image of `episode` (rgb, depth, instance) with `world`'s camera from the stored pose. An
+    ImageNav goal is a place, and its image is what the evaluated robot sees there (habitat-lab's
+    ImageGoalSensor renders it with the agent's own sensor): its camera height above the goal. An InstanceImageNav
+    goal image is a fixed photograph of the object: it keeps its stored camera position."""
     ig = episode.image_goal
     cam = np.asarray(ig.position)
+    if episode.task == "imagenav":
+        floor = np.asarray(episode.goals[0].position)
+        cam = np.array([cam[0], floor[1] + world.agent.camera_height, cam[2]])
     base = cam - np.array([0.0, world.agent.camera_height, 0.0])
     return world.render(base, yaw_from_quaternion(ig.rotation))
 
