@@ -28,6 +28,8 @@ from mgnav.scan_match import ScanConfig, ScanLocalizer
 from mgnav.smg import DualFrequencyScheduler
 
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
+# A forward step that moved less than this part of the step counts as blocked (see MGNavAgent._bumped).
+BUMP_FRACTION = 0.1
 GOAL_KEYS = ("instance_imagegoal", "imagegoal")  # habitat-lab's goal sensors, read by a reset() without a goal
 
 
@@ -145,6 +147,11 @@ class MGNavAgent:
         ep.pose.start_spin()
 
     def act(self, observation: dict[str, Any]) -> int:
+        action = self._act(observation)
+        self.episode.last_action = action
+        return action
+
+    def _act(self, observation: dict[str, Any]) -> int:
         if not isinstance(observation, dict):
             raise InvalidInputError(f"an observation is a dict of arrays, got {type(observation).__name__}")
         if self.episode.goal_rgb is None:
@@ -154,6 +161,8 @@ class MGNavAgent:
         rgb, depth, instances = self.frames.observation(observation)
         observation = {**observation, "instance": instances}
         odom = odometry_pose(observation)
+        bumped = self._bumped(odom)
+        ep.last_odom = odom
         ep.steps += 1
         ep.recent.append((depth, odom))
         if ep.pose.spinning(rgb, depth, odom):
@@ -171,7 +180,19 @@ class MGNavAgent:
             ep.progress.advance()
         if ep.leg.watch(rgb, depth, observation.get("instance")):
             return STOP
+        if bumped:
+            return _turn_to_open_side(depth)
         return self._local_step(rgb, depth, local_due)
+
+    def _bumped(self, odom: tuple[float, float, float]) -> bool:
+        """Whether the last forward step of a body that does not slide (habitat-sim's `allow_sliding: false`)
+        went nowhere: it stands against what blocked it, and the policy's next step, planned from nearly the
+        same view, would push into it again. A sliding body's blocked step moves it along the obstacle, so
+        this never fires for one."""
+        ep, e = self.episode, self.embodiment
+        if e.sliding or ep.last_action != MOVE_FORWARD or ep.last_odom is None:
+            return False
+        return math.dist(odom[:2], ep.last_odom[:2]) < BUMP_FRACTION * e.forward_step
 
     def _goal_from(self, observation: dict[str, Any]) -> None:
         """The goal of a reset() without one: habitat-lab's goal sensors of the first observation."""
@@ -271,6 +292,15 @@ class MGNavAgent:
                 return self._local_step(rgb, depth, True)  # drive the hop (or stop if already there)
             return STOP
         return waypoints_to_action(step.waypoints, self.tracking)
+
+
+def _turn_to_open_side(depth: np.ndarray) -> int:
+    """Turn toward the half of the view (left or right) that reads farther: away from what blocked the step."""
+    d = np.asarray(depth, dtype=np.float32)
+    d = d[..., 0] if d.ndim == 3 else d
+    half = d.shape[1] // 2
+    left, right = np.nanmean(d[:, :half]), np.nanmean(d[:, d.shape[1] - half:])
+    return TURN_LEFT if not left < right else TURN_RIGHT
 
 
 def _check_rgb(image, name: str) -> np.ndarray:

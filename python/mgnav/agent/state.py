@@ -60,6 +60,8 @@ class Episode:
     recent: deque = field(default_factory=deque)  # (depth, odometry pose) of the last views
     steps: int = 0
     waypoints: np.ndarray | None = None  # the last policy call's trajectory (reused between calls)
+    last_action: int | None = None  # what the last act() returned, and the odometry pose it was taken from
+    last_odom: tuple[float, float, float] | None = None
     seen: tuple[int, Any] | None = None  # (step, objects of that step's view)
     last_cls: np.ndarray | None = None  # CLS embedding of the last described view
     approaching: bool = False  # driving a hop to a recognised goal, past the graph
