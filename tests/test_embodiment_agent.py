@@ -163,17 +163,19 @@ def test_eval_config_keeps_embodiments_apart(tmp_path):
 
 
 def test_a_body_that_does_not_slide_turns_out_of_a_blocked_step():
-    from mgnav.policy.tracking import MOVE_FORWARD, TURN_RIGHT
+    from mgnav.policy.tracking import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
 
     near_left = np.full((HM3D.depth_height, HM3D.depth_width), 4.0, np.float32)
     near_left[:, : HM3D.depth_width // 2] = 0.6  # something close on the left: room on the right
     moved = [_obs(HM3D, near_left, goal_key=None) for _ in range(2)]
     for k, o in enumerate(moved):
         o["gps"] = np.array([0.25 * (k + 1), 0.0], np.float32)
-    for e, expected in ((HM3D, [MOVE_FORWARD, TURN_RIGHT, MOVE_FORWARD, MOVE_FORWARD]),
-                        (HM3D.replace(sliding=True), [MOVE_FORWARD] * 4)):
+    # the plan: forward, then turn left from then on; the first forward step goes nowhere (the same GPS after it)
+    for e, expected in ((HM3D, [MOVE_FORWARD, TURN_RIGHT, MOVE_FORWARD, TURN_LEFT]),  # out: turn, one step
+                        (HM3D.replace(sliding=True), [MOVE_FORWARD] + [TURN_LEFT] * 3)):  # slid: the plan
         agent, _ = _agent(e)
         agent.reset(_obs(HM3D)["rgb"])
-        # the first forward step went nowhere (the same GPS after it), the next two moved a whole step each
+        plan = iter([MOVE_FORWARD] + [TURN_LEFT] * 3)
+        agent._local_step = lambda *a, plan=plan: next(plan)
         got = [agent.act(o) for o in [_obs(HM3D, near_left, goal_key=None)] * 2 + moved]
         assert got == expected, e.sliding

@@ -180,15 +180,17 @@ class MGNavAgent:
             ep.progress.advance()
         if ep.leg.watch(rgb, depth, observation.get("instance")):
             return STOP
-        if bumped:
-            return _turn_to_open_side(depth)
+        if bumped:  # turn away, then one step clear of it whatever the plan says: the plan led into the wall
+            ep.escape = [_turn_to_open_side(depth), MOVE_FORWARD]
+        if ep.escape:
+            return ep.escape.pop(0)
         return self._local_step(rgb, depth, local_due)
 
     def _bumped(self, odom: tuple[float, float, float]) -> bool:
         """Whether the last forward step of a body that does not slide (habitat-sim's `allow_sliding: false`)
         went nowhere: it stands against what blocked it, and the policy's next step, planned from nearly the
-        same view, would push into it again. A sliding body's blocked step moves it along the obstacle, so
-        this never fires for one."""
+        same view, would push into it again (turning away alone is undone by the plan's next turn back). A
+        sliding body's blocked step moves it along the obstacle, so this never fires for one."""
         ep, e = self.episode, self.embodiment
         if e.sliding or ep.last_action != MOVE_FORWARD or ep.last_odom is None:
             return False
