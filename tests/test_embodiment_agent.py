@@ -179,3 +179,23 @@ def test_a_body_that_does_not_slide_turns_out_of_a_blocked_step():
         agent._local_step = lambda *a, plan=plan: next(plan)
         got = [agent.act(o) for o in [_obs(HM3D, near_left, goal_key=None)] * 2 + moved]
         assert got == expected, e.sliding
+
+
+def test_a_body_blocked_again_keeps_turning_the_same_way():
+    from mgnav.policy.tracking import MOVE_FORWARD, TURN_LEFT, TURN_RIGHT
+
+    near_left = np.full((HM3D.depth_height, HM3D.depth_width), 4.0, np.float32)
+    near_left[:, : HM3D.depth_width // 2] = 0.6
+    near_right = near_left[:, ::-1].copy()
+    agent, _ = _agent(HM3D)
+    agent.reset(_obs(HM3D)["rgb"])
+    agent._local_step = lambda *a: MOVE_FORWARD
+    # facing a corner: nothing moves, and the open side seems to flip; the turns do not
+    views = [near_left, near_left, near_right, near_right, near_left]
+    got = [agent.act(_obs(HM3D, d, goal_key=None)) for d in views]
+    assert got == [MOVE_FORWARD, TURN_RIGHT, MOVE_FORWARD, TURN_RIGHT, MOVE_FORWARD]
+    free = _obs(HM3D, near_right, goal_key=None)
+    free["gps"] = np.array([0.25, 0.0], np.float32)
+    assert agent.act(free) == MOVE_FORWARD and agent.episode.escape_turn is None  # it moved: the next run picks anew
+    assert agent.act(free) == TURN_LEFT  # blocked again, now with room on the left
+

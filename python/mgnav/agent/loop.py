@@ -181,7 +181,9 @@ class MGNavAgent:
         if ep.leg.watch(rgb, depth, observation.get("instance")):
             return STOP
         if bumped:  # turn away, then one step clear of it whatever the plan says: the plan led into the wall
-            ep.escape = [_turn_to_open_side(depth), MOVE_FORWARD]
+            # Always the same way until a step moves: turning back and forth facing a wall never gets out.
+            ep.escape_turn = ep.escape_turn or _turn_to_open_side(depth)
+            ep.escape = [ep.escape_turn, MOVE_FORWARD]
         if ep.escape:
             return ep.escape.pop(0)
         return self._local_step(rgb, depth, local_due)
@@ -194,7 +196,10 @@ class MGNavAgent:
         ep, e = self.episode, self.embodiment
         if e.sliding or ep.last_action != MOVE_FORWARD or ep.last_odom is None:
             return False
-        return math.dist(odom[:2], ep.last_odom[:2]) < BUMP_FRACTION * e.forward_step
+        if math.dist(odom[:2], ep.last_odom[:2]) < BUMP_FRACTION * e.forward_step:
+            return True
+        ep.escape_turn = None
+        return False
 
     def _goal_from(self, observation: dict[str, Any]) -> None:
         """The goal of a reset() without one: habitat-lab's goal sensors of the first observation."""
@@ -302,7 +307,7 @@ def _turn_to_open_side(depth: np.ndarray) -> int:
     d = d[..., 0] if d.ndim == 3 else d
     half = d.shape[1] // 2
     left, right = np.nanmean(d[:, :half]), np.nanmean(d[:, d.shape[1] - half:])
-    return TURN_LEFT if not left < right else TURN_RIGHT
+    return TURN_RIGHT if right > left else TURN_LEFT
 
 
 def _check_rgb(image, name: str) -> np.ndarray:

@@ -382,12 +382,11 @@ impl CollisionWorld {
             collided = true;
             let horizontal = Vector3::new(hit.normal.x, 0.0, hit.normal.z);
             let plane = if horizontal.norm() > 1e-3 { horizontal.normalize() } else { hit.normal };
-            // Back off from the contact along the normal (keeps a gap even for grazing motion), else along the
-            // motion (first, without sliding: the agent stays on the line it was sent along); if neither is
-            // free, stay where we are (known free).
+            // Back off from the contact along the normal (keeps a gap even for grazing motion: backing off along
+            // a grazing motion leaves the agent touching, and every later cast from there hits at once), else
+            // along the motion; if neither is free, stay where we are (known free).
             let contact = pos + rest * hit.toi;
-            let (normal_off, motion_off) = (contact + plane * SKIN, pos + rest * ((hit.toi * len - SKIN).max(0.0) / len));
-            let candidates = if slide { [normal_off, motion_off] } else { [motion_off, normal_off] };
+            let candidates = [contact + plane * SKIN, pos + rest * ((hit.toi * len - SKIN).max(0.0) / len)];
             if let Some(free) = candidates.iter().find(|c| !self.agent_collides(agent, c)) {
                 pos = *free;
             }
@@ -779,6 +778,11 @@ mod tests {
         assert!(collided && !w.agent_collides(&agent(), &end));
         // On the line of the motion, just short of the contact: nothing of it is turned along the wall.
         assert!(end.x < 0.8 && end.x > 0.78 && (end.z - end.x / 2.0).abs() < 1e-3, "end {end:?}");
+        // Stopped by a grazing contact, it keeps a gap: a step away from the wall goes the whole way.
+        let (end, collided) = w.move_agent(&agent(), &Point3::new(0.0, 0.0, 0.0), &Vector3::new(1.0, 0.0, 5.0), false);
+        assert!(collided);
+        let (away, collided) = w.move_agent(&agent(), &end, &Vector3::new(-0.25, 0.0, 0.0), false);
+        assert!(!collided && ((away - end).norm() - 0.25).abs() < 1e-5, "stuck at {end:?}: {away:?}");
     }
 
     #[test]
