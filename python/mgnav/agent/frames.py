@@ -4,11 +4,12 @@ The shipped models take square frames of one size and field of view (the policy 
 and its `hfov`, else the built-in camera's 90 degrees they were trained at). A camera wider than that is cropped
 to its central part of the model's field of view (and the model's aspect), then resized, so the models see
 objects at the scale they were trained on; a narrower camera is only cropped to the model's aspect, then resized
-(it cannot be widened: its frames reach the models zoomed in). `FramePrep.view` is the embodiment of the frames it delivers (the crop's field of
-view, the model's size), and every geometric reader of those frames (scan matcher, critic, goal watches) is given
-it, so each uses the true intrinsics of the frame it reads. Depth that arrives normalised is converted to metres
-with the embodiment's range; depth that looks normalised while the embodiment says metres is refused
-(`Embodiment.check_depth`). Frames already at the input size and field of view pass through untouched.
+(it cannot be widened: its frames reach the models zoomed in). `FramePrep.view` is the embodiment of the frames
+it delivers (the crop's field of view, the model's size), and every geometric reader of those frames (scan
+matcher, critic, goal watches) is given it, so each uses the true intrinsics of the frame it reads. Depth that
+arrives normalised is converted to metres with the embodiment's range; depth that looks normalised while the
+embodiment says metres is refused (`Embodiment.check_depth`). Frames already at the input size and field of view
+pass through untouched.
 """
 
 from __future__ import annotations
