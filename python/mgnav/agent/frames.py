@@ -107,7 +107,6 @@ class FramePrep:
         if (bh, bw) == a.shape[:2]:
             return a
         return a[top:top + bh, left:left + bw]
-        self.reset()
 
     def observation(self, observation: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, Any]:
         # Units, not sizes, are checked: any resolution of the embodiment's field of view has true intrinsics.
@@ -117,9 +116,7 @@ class FramePrep:
         rgb = self.goal(np.asarray(observation["rgb"]))
         depth = self._crop(self.embodiment.depth_to_metres(observation["depth"]), self.embodiment.depth_hfov)
         if self.size is not None and depth.shape[:2] != self.size:
-            # Nearest keeps every reading a real one (no mixed depths at edges), so geometry stays exact.
-            flat = depth[..., 0] if depth.ndim == 3 else depth
-            depth = cv2.resize(np.ascontiguousarray(flat), (self.size[1], self.size[0]), interpolation=cv2.INTER_NEAREST)[..., None]
+            depth = _nearest(depth, self.size)[..., None]
         instances = observation.get("instance")
         return rgb, depth, None if instances is None else self.labels(instances)
 
@@ -132,9 +129,7 @@ class FramePrep:
         if v.rgb_hfov >= v.depth_hfov:
             return depth
         top, left, bh, bw = crop_box(depth.shape, v.depth_hfov, v.rgb_hfov, v.rgb_height / v.rgb_width)
-        flat = depth[top:top + bh, left:left + bw]
-        flat = flat[..., 0] if flat.ndim == 3 else flat
-        out = cv2.resize(np.ascontiguousarray(flat), (v.rgb_width, v.rgb_height), interpolation=cv2.INTER_NEAREST)
+        out = _nearest(depth[top:top + bh, left:left + bw], (v.rgb_height, v.rgb_width))
         return out[..., None] if depth.ndim == 3 else out
 
     def reset(self) -> None:
@@ -174,4 +169,11 @@ class FramePrep:
             a = self._crop(a, self.embodiment.rgb_hfov)  # the RGB camera's buffer
         if self.size is None or a.shape[:2] == self.size or a.ndim != 2:
             return a
-        return cv2.resize(a.astype(np.int32), (self.size[1], self.size[0]), interpolation=cv2.INTER_NEAREST)
+        return _nearest(a.astype(np.int32), self.size)
+
+
+def _nearest(a: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """A depth or id frame (H, W) or (H, W, 1) resized to `size` (H, W) by nearest neighbour, as (H, W): every
+    value stays a real reading or id (no depths mixed at edges, no blended ids), so geometry stays exact."""
+    flat = a[..., 0] if a.ndim == 3 else a
+    return cv2.resize(np.ascontiguousarray(flat), (size[1], size[0]), interpolation=cv2.INTER_NEAREST)
