@@ -156,4 +156,16 @@ def _scan_map(tour, positions: np.ndarray, rotations: np.ndarray) -> tuple[np.nd
         return np.zeros((0, 2), np.float32), seeds
     yaws = [frames.yaw_from_quaternion(q) for q in rotations]
     poses = [(float(p[0]), float(p[1]), y) for p, y in zip(xz, yaws)]
-    return build_scan_map((depth_of(i) for i in range(len(tour))), poses), seeds
+    return build_scan_map((depth_of(i) for i in range(len(tour))), poses, tour_scan_config(tour)), seeds
+
+
+def tour_scan_config(tour):
+    """Scan settings for the tour's depth camera (its meta's field of view, height and range), the built-in
+    camera's for posed images that do not say."""
+    from mgnav.scan_match import ScanConfig
+
+    meta = getattr(tour, "meta", None) or {}
+    config = ScanConfig()
+    if "hfov" not in meta or "camera_height" not in meta:
+        return config
+    return config.for_camera(float(meta["hfov"]), float(meta["camera_height"]), meta.get("max_depth"))

@@ -24,6 +24,9 @@ from mgnav.errors import InvalidInputError
 from mgnav.frames import compose, focal_length, forward_vector, left_vector, world_to_robot
 
 
+CLIP_MARGIN = 0.05  # returns this close to the sensor's range are taken as clipped (m)
+
+
 @dataclass(frozen=True)
 class ScanConfig:
     hfov_deg: float = _ROBOT.depth_hfov  # of the depth frames scanned (a resize keeps it)
@@ -48,7 +51,13 @@ class ScanConfig:
 
     def for_embodiment(self, e: Embodiment) -> ScanConfig:
         """These settings for the depth camera of robot `e`."""
-        return dataclasses.replace(self, hfov_deg=e.depth_hfov, camera_height=e.sensor_height)
+        return self.for_camera(e.depth_hfov, e.sensor_height, e.max_depth)
+
+    def for_camera(self, hfov_deg: float, camera_height: float, max_depth: float | None = None) -> ScanConfig:
+        """These settings for a depth camera of `hfov_deg` at `camera_height` whose returns end at `max_depth`:
+        a sensor clips farther ones to that value, which would read as a wall there, so they are dropped."""
+        max_range = self.max_range if max_depth is None else min(self.max_range, max_depth - CLIP_MARGIN)
+        return dataclasses.replace(self, hfov_deg=hfov_deg, camera_height=camera_height, max_range=max_range)
 
 
 def floor_scan(depth: np.ndarray, config: ScanConfig = ScanConfig(), seed: int = 0) -> np.ndarray:

@@ -18,8 +18,9 @@ same cache (default `~/.cache/mgnav`, or `$MGNAV_CACHE`):
 scenes of one name never share entries. A resolution other than the default 128 px adds `-px<N>` to the tour,
 memory and episode keys (the default keys are those `mgnav eval` has always used). Tours and memories made
 with the Rust rasterizer (the default renderer) add `-rust`; the unsuffixed keys hold TinyRenderer's
-(`renderer="pybullet"`), which made every cache entry written before the rasterizer existed. Episodes are
-places and goals, not images: both renderers share them. Writers publish atomically, so
+(`renderer="pybullet"`), which made every cache entry written before the rasterizer existed. A tour recorded by
+another robot (`tour_robot`) adds `-<robot name>-<digest of its numbers>` to the tour and memory keys. Episodes
+are places and goals, not images: both renderers and every robot share them. Writers publish atomically, so
 many processes may prepare the same scene at once.
 """
 
@@ -65,6 +66,9 @@ class SceneSetup:
     radius: float = 0.5  # SMG region radius r (m)
     memory: bool = True  # False: no tour and no memory (the policy-only row needs none)
     renderer: str = "rust"  # "rust" (the rasterizer) or "pybullet" (TinyRenderer, the reference)
+    # the robot whose camera records the tour (a mgnav.embodiment.Embodiment); None: the built-in robot at
+    # `resolution`. Episodes are generated for the built-in robot either way.
+    tour_robot: Any = None
 
     def __post_init__(self) -> None:
         from mgnav.sim.episodes import TASKS
@@ -81,6 +85,13 @@ class SceneSetup:
             raise ConfigError(f"renderer must be {' or '.join(map(repr, RENDERERS))}, got {self.renderer!r}")
         if not isinstance(self.segmenter, str) or not self.segmenter:
             raise ConfigError(f"segmenter must be a segmenter spec such as 'gt', got {self.segmenter!r}")
+        if self.tour_robot is not None:
+            from mgnav.embodiment import Embodiment
+
+            if not isinstance(self.tour_robot, Embodiment):
+                raise ConfigError(f"tour_robot must be a mgnav.embodiment.Embodiment or None, got {self.tour_robot!r}")
+            if self.resolution != DEFAULT_RESOLUTION:
+                raise ConfigError("resolution is the built-in robot's camera side; a tour_robot brings its own camera")
 
 
 @dataclass
@@ -121,10 +132,10 @@ class PreparedScene:
         """The scene's tour: read from the cache, recorded there first when missing (a cached memory does not
         need it, so it is only read when asked for)."""
         if self._tour is None:
-            from mgnav.sim import Tour, record_tour
+            from mgnav.sim import Tour
 
             self._tour = (Tour.load(self.tour_dir) if (self.tour_dir / "meta.json").exists()
-                          else record_tour(self.world, self.tour_dir, progress=False))
+                          else _record(self.world, self.tour_dir, self.setup.tour_robot))
         return self._tour
 
     @cached_property
@@ -190,7 +201,7 @@ def prepare_scene(
         encoder = load_encoder(encoder)
     key = _scene_key(scene)
     px = "" if setup.resolution == DEFAULT_RESOLUTION else f"-px{setup.resolution}"
-    rs = renderer_suffix(setup.renderer)
+    rs = renderer_suffix(setup.renderer) + tour_robot_suffix(setup.tour_robot)
     tours = cache / "tours" / f"{key}{px}{rs}-v{_tour_version()}"
 
     world = World(scene, resolution=setup.resolution, renderer=setup.renderer)
@@ -214,6 +225,15 @@ def prepare_scene(
 def renderer_suffix(renderer: str) -> str:
     """The part of tour and memory keys that names the renderer (none for TinyRenderer's, the older entries)."""
     return "" if renderer == "pybullet" else f"-{renderer}"
+
+
+def tour_robot_suffix(robot) -> str:
+    """The part of tour and memory keys that names the robot recording the tour (none for the built-in one)."""
+    if robot is None or robot == DEFAULT:
+        return ""
+    digest = hashlib.sha256(json.dumps(robot.to_dict(), sort_keys=True).encode()).hexdigest()[:8]
+    name = "".join(c if c.isalnum() or c in "-_." else "_" for c in robot.name)
+    return f"-{name}-{digest}"
 
 
 def tour_dir(cache: str | os.PathLike, seed: int, renderer: str = "rust") -> Path:
@@ -243,16 +263,26 @@ def _stream_key(scene) -> int:
 def _memory(world, tour_dir: Path, memory_dir: Path, encoder, segmenter, setup: SceneSetup, cache: Path):
     """(memory, tour or None): the cached memory, else one built from the cached (or a new) tour and saved."""
     from mgnav.memory import GRAPH_FILE, SceneMemory, build_memory
-    from mgnav.sim import Tour, record_tour
+    from mgnav.sim import Tour
     from mgnav.smg import SmgConfig
 
     if (memory_dir / GRAPH_FILE).exists():
         return SceneMemory.load(memory_dir), None
-    tour = Tour.load(tour_dir) if (tour_dir / "meta.json").exists() else record_tour(world, tour_dir, progress=False)
+    tour = Tour.load(tour_dir) if (tour_dir / "meta.json").exists() else _record(world, tour_dir, setup.tour_robot)
     memory = build_memory(tour, encoder, segmenter, SmgConfig(spacing=setup.spacing, radius=setup.radius),
                           cache_dir=cache / "embeddings", metadata={"scene_id": world.scene.scene_id})
     memory.save(memory_dir)
     return memory, tour
+
+
+def _record(world, tour_dir: Path, robot):
+    """The tour recorded into `tour_dir` by `robot` (None: by `world`'s own robot) walking `world`'s scene."""
+    from mgnav.sim import World, record_tour
+
+    if robot is None or robot == world.embodiment:
+        return record_tour(world, tour_dir, progress=False)
+    with World(world.scene, embodiment=robot, renderer=world.renderer_name) as recorder:
+        return record_tour(recorder, tour_dir, progress=False)
 
 
 def _episodes(world, key: str, setup: SceneSetup, cache: Path) -> list:

@@ -8,7 +8,7 @@ import json
 from mgnav.agent import VARIANTS
 from mgnav.embodiment import DEFAULT, PRESETS
 from mgnav.sim.raster import DEFAULT_RENDERER, RENDERERS
-from mgnav.eval.config import AUTO_GOAL_PLACEMENT, BACKENDS, GOAL_PLACEMENT, LOCALIZATION, SIMULATORS, TASKS
+from mgnav.eval.config import AUTO_GOAL_PLACEMENT, BACKENDS, GOAL_PLACEMENT, LOCALIZATION, SIMULATORS, TASKS, TOUR_ROBOTS
 
 HELP = "evaluate MG-Nav (SR, SPL, SoftSPL) on built-in ImageNav / InstanceImageNav episodes, resumably"
 
@@ -49,6 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the robot: a preset (%s) or a JSON file of Embodiment fields; the world renders with "
                              "its camera and moves with its body and actions, the agent reads its frames "
                              "(default: mgnav, the built-in robot)" % ", ".join(PRESETS))
+    parser.add_argument("--tour-robot", choices=TOUR_ROBOTS, default="evaluated",
+                        help="who records each scene's tour, the memory's images: evaluated (default), the robot of "
+                             "--embodiment with its own camera; builtin, the built-in robot (the same for mgnav)")
     parser.add_argument("--renderer", choices=RENDERERS, default=DEFAULT_RENDERER,
                         help="the world's renderer: rust (the rasterizer, default) or pybullet (TinyRenderer, the reference)")
     parser.add_argument("--simulator", choices=SIMULATORS, default="builtin",
@@ -104,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
         scene_map=parse_scene_map(args.scene_map),
         tour_points=args.tour_points,
         world=args.world,
+        tour_robot=args.tour_robot,
     )
     summary = evaluate(config, args.out, workers=args.workers, backend=args.backend,
                        ray_address=args.ray_address, cache=args.cache, progress=not args.no_progress)

@@ -16,6 +16,7 @@ MAX_EPISODES = 1_000_000  # one run; a larger count is a typo (a million episode
 BACKENDS = ("local", "ray")
 SIMULATORS = ("builtin", "habitat")  # habitat: habitat-sim behind the same episode interface (mgnav.habitat.evaluation)
 LOCALIZATION = ("visual", "start-pose")
+TOUR_ROBOTS = ("evaluated", "builtin")  # who records each scene's tour: the robot under evaluation, or the built-in one
 GOAL_PLACEMENT = ("auto", "depth", "local", "object", "view", "none")  # "auto" and the agent's LAST_LEGS
 # What "auto" means per task. InstanceImageNav goal images are close views of one object (0.4-1.3 m from it):
 # their floor scans are short and show mostly the object, so placing them on the map misleads more often than
@@ -55,6 +56,9 @@ class EvalConfig:
     scene_map: dict = field(default_factory=dict)  # habitat scene name -> scene seed (HM3D / MP3D episode files)
     tour_points: int = 12  # navmesh waypoints of a habitat tour
     world: str | dict = "default"  # the world profile (mgnav.sim.profile): a preset, a JSON file (stored as its fields)
+    # who records the tour the memory is built from: "evaluated" (the robot's own camera, as a robot touring a home
+    # would) or "builtin" (the built-in robot's tour, what runs before this option did); one for the built-in robot
+    tour_robot: str = "evaluated"
 
     def __post_init__(self) -> None:
         robot = (Embodiment.from_dict(self.embodiment) if isinstance(self.embodiment, dict)
@@ -75,6 +79,10 @@ class EvalConfig:
             object.__setattr__(self, "world", world.to_dict())  # a file's numbers, so edits make a new run
         if robot != DEFAULT and self.resolution != DEFAULT.depth_width:
             raise ConfigError("--resolution is the built-in robot's camera side; another embodiment brings its own camera")
+        if self.tour_robot not in TOUR_ROBOTS:
+            raise ConfigError(f"unknown tour robot {self.tour_robot!r}; expected one of {', '.join(TOUR_ROBOTS)}")
+        if robot == DEFAULT:
+            object.__setattr__(self, "tour_robot", "builtin")  # the same tour either way: one folder, not two
         if self.renderer not in RENDERERS:
             raise ConfigError(f"unknown renderer {self.renderer!r}; expected {' or '.join(RENDERERS)}")
         if self.task not in TASKS:
@@ -123,6 +131,11 @@ class EvalConfig:
         return Embodiment.resolve(self.embodiment)
 
     @property
+    def tour_embodiment(self) -> Embodiment:
+        """The robot whose camera records each scene's tour."""
+        return self.robot if self.tour_robot == "evaluated" else DEFAULT
+
+    @property
     def world_profile(self):
         """The world profile the episodes run in (mgnav.sim.profile.WorldProfile)."""
         from mgnav.sim.profile import WorldProfile
@@ -145,6 +158,7 @@ class EvalConfig:
         the folder's, not the configuration's)."""
         known = {k: v for k, v in data.items() if k in cls.__dataclass_fields__}
         known.setdefault("renderer", "pybullet")  # folders written before the rasterizer rendered with TinyRenderer
+        known.setdefault("tour_robot", "builtin")  # and before --tour-robot, with the built-in robot's tour
         return cls(**{**known, "scene_seeds": tuple(known.get("scene_seeds", ()))})
 
     def to_json(self) -> dict:
@@ -157,4 +171,6 @@ class EvalConfig:
                 del d[key]
         if d["world"] == "default":
             del d["world"]  # nor did folders written before world profiles
+        if d["tour_robot"] == "builtin":
+            del d["tour_robot"]  # nor folders written before --tour-robot
         return d

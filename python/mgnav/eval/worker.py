@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from mgnav.embodiment import DEFAULT
 from mgnav.eval.config import EvalConfig
 from mgnav.eval.episode import run_episode
 from mgnav.eval.tasks import EpisodeTask, episodes_per_scene
@@ -58,7 +59,19 @@ class EpisodeWorker:
             radius=c.radius,
             memory=c.variant != "policy-only",
             renderer=c.renderer,
+            tour_robot=self.tour_camera(),
         )
+
+    def tour_camera(self):
+        """The robot that records each scene's tour (`SceneSetup.tour_robot`): the tour robot with its frames as
+        the agent hands them to its models (cropped to their field of view, at their input size), so the memory
+        holds the views the agent compares with its own; None for the built-in robot."""
+        robot = self.config.tour_embodiment
+        if robot == DEFAULT or self.config.variant == "policy-only":  # the policy-only row has no memory
+            return None
+        from mgnav.agent.frames import FramePrep, model_input_hfov, model_input_size
+
+        return FramePrep(robot, model_input_size(self.policy), model_input_hfov(self.policy)).view
 
     def scene(self, seed: int) -> PreparedScene:
         """Scene `seed` prepared (tour, memory and episodes from the cache, or built there); the previous

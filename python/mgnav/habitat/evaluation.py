@@ -137,13 +137,14 @@ def prepare_habitat_scene(seed: int, setup: SceneSetup, config, *, encoder: Any,
     if config.obstacles:
         raise ConfigError("--obstacles inserts objects into the built-in world; habitat-sim scenes take none (use 0)")
     sid, dataset = habitat_scene(seed, config)
+    tour_robot = setup.tour_robot or DEFAULT
     env = HabitatEnv(sid, dataset, embodiment=config.robot, task=config.task, max_steps=config.max_steps,
-                     tour_embodiment=DEFAULT, scene_seed=seed, seed=config.seed)
+                     tour_embodiment=tour_robot, scene_seed=seed, seed=config.seed)
     try:
         world = HabitatWorld(env, seed)
         segmenter = make_segmenter(setup.segmenter, categories=env.instance_categories, seed=seed)
         name = os.path.basename(sid).split(".", 1)[0]
-        key = f"habitat-{name}-{_digest(sid, dataset, DEFAULT.to_dict(), config.tour_points)}"
+        key = f"habitat-{name}-{_digest(sid, dataset, tour_robot.to_dict(), config.tour_points)}"
         tours = cache / "tours" / f"{key}-v{TOUR_VERSION}"
         memory, memory_dir, tour = None, None, None
         if setup.memory:

@@ -206,20 +206,26 @@ def write_tour(out: str | os.PathLike[str], positions: np.ndarray, yaws: np.ndar
     yaws = np.asarray(yaws, dtype=np.float64).reshape(-1)
     if len(positions) != len(yaws) or not len(yaws):
         raise InvalidInputError(f"positions ({len(positions)}) and yaws ({len(yaws)}) must be non-empty and of one length")
-    shape = (embodiment.rgb_height, embodiment.rgb_width)
-    metric = embodiment.replace(normalized_depth=False)
+    e = embodiment
+    shape, depth_shape = (e.rgb_height, e.rgb_width), (e.depth_height, e.depth_width)
+    metric = e.replace(normalized_depth=False)
 
     def frame(i: int):
         got = render(positions[i], float(yaws[i]))
         rgb, depth = np.asarray(got["rgb"]), np.asarray(got["depth"], dtype=np.float32)
-        if rgb.shape[:2] != shape or depth.shape[:2] != shape:
-            raise InvalidInputError(f"frame {i}: rgb {rgb.shape} / depth {depth.shape}, expected {shape} (the embodiment's)")
+        if rgb.shape[:2] != shape or depth.shape[:2] != depth_shape:
+            raise InvalidInputError(f"frame {i}: rgb {rgb.shape} / depth {depth.shape}, expected {shape} / "
+                                    f"{depth_shape} (the embodiment's)")
         metric.check_depth(depth, f"frame {i} depth")
         instance = np.asarray(got.get("instance", np.full(shape, -1)), dtype=np.int32).reshape(shape)
-        return rgb, depth.reshape(shape), instance
+        return rgb, depth.reshape(depth_shape), instance
 
-    camera = {"width": embodiment.rgb_width, "height": embodiment.rgb_height, "hfov": embodiment.rgb_hfov,
-              "camera_height": embodiment.sensor_height, "intrinsics": embodiment.intrinsics("rgb").matrix().tolist()}
+    # the depth camera's, as `mgnav.sim.record_tour` writes it, and the RGB camera's own when the two differ
+    camera = {"width": e.depth_width, "height": e.depth_height, "hfov": e.depth_hfov, "camera_height": e.sensor_height,
+              "intrinsics": e.intrinsics("depth").matrix().tolist(), "max_depth": e.max_depth}
+    if (e.rgb_width, e.rgb_height, e.rgb_hfov) != (e.depth_width, e.depth_height, e.depth_hfov):
+        camera["rgb"] = {"width": e.rgb_width, "height": e.rgb_height, "hfov": e.rgb_hfov,
+                         "intrinsics": e.intrinsics("rgb").matrix().tolist()}
     stops = at_stop if at_stop is not None else np.zeros(len(yaws), bool)
     return write_tour_folder(out, positions, yaws, frame, camera, [-1] * len(yaws), stops, scene_id, scene_seed,
                              progress)

@@ -2,8 +2,9 @@
 
 Folder layout (written to a temporary sibling folder, then renamed, so a killed run never leaves half a tour)::
 
-    meta.json        version, scene id and seed, frame count, camera (resolution, hfov, camera height, K) of
-                     the depth images, and under "rgb" the RGB camera's when the embodiment has its own
+    meta.json        version, scene id and seed, frame count, camera (resolution, hfov, camera height, K, and
+                     max_depth, the sensor's range) of the depth images, and under "rgb" the RGB camera's when
+                     the embodiment has its own
                      (absent: RGB is the same camera), room id and stop flag per frame
     poses.npy        (T, 7) float64: agent base position x y z (floor, y = 0) + rotation quaternion x y z w;
                      the camera sits `camera_height` above the base
@@ -145,7 +146,7 @@ def record_tour(world: World, out: str | os.PathLike[str], config: TourConfig | 
 
     cam = world.camera
     camera = {"width": cam.width, "height": cam.height, "hfov": cam.hfov, "camera_height": world.agent.camera_height,
-              "intrinsics": cam.intrinsics().tolist()}
+              "intrinsics": cam.intrinsics().tolist(), "max_depth": world.embodiment.max_depth}
     if world.rgb_camera != cam:  # an embodiment with its own RGB camera: depth is `camera`'s, RGB this one's
         rc = world.rgb_camera
         camera["rgb"] = {"width": rc.width, "height": rc.height, "hfov": rc.hfov, "intrinsics": rc.intrinsics().tolist()}
@@ -156,7 +157,8 @@ def record_tour(world: World, out: str | os.PathLike[str], config: TourConfig | 
 def write_tour_folder(out: str | os.PathLike[str], positions: np.ndarray, yaws: np.ndarray, frame, camera: dict,
                       rooms: list[int], at_stop, scene_id: str, scene_seed: int, progress: bool = True) -> Tour:
     """Write a tour folder atomically: `frame(i) -> (rgb uint8 (H, W, 3+), depth metres (H, W), instance ids
-    (H, W))` for each pose, `camera` the meta's width, height, hfov, camera_height and intrinsics. Used by
+    (H, W))` for each pose, `camera` the meta's width, height, hfov, camera_height and intrinsics (optionally
+    max_depth and an "rgb" camera of its own). Used by
     `record_tour` and by tours recorded in other simulators (`mgnav.habitat.observations.write_tour`)."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -181,6 +183,8 @@ def write_tour_folder(out: str | os.PathLike[str], positions: np.ndarray, yaws: 
             "frames": int(len(positions)),
             **{k: camera[k] for k in ("width", "height", "hfov", "camera_height", "intrinsics")},
             **({"rgb": camera["rgb"]} if "rgb" in camera else {}),  # RGB's own camera, when it has one
+            # the depth camera's range: farther returns were clipped by the sensor (absent in older tours)
+            **({"max_depth": float(camera["max_depth"])} if "max_depth" in camera else {}),
             "depth_scale": 1000.0,
             "rooms": list(rooms),
             "at_stop": [bool(s) for s in at_stop],
