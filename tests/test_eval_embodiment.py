@@ -140,3 +140,25 @@ def test_the_embodiments_step_limit_applies_unless_max_steps_is_given():
 
     args = build_parser().parse_args(["eval", "--out", "x", "--embodiment", "habitat-imagenav"])
     assert args.max_steps is None
+
+
+def test_the_evaluated_robot_records_the_tour_unless_told_otherwise():
+    from mgnav.errors import ConfigError
+    from mgnav.eval.worker import EpisodeWorker
+
+    assert EvalConfig().tour_robot == "builtin" and "tour_robot" not in EvalConfig().to_json()  # one tour for mgnav
+    hm3d = EvalConfig(embodiment="habitat-hm3d-iin")
+    assert hm3d.tour_robot == "evaluated" and hm3d.tour_embodiment == hm3d.robot
+    assert EvalConfig.from_json(hm3d.to_json()) == hm3d
+    # results folders written before the option hold runs over the built-in robot's tour, and resume as such
+    old = {k: v for k, v in hm3d.to_json().items() if k != "tour_robot"}
+    assert EvalConfig.from_json(old).tour_embodiment == DEFAULT
+    with pytest.raises(ConfigError, match="tour robot 'mine'"):
+        EvalConfig(embodiment="habitat-hm3d-iin", tour_robot="mine")
+    # the tour is taken as the agent hands frames to its models: cropped to their view, at their input size
+    view = EpisodeWorker(hm3d, "/nonexistent").tour_camera()
+    robot = hm3d.robot
+    assert (view.rgb_width, view.rgb_height, view.depth_width, view.depth_height) == (128,) * 4
+    assert view.rgb_hfov == robot.rgb_hfov and view.depth_hfov == robot.depth_hfov  # narrower than the models'
+    assert view.sensor_height == robot.sensor_height and view.radius == robot.radius
+    assert EpisodeWorker(EvalConfig(), "/nonexistent").tour_camera() is None

@@ -85,3 +85,15 @@ def test_free_space_of_a_panorama_rules_out_seeing_through_walls_but_not_new_obs
     assert loc.free_space_agreement(np.concatenate([pano_fl, box]), (0.0, 0.0, 0.0), 360.0) == 1.0
     # the same panorama placed between the rooms sees through both rooms' walls
     assert loc.free_space_agreement(pano_fl, (2.5, 0.0, 0.0), 360.0) < 0.8
+
+
+def test_returns_clipped_at_the_sensors_range_are_not_walls():
+    from mgnav.scan_match import ScanConfig
+
+    depth = np.full((32, 32), 5.0, np.float32)  # a 5 m sensor looking down a long hall: every return clipped
+    depth[20:] = 2.0  # but the floor-level band nearer than that is real
+    assert ScanConfig().max_range > 5.0 and len(floor_scan(depth)) > 0
+    clipped = ScanConfig().for_camera(90.0, 0.88, max_depth=5.0)
+    pts = floor_scan(depth, clipped)
+    assert len(pts) > 0 and pts[:, 0].max() < 5.0 - 1e-6  # the clipped 5 m "wall" is gone, the rest kept
+    assert ScanConfig().for_camera(90.0, 0.88, max_depth=10.0).max_range == ScanConfig().max_range

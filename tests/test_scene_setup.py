@@ -79,3 +79,23 @@ def test_bad_settings_are_clear_errors(scene, settings, message, tmp_path):
 def test_setup_refuses_a_bad_resolution():
     with pytest.raises(ConfigError, match="resolution"):
         SceneSetup(resolution=0)
+
+
+def test_a_tour_robot_records_its_own_tour_and_the_map_reads_its_camera(tmp_path):
+    from mgnav.embodiment import Embodiment
+    from mgnav.memory import tour_scan_config
+
+    small = generate_scene(5, SceneConfig(min_rooms=3, max_rooms=3))
+    robot = Embodiment.preset("habitat-hm3d-iin").replace(rgb_width=48, rgb_height=48, depth_width=48, depth_height=48)
+    with prepare_scene(small, memory=True, tour_robot=robot, encoder="classical", cache=tmp_path) as p:
+        tour = p.tour
+        assert p.tour_dir.name.startswith("mgnav_00005-rust-habitat-hm3d-iin-") and p.memory_key.count("hm3d") == 1
+        assert (tour.meta["hfov"], tour.meta["camera_height"], tour.meta["max_depth"]) == (58.0, 1.31, 5.0)
+        assert tour.meta["rgb"]["hfov"] == 42.0 and tour.depth(0).shape[:2] == (48, 48)
+        scan = tour_scan_config(tour)
+        assert (scan.hfov_deg, scan.camera_height) == (58.0, 1.31) and scan.max_range < 5.0
+        assert p.world.embodiment != robot  # episodes are still the built-in robot's
+    with prepare_scene(small, memory=False, cache=tmp_path) as built_in:
+        assert built_in.tour_dir != p.tour_dir
+    with pytest.raises(ConfigError, match="tour_robot"):
+        SceneSetup(tour_robot="habitat-hm3d-iin")
