@@ -10,6 +10,7 @@ import pickle
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -153,3 +154,19 @@ def test_resume_needs_a_run_folder(tmp_path, monkeypatch, capsys):
     assert "holds no train_state.pt" in capsys.readouterr().err
     assert main(["train", "geometry", "--scene-seeds", "995-1005"]) == 2
     assert "training scenes are seeds 0-999" in capsys.readouterr().err
+
+
+def test_depth_views_can_come_from_many_camera_heights():
+    from mgnav.errors import ConfigError
+    from mgnav.lab.train_depth import parse_heights, scene_views
+    from mgnav.perception.depth import DepthConfig
+
+    assert parse_heights("0.88") == (0.88, 0.88) and parse_heights("0.5-1.5") == (0.5, 1.5)
+    for bad in ("tall", "1.5-0.5", "0", "0.5-9"):
+        with pytest.raises(ConfigError, match="camera-heights"):
+            parse_heights(bad)
+    config = DepthConfig(image_size=32)
+    default = scene_views(0, 3, config)
+    assert np.array_equal(scene_views(0, 3, config, (0.88, 0.88))["rgb"], default["rgb"])  # the recipe unchanged
+    high = scene_views(0, 3, config, (1.4, 1.5))
+    assert high["rgb"].shape == default["rgb"].shape and not np.array_equal(high["rgb"], default["rgb"])

@@ -24,6 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--radius", type=float, default=0.5, help="SMG region radius r (m)")
     parser.add_argument("--encoder", default="compact", help="encoder spec (see mgnav.perception.load_encoder)")
     parser.add_argument("--policy", default="shipped", help="'shipped' or a policy checkpoint path")
+    parser.add_argument("--depth-model", default="shipped", metavar="shipped|PATH",
+                        help="the goal-depth network of the ways that place the goal image: shipped, or a `mgnav train "
+                             "depth` run folder or weights file")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--backend", choices=BACKENDS, default="local")
     parser.add_argument("--ray-address", help="HOST:PORT of a Ray cluster (default: a local Ray)")
@@ -81,6 +84,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--workers must be within [1, 1024], got {args.workers}")
     if args.policy != "shipped" and not Path(args.policy).is_file():
         raise ConfigError(f"--policy {args.policy!r} is neither 'shipped' nor an existing checkpoint file")
+    if args.depth_model != "shipped" and not Path(args.depth_model).exists():
+        raise ConfigError(f"--depth-model {args.depth_model!r} is neither 'shipped' nor an existing run folder or weights file")
     if args.simulator == "habitat":  # before the results folder is made: one line naming what is missing
         from mgnav.habitat.evaluation import check_habitat_run
 
@@ -95,6 +100,7 @@ def run(args: argparse.Namespace) -> int:
         radius=args.radius,
         encoder=args.encoder,
         policy=args.policy,
+        depth_model=args.depth_model,
         seed=args.seed,
         episodes_file=args.episodes_file,
         max_steps=args.max_steps,

@@ -38,6 +38,7 @@ class EvalConfig:
     encoder: str = "compact"
     segmenter: str = "default"
     policy: str = "shipped"
+    depth_model: str = "shipped"  # the goal-depth network: "shipped" or a `mgnav train depth` run folder / weights file
     resolution: int = DEFAULT.depth_width
     max_steps: int | None = None  # None: the embodiment's step limit (config.json stores the resolved value)
     localization: str = "visual"  # "visual": retrieval + scan matching; "start-pose": the start pose on the map is given
@@ -171,6 +172,8 @@ class EvalConfig:
                 del d[key]
         if d["world"] == "default":
             del d["world"]  # nor did folders written before world profiles
+        if d["depth_model"] == "shipped":
+            del d["depth_model"]  # nor folders written before --depth-model
         if d["tour_robot"] == "builtin":
             del d["tour_robot"]  # nor folders written before --tour-robot
         return d

@@ -48,7 +48,7 @@ def model_fingerprint(config: EvalConfig) -> dict[str, str]:
     if config.uses_depth:
         from mgnav.perception.depth import SHIPPED_DIR as DEPTH_DIR
 
-        out["depth"] = digest(DEPTH_DIR)
+        out["depth"] = digest(DEPTH_DIR if config.depth_model == "shipped" else config.depth_model)
     return out
 
 

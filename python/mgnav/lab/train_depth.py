@@ -1,8 +1,10 @@
 """`mgnav train depth`: train the monocular depth network on simulator views.
 
 Views are rendered at the agent's camera (128 px, hfov 90) from free floor positions of training scenes
-(`--scene-seeds`, within 0-999) at random headings, and cached in shards of ten scenes under `--data` (written
-atomically, so an interrupted generation resumes). Training minimises the L1 error of log-depth with left-right
+(`--scene-seeds`, within 0-999) at random headings, from the built-in robot's camera height or, with
+`--camera-heights LO-HI`, from a height drawn per view (a network that saw one height reads the floor's place in
+the image as distance, and misjudges every other robot's goal images), and cached in shards of ten scenes under
+`--data` (written atomically, so an interrupted generation resumes). Training minimises the L1 error of log-depth with left-right
 mirroring; the run folder is `mgnav.lab.training`'s and `--resume` continues it. The final evaluation is on
 views of held-out evaluation scenes (`--eval-seeds`, >= 1000), against the training-mean depth image.
 """
@@ -22,6 +24,8 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
+from mgnav.embodiment import DEFAULT
+from mgnav.errors import ConfigError
 from mgnav.io_utils import atomic_write_npz
 from mgnav.lab.training import (
     WEIGHTS,
@@ -61,14 +65,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=int, default=s.batch_size)
     parser.add_argument("--lr", type=float, default=s.lr)
     parser.add_argument("--checkpoint-every", type=int, default=200, help="steps between training states")
+    parser.add_argument("--camera-heights", default=f"{DEFAULT.sensor_height:g}", metavar="H|LO-HI",
+                        help="camera height of the views (m): one height, or a range each view draws from uniformly "
+                             "(default: the built-in robot's, %(default)s)")
+
+
+def parse_heights(text: str) -> tuple[float, float]:
+    """`0.88` or `0.5-1.5` -> (lo, hi) metres, within (0, 3]."""
+    try:
+        lo, _, hi = str(text).partition("-")
+        heights = (float(lo), float(hi or lo))
+    except ValueError:
+        raise ConfigError(f"--camera-heights {text!r} is not a height or a range LO-HI in metres (e.g. 0.5-1.5)") from None
+    if not 0.0 < heights[0] <= heights[1] <= 3.0:
+        raise ConfigError(f"--camera-heights {text!r}: expected 0 < LO <= HI <= 3 m")
+    return heights
 
 
 # ----------------------------------------------------------------------------------------------------------
 # Views
 
 
-def scene_views(seed: int, count: int, config: DepthConfig) -> dict[str, np.ndarray]:
-    """`count` views of scene `seed`: RGB at the model's input size, depth at its output size (area mean)."""
+def scene_views(seed: int, count: int, config: DepthConfig, heights: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
+    """`count` views of scene `seed`: RGB at the model's input size, depth at its output size (area mean);
+    cameras at the built-in robot's height, or at heights drawn from `heights` (lo, hi)."""
     from mgnav.lab.geometry_data import area_resize, world_source
 
     rng = np.random.default_rng([seed, 104729])  # views depend only on the scene seed
@@ -77,7 +97,10 @@ def scene_views(seed: int, count: int, config: DepthConfig) -> dict[str, np.ndar
         positions = source.sample_positions(rng, count)
         rgbs, depths = [], []
         for position in positions:
-            rgb, depth = source.render(position, float(rng.uniform(-math.pi, math.pi)))
+            yaw = float(rng.uniform(-math.pi, math.pi))
+            if heights is not None and heights != (DEFAULT.sensor_height,) * 2:  # the default draws nothing more
+                position = np.array([position[0], rng.uniform(*heights), position[2]])
+            rgb, depth = source.render(position, yaw)
             depth = np.asarray(depth, dtype=np.float32).reshape(rgb.shape[:2])
             rgbs.append(rgb)  # rendered at the input size (128 px)
             depths.append(area_resize(depth, config.output_size).astype(np.float16))
@@ -86,16 +109,18 @@ def scene_views(seed: int, count: int, config: DepthConfig) -> dict[str, np.ndar
     return {"rgb": np.stack(rgbs), "depth": np.stack(depths)}
 
 
-def ensure_views(folder: Path, seeds: list[int], count: int, config: DepthConfig, desc: str) -> dict[str, np.ndarray]:
+def ensure_views(folder: Path, seeds: list[int], count: int, config: DepthConfig, desc: str,
+                 heights: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
     """Renders the missing shards (a progress bar per scene), then loads all of them."""
     blocks = [seeds[i : i + SEEDS_PER_SHARD] for i in range(0, len(seeds), SEEDS_PER_SHARD)]
-    path = lambda b: folder / f"views_{b[0]:05d}-{b[-1]:05d}-n{count}.npz"  # noqa: E731
+    tag = "" if heights in (None, (DEFAULT.sensor_height,) * 2) else f"-h{heights[0]:g}-{heights[1]:g}"
+    path = lambda b: folder / f"views_{b[0]:05d}-{b[-1]:05d}-n{count}{tag}.npz"  # noqa: E731
     todo = [b for b in blocks if not path(b).is_file()]
     with tqdm(total=sum(len(b) for b in todo), desc=desc, unit="scene", disable=not todo) as bar:
         for block in todo:
             parts = []
             for seed in block:
-                parts.append(scene_views(seed, count, config))
+                parts.append(scene_views(seed, count, config, heights))
                 bar.update(1)
             data = {k: np.concatenate([p[k] for p in parts]) for k in ("rgb", "depth")}
             atomic_write_npz(path(block), data)
@@ -150,14 +175,17 @@ def run(args: argparse.Namespace) -> int:
     run_dir = RunFolder.open(args, "depth")
     s = TrainSettings(steps=args.steps, batch_size=args.batch_size, lr=args.lr, views_per_scene=args.views_per_scene, seed=args.seed)
     config = DepthConfig()
-    train = ensure_views(run_dir.data, train_seeds, s.views_per_scene, config, "train views")
-    held_out = ensure_views(run_dir.data, eval_seeds, s.views_per_scene, config, "eval views")
+    heights = parse_heights(args.camera_heights)
+    train = ensure_views(run_dir.data, train_seeds, s.views_per_scene, config, "train views", heights)
+    held_out = ensure_views(run_dir.data, eval_seeds, s.views_per_scene, config, "eval views", heights)
     views_s = time.perf_counter() - started
     print(f"views: {len(train['rgb'])} training ({len(train_seeds)} scenes), {len(held_out['rgb'])} held-out")
 
     # What must match to resume: all but the step count (a larger --steps trains on).
     settings = {k: v for k, v in asdict(s).items() if k != "steps"}
     signature = {"config": asdict(config), "settings": settings, "train_seeds": args.scene_seeds}
+    if heights != (DEFAULT.sensor_height,) * 2:
+        signature["camera_heights"] = list(heights)
     torch.manual_seed(s.seed)
     model = MonoDepth(config).to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=s.lr, weight_decay=s.weight_decay)
@@ -191,7 +219,8 @@ def run(args: argparse.Namespace) -> int:
     metrics = evaluate(model, held_out, mean_depth)
     report = {"steps": s.steps, "wall_s_total": round(elapsed(), 1), "wall_s_views_this_invocation": round(views_s, 1),
               "train_views": int(len(train["rgb"])), "eval_views": int(len(held_out["rgb"])),
-              "train_seeds": args.scene_seeds, "eval_seeds": args.eval_seeds, "settings": asdict(s), **metrics}
+              "train_seeds": args.scene_seeds, "eval_seeds": args.eval_seeds, "settings": asdict(s),
+              "camera_heights": list(heights), **metrics}
     save_depth(model, run_dir.path, extra={"steps": str(s.steps)}, name=WEIGHTS)
     run_dir.write_results(report, _card(args, report, config, run_dir.weights),
                           {"format": "mgnav-depth", "config": asdict(config), "steps": s.steps})
@@ -219,8 +248,8 @@ Trained by this project on its own simulator; no pretrained weights were used.
   {report['wall_s_views_this_invocation'] / 60:.1f} min of view rendering in the last invocation (views cached
   by an earlier invocation are not counted).
 - Data: {report['train_views']} views of training scenes {report['train_seeds']} (free floor positions, random
-  headings, the agent's camera: 128 px, hfov 90); evaluation on {report['eval_views']} views of held-out scenes
-  {report['eval_seeds']}. Loss: L1 on log-depth; left-right mirroring, brightness / contrast jitter.
+  headings, the agent's camera: 128 px, hfov 90, {_heights_text(report['camera_heights'])}); evaluation on
+  {report['eval_views']} views of held-out scenes {report['eval_seeds']}, drawn the same way. Loss: L1 on log-depth; left-right mirroring, brightness / contrast jitter.
 - Architecture: U-Net, strided 3x3 convolutions with batch norm to 1/32 (channels {list(config.widths)}),
   bilinear upsampling with skip connections back to 1/2; input {config.image_size} px, output
   {config.output_size} px log-depth.
@@ -237,4 +266,9 @@ The baseline predicts the training-mean depth image.
 """
 
 
-__all__ = ["HELP", "add_arguments", "run", "evaluate", "scene_views", "TrainSettings"]
+def _heights_text(heights) -> str:
+    lo, hi = heights
+    return f"camera {lo:g} m above the floor" if lo == hi else f"camera {lo:g}-{hi:g} m above the floor, drawn per view"
+
+
+__all__ = ["HELP", "add_arguments", "run", "evaluate", "parse_heights", "scene_views", "TrainSettings"]
