@@ -67,3 +67,23 @@ def test_train_depth_writes_a_model_and_resumes(tmp_path, capsys):
     assert "pass --resume" in capsys.readouterr().err
     assert main([*args, "--steps", "6", "--batch-size", "8", "--resume"]) == 2
     assert "belongs to another run" in capsys.readouterr().err
+
+
+def test_a_height_conditioned_network_reads_the_camera_height():
+    from mgnav.perception.depth import predict_goal_depth
+
+    torch.manual_seed(0)
+    model = MonoDepth(DepthConfig(image_size=32, widths=(4, 4, 4, 4, 4), height_input=True))
+    rgb = np.random.default_rng(0).integers(0, 255, (32, 32, 3), dtype=np.uint8)
+    low, high = model.predict(rgb, camera_height=0.6), model.predict(rgb, camera_height=1.4)
+    assert low.shape == (16, 16) and not np.allclose(low, high)
+    assert np.array_equal(model.predict(rgb), model.predict(rgb, camera_height=0.88))  # the built-in robot's
+    assert np.array_equal(predict_goal_depth(model, rgb, 1.4), high)
+    with pytest.raises(InvalidInputError, match="camera_height"):
+        model.predict(rgb, camera_height=-1.0)
+
+    class OneHeight:  # a user's model without the keyword still places goals
+        def predict(self, rgb):
+            return np.ones((4, 4), np.float32)
+
+    assert predict_goal_depth(OneHeight(), rgb, 1.4).shape == (4, 4)

@@ -96,9 +96,12 @@ class LocalMatch(NoLastLeg):
         self.goal_depth: np.ndarray | None = None
 
     def start(self, goal_rgb, goal_instances) -> None:
+        from mgnav.perception.depth import predict_goal_depth
+
         if self.agent.depth_model is not None:
             with self.episode.timed("goal placement"):
-                self.goal_depth = self.agent.depth_model.predict(goal_rgb)
+                # the goal image is taken as this robot's own view, from its camera height
+                self.goal_depth = predict_goal_depth(self.agent.depth_model, goal_rgb, self.agent.view.sensor_height)
 
     def at_stop(self, rgb, depth) -> bool:
         from mgnav.scan_match import MIN_MAP_POINTS, ScanLocalizer, build_scan_map

@@ -2,8 +2,9 @@
 
 Views are rendered at the agent's camera (128 px, hfov 90) from free floor positions of training scenes
 (`--scene-seeds`, within 0-999) at random headings, from the built-in robot's camera height or, with
-`--camera-heights LO-HI`, from a height drawn per view (a network that saw one height reads the floor's place in
-the image as distance, and misjudges every other robot's goal images), and cached in shards of ten scenes under
+`--camera-heights LO-HI`, from a height drawn per view, which the network then takes as an input
+(`DepthConfig.height_input`: one that saw one height reads the floor's place in the image as distance, and
+misjudges every other robot's goal images), and cached in shards of ten scenes under
 `--data` (written atomically, so an interrupted generation resumes). Training minimises the L1 error of log-depth with left-right
 mirroring; the run folder is `mgnav.lab.training`'s and `--resume` continues it. The final evaluation is on
 views of held-out evaluation scenes (`--eval-seeds`, >= 1000), against the training-mean depth image.
@@ -24,7 +25,7 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from mgnav.embodiment import DEFAULT
+from mgnav.embodiment import DEFAULT, PRESETS
 from mgnav.errors import ConfigError
 from mgnav.io_utils import atomic_write_npz
 from mgnav.lab.training import (
@@ -44,6 +45,8 @@ from mgnav.perception.depth import WEIGHTS_NAME, DepthConfig, MonoDepth, save_de
 
 HELP = "train the monocular depth network that places goal images on the scan map"
 SEEDS_PER_SHARD = 10
+# the camera heights of the robot presets: the card gives the held-out error at each
+PRESET_HEIGHTS = tuple(sorted({e.sensor_height for e in PRESETS.values()}))
 
 
 @dataclass(frozen=True)
@@ -95,7 +98,7 @@ def scene_views(seed: int, count: int, config: DepthConfig, heights: tuple[float
     source = world_source(seed, config.image_size)
     try:
         positions = source.sample_positions(rng, count)
-        rgbs, depths = [], []
+        rgbs, depths, cameras = [], [], []
         for position in positions:
             yaw = float(rng.uniform(-math.pi, math.pi))
             if heights is not None and heights != (DEFAULT.sensor_height,) * 2:  # the default draws nothing more
@@ -104,16 +107,17 @@ def scene_views(seed: int, count: int, config: DepthConfig, heights: tuple[float
             depth = np.asarray(depth, dtype=np.float32).reshape(rgb.shape[:2])
             rgbs.append(rgb)  # rendered at the input size (128 px)
             depths.append(area_resize(depth, config.output_size).astype(np.float16))
+            cameras.append(position[1])
     finally:
         source.close()
-    return {"rgb": np.stack(rgbs), "depth": np.stack(depths)}
+    return {"rgb": np.stack(rgbs), "depth": np.stack(depths), "height": np.asarray(cameras, np.float32)}
 
 
 def ensure_views(folder: Path, seeds: list[int], count: int, config: DepthConfig, desc: str,
                  heights: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
     """Renders the missing shards (a progress bar per scene), then loads all of them."""
     blocks = [seeds[i : i + SEEDS_PER_SHARD] for i in range(0, len(seeds), SEEDS_PER_SHARD)]
-    tag = "" if heights in (None, (DEFAULT.sensor_height,) * 2) else f"-h{heights[0]:g}-{heights[1]:g}"
+    tag = "" if heights in (None, (DEFAULT.sensor_height,) * 2) else f"-h{heights[0]:g}-{heights[1]:g}-v2"
     path = lambda b: folder / f"views_{b[0]:05d}-{b[-1]:05d}-n{count}{tag}.npz"  # noqa: E731
     todo = [b for b in blocks if not path(b).is_file()]
     with tqdm(total=sum(len(b) for b in todo), desc=desc, unit="scene", disable=not todo) as bar:
@@ -122,13 +126,16 @@ def ensure_views(folder: Path, seeds: list[int], count: int, config: DepthConfig
             for seed in block:
                 parts.append(scene_views(seed, count, config, heights))
                 bar.update(1)
-            data = {k: np.concatenate([p[k] for p in parts]) for k in ("rgb", "depth")}
+            data = {k: np.concatenate([p[k] for p in parts]) for k in ("rgb", "depth", "height")}
             atomic_write_npz(path(block), data)
     loaded = []
     for b in blocks:
         with np.load(path(b)) as fh:
-            loaded.append({k: fh[k] for k in ("rgb", "depth")})
-    return {k: np.concatenate([p[k] for p in loaded]) for k in ("rgb", "depth")}
+            part = {k: fh[k] for k in ("rgb", "depth")}
+            # shards written before heights were stored hold the built-in robot's
+            part["height"] = fh["height"] if "height" in fh else np.full(len(part["rgb"]), DEFAULT.sensor_height, np.float32)
+            loaded.append(part)
+    return {k: np.concatenate([p[k] for p in loaded]) for k in ("rgb", "depth", "height")}
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -146,7 +153,7 @@ def _batch(data: dict[str, np.ndarray], index: np.ndarray, config: DepthConfig, 
         bias = torch.from_numpy(rng.uniform(-0.08, 0.08, (len(index), 1, 1, 1)).astype(np.float32))
         x = (x * gain + bias).clamp_(0.0, 1.0)
     target = torch.from_numpy(np.ascontiguousarray(depth)).clamp(config.min_depth, config.max_depth).log()[:, None]
-    return x, target
+    return x, torch.from_numpy(data["height"][index].astype(np.float32)), target
 
 
 @torch.no_grad()
@@ -154,7 +161,7 @@ def evaluate(model: MonoDepth, data: dict[str, np.ndarray], mean_depth: np.ndarr
     """abs-rel and the share of pixels within 1.25x (delta1) for the model and the mean-depth baseline."""
     model.eval()
     c = model.config
-    pred = np.concatenate([model(_batch(data, np.arange(i, min(i + batch, len(data["rgb"]))), c, None)[0]).exp()
+    pred = np.concatenate([model(*_batch(data, np.arange(i, min(i + batch, len(data["rgb"]))), c, None)[:2]).exp()
                            .clamp(c.min_depth, c.max_depth)[:, 0].numpy() for i in range(0, len(data["rgb"]), batch)])
     model.train()
     target = np.clip(data["depth"].astype(np.float32), c.min_depth, c.max_depth)
@@ -174,8 +181,8 @@ def run(args: argparse.Namespace) -> int:
     device = resolve_device(args.device)
     run_dir = RunFolder.open(args, "depth")
     s = TrainSettings(steps=args.steps, batch_size=args.batch_size, lr=args.lr, views_per_scene=args.views_per_scene, seed=args.seed)
-    config = DepthConfig()
     heights = parse_heights(args.camera_heights)
+    config = DepthConfig(height_input=heights[0] != heights[1])  # views of many heights: the height is an input
     train = ensure_views(run_dir.data, train_seeds, s.views_per_scene, config, "train views", heights)
     held_out = ensure_views(run_dir.data, eval_seeds, s.views_per_scene, config, "eval views", heights)
     views_s = time.perf_counter() - started
@@ -201,8 +208,8 @@ def run(args: argparse.Namespace) -> int:
         while step < s.steps:
             for group in opt.param_groups:
                 group["lr"] = warmup_cosine_lr(step, s.lr, s.warmup, s.steps, floor=0.05)
-            x, target = _batch(train, rng.integers(0, len(train["rgb"]), s.batch_size), config, rng)
-            loss = F.l1_loss(model(x.to(device)), target.to(device))
+            x, height, target = _batch(train, rng.integers(0, len(train["rgb"]), s.batch_size), config, rng)
+            loss = F.l1_loss(model(x.to(device), height.to(device)), target.to(device))
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
@@ -217,10 +224,14 @@ def run(args: argparse.Namespace) -> int:
     model = model.cpu()
     mean_depth = train["depth"].astype(np.float32).mean(axis=0)
     metrics = evaluate(model, held_out, mean_depth)
+    by_height = {}
+    for h in PRESET_HEIGHTS:
+        views = ensure_views(run_dir.data, eval_seeds, s.views_per_scene, config, f"eval views at {h:g} m", (h, h))
+        by_height[f"{h:g}"] = evaluate(model, views, mean_depth)
     report = {"steps": s.steps, "wall_s_total": round(elapsed(), 1), "wall_s_views_this_invocation": round(views_s, 1),
               "train_views": int(len(train["rgb"])), "eval_views": int(len(held_out["rgb"])),
               "train_seeds": args.scene_seeds, "eval_seeds": args.eval_seeds, "settings": asdict(s),
-              "camera_heights": list(heights), **metrics}
+              "camera_heights": list(heights), **metrics, "by_camera_height": by_height}
     save_depth(model, run_dir.path, extra={"steps": str(s.steps)}, name=WEIGHTS)
     run_dir.write_results(report, _card(args, report, config, run_dir.weights),
                           {"format": "mgnav-depth", "config": asdict(config), "steps": s.steps})
@@ -236,6 +247,9 @@ def run(args: argparse.Namespace) -> int:
 def _card(args: argparse.Namespace, report: dict, config: DepthConfig, weights: Path) -> str:
     m, b = report["model"], report["mean_baseline"]
     rows = "\n".join(f"| {k} | {m[k]:.3f} | {b[k]:.3f} |" for k in m)
+    height_rows = "\n".join(
+        f"| {h} m | {r['model']['abs_rel']:.3f} / {r['mean_baseline']['abs_rel']:.3f} | "
+        f"{r['model']['delta1']:.3f} / {r['mean_baseline']['delta1']:.3f} |" for h, r in report["by_camera_height"].items())
     size_kb = weights.stat().st_size / 1024
     command = command_of(args, "depth")
     return f"""# Monocular depth network (goal placement)
@@ -263,12 +277,20 @@ The baseline predicts the training-mean depth image.
 | metric | model | mean baseline |
 |---|---|---|
 {rows}
+
+By camera height (held-out views of the same scenes, every view at that height: the robot presets' heights):
+
+| camera height | abs_rel (model / mean baseline) | delta1 (model / mean baseline) |
+|---|---|---|
+{height_rows}
 """
 
 
 def _heights_text(heights) -> str:
     lo, hi = heights
-    return f"camera {lo:g} m above the floor" if lo == hi else f"camera {lo:g}-{hi:g} m above the floor, drawn per view"
+    if lo == hi:
+        return f"camera {lo:g} m above the floor"
+    return f"camera {lo:g}-{hi:g} m above the floor, drawn per view and given to the network as a fourth input channel"
 
 
 __all__ = ["HELP", "add_arguments", "run", "evaluate", "parse_heights", "scene_views", "TrainSettings"]

@@ -6,10 +6,16 @@ matched against the tour's scan map around the retrieved goal node; the result i
 which turns the last leg into a point-goal hop. The network is a small U-Net (strided convolutions down to
 1/32, bilinear upsampling with skip connections back to 1/2) that predicts log-depth; the shipped one is
 trained on the project's simulator (`mgnav train depth`, see its CARD.md).
+
+A network that saw one camera height reads the floor's place in the image as distance, and misjudges views from
+any other height (the shipped one trained at 0.88 m: held-out abs-rel 0.07 there, 0.24 at 1.25 m). One trained
+with `--camera-heights LO-HI` takes the camera's height as a fourth input channel (`height_input`), so one set
+of weights serves every robot; `predict(rgb, camera_height=...)`.
 """
 
 from __future__ import annotations
 
+import inspect
 import json
 import os
 from dataclasses import asdict, dataclass
@@ -20,6 +26,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from mgnav.embodiment import DEFAULT
 from mgnav.errors import CheckpointError, InvalidInputError
 from mgnav.io_utils import atomic_write
 from mgnav.perception.images import IMAGENET_MEAN, IMAGENET_STD
@@ -36,6 +43,8 @@ class DepthConfig:
     widths: tuple[int, ...] = (24, 40, 64, 96, 128)  # channels at 1/2, 1/4, 1/8, 1/16, 1/32
     min_depth: float = 0.1
     max_depth: float = 10.0
+    height_input: bool = False  # the camera's height above the floor as a fourth input channel
+
 
     def __post_init__(self) -> None:
         if self.image_size % 32 != 0 or self.image_size < 32:
@@ -58,23 +67,31 @@ def _conv(cin: int, cout: int, stride: int = 1) -> nn.Sequential:
     return nn.Sequential(nn.Conv2d(cin, cout, 3, stride, 1, bias=False), nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
 
 
+HEIGHT_REF, HEIGHT_SCALE = DEFAULT.sensor_height, 0.5  # the height channel: (h - ref) / scale, ~[-1, 1] over robots
+
+
 class MonoDepth(nn.Module):
-    """RGB (B, 3, S, S) in [0, 1] -> log-depth (B, 1, S/2, S/2)."""
+    """RGB (B, 3, S, S) in [0, 1] (and, with `height_input`, camera heights (B,) in metres) -> log-depth
+    (B, 1, S/2, S/2)."""
 
     def __init__(self, config: DepthConfig | None = None) -> None:
         super().__init__()
         self.config = c = config or DepthConfig()
         w = c.widths
         self.down = nn.ModuleList(
-            nn.Sequential(_conv(cin, cout, 2), _conv(cout, cout)) for cin, cout in zip((3, *w[:-1]), w)
+            nn.Sequential(_conv(cin, cout, 2), _conv(cout, cout)) for cin, cout in zip((3 + c.height_input, *w[:-1]), w)
         )
         self.up = nn.ModuleList(_conv(w[i + 1] + w[i], w[i]) for i in reversed(range(len(w) - 1)))
         self.head = nn.Conv2d(w[0], 1, 1)
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
 
-    def forward(self, images: Tensor) -> Tensor:
+    def forward(self, images: Tensor, camera_height: Tensor | None = None) -> Tensor:
         x = (images - self.mean) / self.std
+        if self.config.height_input:
+            h = torch.full((len(x),), HEIGHT_REF) if camera_height is None else camera_height.to(x.dtype).reshape(-1)
+            channel = ((h - HEIGHT_REF) / HEIGHT_SCALE).to(x.device).view(-1, 1, 1, 1).expand(-1, 1, *x.shape[-2:])
+            x = torch.cat((x, channel), dim=1)
         skips = []
         for block in self.down:
             x = block(x)
@@ -87,8 +104,10 @@ class MonoDepth(nn.Module):
         return self.head(x)
 
     @torch.no_grad()
-    def predict(self, rgb: np.ndarray) -> np.ndarray:
-        """uint8 RGB (H, W, 3) or (B, H, W, 3) -> depth in metres (S/2, S/2) or (B, S/2, S/2), float32."""
+    def predict(self, rgb: np.ndarray, camera_height: float | None = None) -> np.ndarray:
+        """uint8 RGB (H, W, 3) or (B, H, W, 3) -> depth in metres (S/2, S/2) or (B, S/2, S/2), float32.
+        `camera_height` (m, default the built-in robot's) is read by a model with `height_input`; a model
+        trained at one height ignores it."""
         arr = np.asarray(rgb)
         single = arr.ndim == 3
         if single:
@@ -96,11 +115,22 @@ class MonoDepth(nn.Module):
         if arr.ndim != 4 or arr.shape[-1] != 3 or arr.dtype != np.uint8 or arr.shape[0] == 0:
             raise InvalidInputError(f"rgb must be uint8 (H, W, 3) or (B, H, W, 3); got {arr.dtype} {np.shape(rgb)}")
         x = to_input(arr, self.config.image_size)
+        if camera_height is not None and not (isinstance(camera_height, (int, float)) and 0.0 < camera_height <= 3.0):
+            raise InvalidInputError(f"camera_height must be a height in (0, 3] m, got {camera_height!r}")
+        h = torch.full((len(x),), float(camera_height if camera_height is not None else HEIGHT_REF))
         was_training = self.training
         self.eval()
-        depth = self(x).exp().clamp(self.config.min_depth, self.config.max_depth)[:, 0].numpy()
+        depth = self(x, h).exp().clamp(self.config.min_depth, self.config.max_depth)[:, 0].numpy()
         self.train(was_training)
         return depth[0] if single else depth
+
+
+def predict_goal_depth(model, rgb: np.ndarray, camera_height: float) -> np.ndarray:
+    """`model.predict(rgb)`, told the camera's height when its `predict` takes `camera_height` (any object with
+    `predict(rgb)` may place goals; see docs/interfaces.md)."""
+    if "camera_height" in inspect.signature(model.predict).parameters:
+        return model.predict(rgb, camera_height=camera_height)
+    return model.predict(rgb)
 
 
 def to_input(rgb: np.ndarray, size: int) -> Tensor:
@@ -152,4 +182,4 @@ def load_depth(path: str | os.PathLike | None = None) -> MonoDepth:
     return model.eval()
 
 
-__all__ = ["DepthConfig", "MonoDepth", "load_depth", "save_depth", "to_input", "SHIPPED_DIR"]
+__all__ = ["DepthConfig", "MonoDepth", "load_depth", "predict_goal_depth", "save_depth", "to_input", "SHIPPED_DIR"]
