@@ -4,8 +4,8 @@ Views are rendered at the agent's camera (128 px, hfov 90) from free floor posit
 (`--scene-seeds`, within 0-999) at random headings, from the built-in robot's camera height or, with
 `--camera-heights LO-HI`, from a height drawn per view, which the network then takes as an input
 (`DepthConfig.height_input`: one that saw one height reads the floor's place in the image as distance, and
-misjudges every other robot's goal images), and cached in shards of ten scenes under
-`--data` (written atomically, so an interrupted generation resumes). Training minimises the L1 error of log-depth with left-right
+misjudges every other robot's goal images). They are cached in shards of ten scenes under `--data` (written
+atomically, so an interrupted generation resumes). Training minimises the L1 error of log-depth with left-right
 mirroring; the run folder is `mgnav.lab.training`'s and `--resume` continues it. The final evaluation is on
 views of held-out evaluation scenes (`--eval-seeds`, >= 1000), against the training-mean depth image.
 """
@@ -45,6 +45,7 @@ from mgnav.perception.depth import WEIGHTS_NAME, DepthConfig, MonoDepth, save_de
 
 HELP = "train the monocular depth network that places goal images on the scan map"
 SEEDS_PER_SHARD = 10
+BUILT_IN_HEIGHTS = (DEFAULT.sensor_height,) * 2  # the recipe the first shipped network was trained with
 # the camera heights of the robot presets: the card gives the held-out error at each
 PRESET_HEIGHTS = tuple(sorted({e.sensor_height for e in PRESETS.values()}))
 
@@ -101,7 +102,7 @@ def scene_views(seed: int, count: int, config: DepthConfig, heights: tuple[float
         rgbs, depths, cameras = [], [], []
         for position in positions:
             yaw = float(rng.uniform(-math.pi, math.pi))
-            if heights is not None and heights != (DEFAULT.sensor_height,) * 2:  # the default draws nothing more
+            if heights not in (None, BUILT_IN_HEIGHTS):  # the built-in height draws nothing more
                 position = np.array([position[0], rng.uniform(*heights), position[2]])
             rgb, depth = source.render(position, yaw)
             depth = np.asarray(depth, dtype=np.float32).reshape(rgb.shape[:2])
@@ -117,7 +118,7 @@ def ensure_views(folder: Path, seeds: list[int], count: int, config: DepthConfig
                  heights: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
     """Renders the missing shards (a progress bar per scene), then loads all of them."""
     blocks = [seeds[i : i + SEEDS_PER_SHARD] for i in range(0, len(seeds), SEEDS_PER_SHARD)]
-    tag = "" if heights in (None, (DEFAULT.sensor_height,) * 2) else f"-h{heights[0]:g}-{heights[1]:g}-v2"
+    tag = "" if heights in (None, BUILT_IN_HEIGHTS) else f"-h{heights[0]:g}-{heights[1]:g}-v2"
     path = lambda b: folder / f"views_{b[0]:05d}-{b[-1]:05d}-n{count}{tag}.npz"  # noqa: E731
     todo = [b for b in blocks if not path(b).is_file()]
     with tqdm(total=sum(len(b) for b in todo), desc=desc, unit="scene", disable=not todo) as bar:
@@ -191,7 +192,7 @@ def run(args: argparse.Namespace) -> int:
     # What must match to resume: all but the step count (a larger --steps trains on).
     settings = {k: v for k, v in asdict(s).items() if k != "steps"}
     signature = {"config": asdict(config), "settings": settings, "train_seeds": args.scene_seeds}
-    if heights != (DEFAULT.sensor_height,) * 2:
+    if heights != BUILT_IN_HEIGHTS:
         signature["camera_heights"] = list(heights)
     torch.manual_seed(s.seed)
     model = MonoDepth(config).to(device)

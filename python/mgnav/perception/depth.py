@@ -8,9 +8,9 @@ which turns the last leg into a point-goal hop. The network is a small U-Net (st
 trained on the project's simulator (`mgnav train depth`, see its CARD.md).
 
 A network that saw one camera height reads the floor's place in the image as distance, and misjudges views from
-any other height (the shipped one trained at 0.88 m: held-out abs-rel 0.07 there, 0.24 at 1.25 m). One trained
-with `--camera-heights LO-HI` takes the camera's height as a fourth input channel (`height_input`), so one set
-of weights serves every robot; `predict(rgb, camera_height=...)`.
+any other height (the network shipped first, trained at 0.88 m: held-out abs-rel 0.07 there, 0.24 at 1.25 m).
+One trained with `--camera-heights LO-HI` takes the camera's height as a fourth input channel (`height_input`),
+so one set of weights serves every robot, as the shipped one does; `predict(rgb, camera_height=...)`.
 """
 
 from __future__ import annotations
