@@ -87,3 +87,14 @@ def test_a_height_conditioned_network_reads_the_camera_height():
             return np.ones((4, 4), np.float32)
 
     assert predict_goal_depth(OneHeight(), rgb, 1.4).shape == (4, 4)
+
+
+def test_each_camera_height_gets_the_shipped_network_made_for_it():
+    from mgnav.embodiment import DEFAULT, PRESETS
+    from mgnav.perception.depth import shipped_depth_path
+
+    assert shipped_depth_path() == shipped_depth_path(DEFAULT.sensor_height) and shipped_depth_path().name == "depth.safetensors"
+    assert not load_depth().config.height_input  # the built-in robot's is the one trained at its height
+    tall = PRESETS["habitat-imagenav"].sensor_height
+    assert shipped_depth_path(tall).name == "depth-heights.safetensors"
+    assert load_depth(camera_height=tall).config.height_input

@@ -46,9 +46,10 @@ def model_fingerprint(config: EvalConfig) -> dict[str, str]:
 
         out["encoder"] = digest(SHIPPED_WEIGHTS)
     if config.uses_depth:
-        from mgnav.perception.depth import SHIPPED_DIR as DEPTH_DIR
+        from mgnav.perception.depth import shipped_depth_path
 
-        out["depth"] = digest(DEPTH_DIR if config.depth_model == "shipped" else config.depth_model)
+        shipped = shipped_depth_path(config.robot.sensor_height)
+        out["depth"] = digest(shipped if config.depth_model == "shipped" else config.depth_model)
     return out
 
 

@@ -29,7 +29,8 @@ class EpisodeWorker:
         if config.uses_depth:
             from mgnav.perception.depth import load_depth
 
-            self.depth_model = load_depth(None if config.depth_model == "shipped" else config.depth_model)
+            self.depth_model = load_depth(None if config.depth_model == "shipped" else config.depth_model,
+                                          camera_height=config.robot.sensor_height)
         self._scene: PreparedScene | None = None
 
     @property

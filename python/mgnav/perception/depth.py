@@ -10,13 +10,17 @@ trained on the project's simulator (`mgnav train depth`, see its CARD.md).
 A network that saw one camera height reads the floor's place in the image as distance, and misjudges views from
 any other height (the network shipped first, trained at 0.88 m: held-out abs-rel 0.07 there, 0.24 at 1.25 m).
 One trained with `--camera-heights LO-HI` takes the camera's height as a fourth input channel (`height_input`),
-so one set of weights serves every robot, as the shipped one does; `predict(rgb, camera_height=...)`.
+so one set of weights serves every robot; `predict(rgb, camera_height=...)`. Two networks are shipped
+(`shipped_depth_path`): the one trained at the built-in robot's 0.88 m for that height, where it is the better
+(held-out abs-rel 0.074 against 0.095, and 8.0 +- 3.0 SR on the README's 200 ImageNav episodes), and the
+height-conditioned one (`depth-heights.safetensors`, 0.6-1.5 m) for every other camera height.
 """
 
 from __future__ import annotations
 
 import inspect
 import json
+import math
 import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -32,7 +36,8 @@ from mgnav.io_utils import atomic_write
 from mgnav.perception.images import IMAGENET_MEAN, IMAGENET_STD
 
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "assets" / "depth"
-WEIGHTS_NAME = "depth.safetensors"
+WEIGHTS_NAME = "depth.safetensors"  # trained at the built-in robot's camera height only
+HEIGHTS_WEIGHTS_NAME = "depth-heights.safetensors"  # trained on 0.6-1.5 m, the height an input
 RUN_WEIGHTS_NAME = "model.safetensors"  # the weights of a training run folder (mgnav.lab.training)
 FORMAT = "mgnav-depth-v1"
 
@@ -155,12 +160,21 @@ def save_depth(model: MonoDepth, folder: str | os.PathLike, half: bool = True, e
     return path
 
 
-def load_depth(path: str | os.PathLike | None = None) -> MonoDepth:
-    """The shipped model (None), a file written by `save_depth`, or a folder holding one (a `mgnav train depth`
-    run folder's `model.safetensors`, or the shipped layout's `depth.safetensors`). Returns it in eval mode."""
+def shipped_depth_path(camera_height: float | None = None) -> Path:
+    """The shipped network for a camera `camera_height` m above the floor (None: the built-in robot's): the one
+    trained at that height when there is one, else the height-conditioned one."""
+    if camera_height is None or math.isclose(camera_height, DEFAULT.sensor_height):
+        return SHIPPED_DIR / WEIGHTS_NAME
+    return SHIPPED_DIR / HEIGHTS_WEIGHTS_NAME
+
+
+def load_depth(path: str | os.PathLike | None = None, camera_height: float | None = None) -> MonoDepth:
+    """The shipped model for `camera_height` (path None; `shipped_depth_path`), a file written by `save_depth`,
+    or a folder holding one (a `mgnav train depth` run folder's `model.safetensors`, or the shipped layout's
+    `depth.safetensors`). Returns it in eval mode."""
     from safetensors import safe_open
 
-    p = SHIPPED_DIR / WEIGHTS_NAME if path is None else Path(path)
+    p = shipped_depth_path(camera_height) if path is None else Path(path)
     if p.is_dir():
         p = p / RUN_WEIGHTS_NAME if (p / RUN_WEIGHTS_NAME).is_file() else p / WEIGHTS_NAME
     if not p.is_file():
@@ -182,4 +196,5 @@ def load_depth(path: str | os.PathLike | None = None) -> MonoDepth:
     return model.eval()
 
 
-__all__ = ["DepthConfig", "MonoDepth", "load_depth", "predict_goal_depth", "save_depth", "to_input", "SHIPPED_DIR"]
+__all__ = ["DepthConfig", "MonoDepth", "load_depth", "predict_goal_depth", "save_depth", "shipped_depth_path",
+           "to_input", "SHIPPED_DIR"]

@@ -61,6 +61,7 @@ class AgentFactory:
         self.object_embedder = ObjectEmbedder(self.encoder)
         self._policy = policy
         self._depth = depth_model
+        self._shipped_depth: dict = {}
         self._memories: dict[Path, LoadedMemory] = {}
         self._lock = threading.Lock()
 
@@ -77,14 +78,18 @@ class AgentFactory:
                 self._policy = load_policy(path, adapter=adapter, geometry=load_geometry() if adapter else None)
             return self._policy
 
-    @property
-    def depth_model(self):
-        with self._lock:
-            if self._depth is None:
-                from mgnav.perception.depth import load_depth
+    def depth_model(self, embodiment=None):
+        """The goal-depth network for robot `embodiment`'s camera height (the one given at construction, else
+        the shipped one for that height, loaded once)."""
+        from mgnav.perception.depth import load_depth, shipped_depth_path
 
-                self._depth = load_depth()
-            return self._depth
+        with self._lock:
+            if self._depth is not None:
+                return self._depth
+            path = shipped_depth_path(None if embodiment is None else embodiment.sensor_height)
+            if path not in self._shipped_depth:
+                self._shipped_depth[path] = load_depth(path)
+            return self._shipped_depth[path]
 
     # ---- memories ------------------------------------------------------------------------------------------
     def load_memory(self, folder: str | Path, name: str | None = None) -> LoadedMemory:
@@ -157,7 +162,7 @@ class AgentFactory:
         memory = loaded.memory
         if memory is not None:
             memory = dataclasses.replace(memory, graph=SparseMemoryGraph.from_bytes(memory.graph.to_bytes()))
-        depth = self.depth_model if placement in NEEDS_DEPTH else None
+        depth = self.depth_model(embodiment) if placement in NEEDS_DEPTH else None
         agent = MGNavAgent(memory, self.encoder, session_policy(self.policy), segmenter=loaded.segmenter,
                            object_embedder=self.object_embedder, localizer=loaded.localizer, config=config,
                            depth_model=depth, embodiment=embodiment)
