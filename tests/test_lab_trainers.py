@@ -170,3 +170,15 @@ def test_depth_views_can_come_from_many_camera_heights():
     assert np.array_equal(scene_views(0, 3, config, (0.88, 0.88))["rgb"], default["rgb"])  # the recipe unchanged
     high = scene_views(0, 3, config, (1.4, 1.5))
     assert high["rgb"].shape == default["rgb"].shape and not np.array_equal(high["rgb"], default["rgb"])
+
+
+def test_a_height_conditioned_depth_run_exports_beside_the_built_in_robots(tmp_path, monkeypatch):
+    copy = tmp_path / "assets"
+    shutil.copytree(ASSETS, copy)
+    monkeypatch.setenv(EXPORT_ENV, str(copy))
+    run = tmp_path / "run"
+    assert main(["train", "depth", *TINY["depth"], "--camera-heights", "0.8-1.4", "--out", str(run),
+                 "--export-to-assets"]) == 0
+    assert (copy / "depth" / "depth-heights.safetensors").read_bytes() == (run / "model.safetensors").read_bytes()
+    assert (copy / "depth" / "depth.safetensors").read_bytes() == (ASSETS / "depth" / "depth.safetensors").read_bytes()
+    assert "given to the network as a fourth input channel" in (copy / "depth" / "CARD-heights.md").read_text()

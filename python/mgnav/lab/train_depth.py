@@ -41,7 +41,7 @@ from mgnav.lab.training import (
     save_checkpoint,
     warmup_cosine_lr,
 )
-from mgnav.perception.depth import WEIGHTS_NAME, DepthConfig, MonoDepth, save_depth, to_input
+from mgnav.perception.depth import HEIGHTS_WEIGHTS_NAME, WEIGHTS_NAME, DepthConfig, MonoDepth, save_depth, to_input
 
 HELP = "train the monocular depth network that places goal images on the scan map"
 SEEDS_PER_SHARD = 10
@@ -241,7 +241,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"{k:<16} {metrics['model'][k]:>8.3f} {metrics['mean_baseline'][k]:>14.3f}")
     print(f"run folder: {run_dir.path}")
     if args.export_to_assets:
-        run_dir.export_to_assets({WEIGHTS: WEIGHTS_NAME, "card.md": "CARD.md"})
+        # a height-conditioned network ships beside the built-in robot's, never over it
+        weights, card = (HEIGHTS_WEIGHTS_NAME, "CARD-heights.md") if config.height_input else (WEIGHTS_NAME, "CARD.md")
+        run_dir.export_to_assets({WEIGHTS: weights, "card.md": card})
     return 0
 
 
