@@ -231,9 +231,8 @@ def tour_robot_suffix(robot) -> str:
     """The part of tour and memory keys that names the robot recording the tour (none for the built-in one)."""
     if robot is None or robot == DEFAULT:
         return ""
-    digest = hashlib.sha256(json.dumps(robot.to_dict(), sort_keys=True).encode()).hexdigest()[:8]
     name = "".join(c if c.isalnum() or c in "-_." else "_" for c in robot.name)
-    return f"-{name}-{digest}"
+    return f"-{name}-{_digest(robot.to_dict(), 8)}"
 
 
 def tour_dir(cache: str | os.PathLike, seed: int, renderer: str = "rust") -> Path:
@@ -251,8 +250,12 @@ def _scene_key(scene) -> str:
     """A generated scene is named by its seed; a hand-made one also by its contents (names are not unique)."""
     if scene.seed >= 0 and scene.scene_id == scene_id(scene.seed):
         return scene.scene_id
-    digest = hashlib.sha256(json.dumps(scene.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
-    return f"{scene.scene_id}-{digest}".replace("/", "_")
+    return f"{scene.scene_id}-{_digest(scene.to_dict(), 12)}".replace("/", "_")
+
+
+def _digest(data: dict, length: int) -> str:
+    """The first `length` hex digits of the SHA-256 of `data` as sorted JSON: a cache key of its contents."""
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:length]
 
 
 def _stream_key(scene) -> int:

@@ -50,7 +50,6 @@ class DepthConfig:
     max_depth: float = 10.0
     height_input: bool = False  # the camera's height above the floor as a fourth input channel
 
-
     def __post_init__(self) -> None:
         if self.image_size % 32 != 0 or self.image_size < 32:
             raise InvalidInputError(f"DepthConfig.image_size={self.image_size}; expected a multiple of 32")
