@@ -176,3 +176,24 @@ def test_sampler_denoises_towards_a_known_clean_sample():
 
         out = s.sample(oracle, (4, 2, 2), generator=torch.Generator().manual_seed(0), inference_steps=4)
         np.testing.assert_allclose(out.numpy(), target.expand(4, -1, -1).numpy(), atol=1e-3)
+
+
+def test_denoise_steps_sample_with_fewer_ddim_passes():
+    """`denoise_steps` runs that many denoiser passes (DDIM), on the fast path and the reference alike."""
+    trained = TINY.diffusion_steps
+    for fast in (True, False):
+        policy = make_policy(denoise_steps=2, fast=fast)
+        passes = []
+        sample = policy.sampler.sample
+
+        def counted(denoiser, *a, **k):
+            return sample(lambda x, t: passes.append(int(t[0])) or denoiser(x, t), *a, **k)
+
+        policy.sampler.sample = counted
+        rgb, depth = obs()
+        step = policy.pointgoal(rgb, depth, np.array([2.0, -0.5]))
+        assert passes == [trained - 1, 0] and np.isfinite(step.samples).all()
+    ddpm = make_policy()
+    assert ddpm.sampler.method == "ddpm" and ddpm.denoise_steps is None
+    with pytest.raises(InvalidInputError, match=rf"denoise_steps must be within \[1, {trained}\].*got {trained + 1}"):
+        make_policy(denoise_steps=trained + 1)

@@ -54,6 +54,34 @@ def test_tracking_refines_a_perturbed_belief(world):
     assert inliers > 0.5
 
 
+def test_rust_icp_gives_the_numpy_references_poses(world):
+    rng = np.random.default_rng(11)
+    scan_map, seeds = _map(world, rng)
+    loc = ScanLocalizer(scan_map, seeds)
+    assert loc.index is not None  # the extension's ICP, not the fallback
+    for _ in range(12):
+        p, yaw = world.sample_navigable(rng), rng.uniform(-math.pi, math.pi)
+        scan = floor_scan(world.render(p, yaw)["depth"], loc.config)
+        start = (p[0] + rng.uniform(-0.3, 0.3), p[2] + rng.uniform(-0.3, 0.3), yaw + rng.uniform(-0.2, 0.2))
+        (pose, inliers), (ref, ref_inliers) = loc._icp(scan, start), loc._icp_numpy(scan, start)
+        # The same matches and steps; only the rounding of the sums differs.
+        np.testing.assert_allclose(pose, ref, atol=1e-9)
+        assert inliers == ref_inliers
+
+
+def test_rust_icp_refuses_bad_input(world):
+    rng = np.random.default_rng(12)
+    loc = ScanLocalizer(*_map(world, rng, n=20))
+    with pytest.raises(InvalidInputError, match="at least one scan point"):
+        loc.index.icp(np.zeros((0, 2)), (0.0, 0.0, 0.0), 5, 0.5, 0.08)
+    with pytest.raises(InvalidInputError, match="must be finite"):
+        loc.index.icp(np.ones((3, 2)), (math.nan, 0.0, 0.0), 5, 0.5, 0.08)
+    with pytest.raises(InvalidInputError, match="must be > 0 m"):
+        loc.index.icp(np.ones((3, 2)), (0.0, 0.0, 0.0), 5, 0.0, 0.08)
+    with pytest.raises(InvalidInputError, match=r"\(N, 2\)"):
+        loc.index.icp(np.ones((3, 3)), (0.0, 0.0, 0.0), 5, 0.5, 0.08)
+
+
 def test_odometry_origin_inverts_composition():
     origin, odom = (1.0, -2.0, 0.7), (1.5, -0.4, 2.0)
     now = frames.compose(origin, odom)

@@ -224,6 +224,21 @@ class NavGrid:
 def check_trajectories_points(
     points: _Floats, trajectories: _Floats, radius: float, height: float = 0.88, floor_clearance: float = 0.05
 ) -> Tuple[_F32, _I64]: ...
+class ScanIndex:
+    """A scan map's points (M, 2) float64 bucketed for exact nearest-point queries; ICP of scans on them."""
+
+    def __init__(self, points: _F64, bucket: float) -> None: ...
+    def __len__(self) -> int: ...
+    def icp(
+        self,
+        scan: _F64,
+        pose: Tuple[float, float, float],
+        iterations: int,
+        match_radius: float,
+        inlier_m: float,
+        min_matches: int = 20,
+    ) -> Tuple[Tuple[float, float, float], float]: ...
+
 def score_scan_seeds(
     field: _F64, origin: Tuple[float, float], cell: float, seeds: _F64, rotated: _F64
 ) -> _F64: ...

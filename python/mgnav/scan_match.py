@@ -44,6 +44,8 @@ class ScanConfig:
     refine: int = 64  # most distinct seeds refined by ICP, best scored first
     accept: float = 0.95  # inlier fraction at which the search stops early (correct matches reach ~1.0)
     iterations: int = 15
+    match_radius: float = 0.5  # ICP pairs farther apart than this are not matched (m)
+    min_matches: int = 20  # fewer matched pairs end the refinement
     free_space_bin_deg: float = 2.8125  # bearing width of one bin of the free-space check (32 bins per view)
     free_space_margin: float = 0.3  # a map point this much nearer than the view's return contradicts it (m)
     place_min_range: float = 1.2  # single views with a nearer median return are not placed (calibrated on
@@ -125,6 +127,7 @@ class ScanLocalizer:
         if len(self.points) < MIN_MAP_POINTS:
             raise InvalidInputError(f"scan map has {len(self.points)} points; at least {MIN_MAP_POINTS} are needed")
         self.tree = cKDTree(self.points)
+        self.index = _scan_index(self.points, 2 * c.map_cell)  # buckets of about four map points
         # Likelihood field: distance to the nearest map point on a raster, for fast seed scoring.
         from scipy.ndimage import distance_transform_edt
 
@@ -173,14 +176,23 @@ class ScanLocalizer:
                   np.ascontiguousarray(seeds, dtype=np.float64), np.ascontiguousarray(rotated, dtype=np.float64))
 
     def _icp(self, scan_fl: np.ndarray, pose: tuple[float, float, float]) -> tuple[tuple[float, float, float], float]:
-        """Refines a map pose of a robot-frame scan; returns (pose, inlier fraction)."""
+        """Refines a map pose of a robot-frame scan; returns (pose, inlier fraction): `_icp_numpy`'s steps in
+        the Rust core (GIL released), when the extension has it."""
+        if self.index is None:
+            return self._icp_numpy(scan_fl, pose)
+        c = self.config
+        return self.index.icp(np.ascontiguousarray(scan_fl, dtype=np.float64), tuple(map(float, pose)), c.iterations,
+                              c.match_radius, c.inlier_m, c.min_matches)
+
+    def _icp_numpy(self, scan_fl: np.ndarray, pose: tuple[float, float, float]) -> tuple[tuple[float, float, float], float]:
+        """The reference of `_icp`: point-to-point ICP with k-d tree matches."""
         c = self.config
         x, z, yaw = pose
         for _ in range(c.iterations):
             src = to_map(scan_fl, (x, z, yaw))
-            dist, idx = self.tree.query(src, distance_upper_bound=0.5)
+            dist, idx = self.tree.query(src, distance_upper_bound=c.match_radius)
             ok = np.isfinite(dist)
-            if ok.sum() < 20:
+            if ok.sum() < c.min_matches:
                 break
             a, b = src[ok], self.points[idx[ok]]
             ca, cb = a.mean(0), b.mean(0)
@@ -285,6 +297,16 @@ class ScanLocalizer:
         if len(scan) < 30:
             return None
         return self._icp(scan, belief)
+
+
+def _scan_index(points: np.ndarray, bucket: float):
+    """The Rust core's nearest-point index of a scan map, or None without the extension (numpy ICP then)."""
+    try:
+        from mgnav import _core
+    except ImportError:  # pragma: no cover - the extension is always built in an install
+        return None
+    cls = getattr(_core, "ScanIndex", None)
+    return None if cls is None else cls(np.ascontiguousarray(points, dtype=np.float64), float(bucket))
 
 
 def odometry_origin(pose_now: tuple[float, float, float], odom: tuple[float, float, float]) -> tuple[float, float, float]:

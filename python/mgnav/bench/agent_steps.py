@@ -3,7 +3,7 @@ policy call by mode, and the agent's own per-stage seconds. Prints one JSON obje
 
 `mgnav bench agent` runs this file as a script with either checkout first on PYTHONPATH, so it uses only what
 the old commit has too (`EpisodeWorker`, `plan_tasks`, `MGNavAgent.act`). `--reference` turns this checkout's
-run-time shortcuts off instead (the policy's module path, the numpy seed scorer).
+run-time shortcuts off instead (the policy's module path, the numpy seed scorer and ICP).
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ def main() -> None:
 
         policy.fast = None
         ScanLocalizer.score_seeds = ScanLocalizer.score_seeds_numpy
+        ScanLocalizer._icp = ScanLocalizer._icp_numpy
 
     times: dict[str, list[float]] = {"step": [], "pointgoal": [], "imagegoal": []}
     actions: list[int] = []

@@ -27,6 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--depth-model", default="shipped", metavar="shipped|PATH",
                         help="the goal-depth network of the ways that place the goal image: shipped, or a `mgnav train "
                              "depth` run folder or weights file")
+    parser.add_argument("--denoise-steps", type=int, default=None, metavar="N",
+                        help="sample the policy's trajectories with N deterministic DDIM steps instead of all its "
+                             "training steps of ancestral DDPM (default): fewer denoiser passes, other trajectories")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--backend", choices=BACKENDS, default="local")
     parser.add_argument("--ray-address", help="HOST:PORT of a Ray cluster (default: a local Ray)")
@@ -101,6 +104,7 @@ def run(args: argparse.Namespace) -> int:
         encoder=args.encoder,
         policy=args.policy,
         depth_model=args.depth_model,
+        denoise_steps=args.denoise_steps,
         seed=args.seed,
         episodes_file=args.episodes_file,
         max_steps=args.max_steps,

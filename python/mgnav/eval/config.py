@@ -39,6 +39,7 @@ class EvalConfig:
     segmenter: str = "default"
     policy: str = "shipped"
     depth_model: str = "shipped"  # the goal-depth network: "shipped" or a `mgnav train depth` run folder / weights file
+    denoise_steps: int | None = None  # the policy's DDIM steps; None: all its training steps of DDPM, as trained
     resolution: int = DEFAULT.depth_width
     max_steps: int | None = None  # None: the embodiment's step limit (config.json stores the resolved value)
     localization: str = "visual"  # "visual": retrieval + scan matching; "start-pose": the start pose on the map is given
@@ -109,6 +110,8 @@ class EvalConfig:
             raise ConfigError("--scene-dataset, --scene-map and --tour-points are for --simulator habitat")
         if not 1 <= self.tour_points <= 1000:
             raise ConfigError(f"--tour-points must be within [1, 1000], got {self.tour_points}")
+        if self.denoise_steps is not None and self.denoise_steps < 1:
+            raise ConfigError(f"--denoise-steps must be 1 or more, got {self.denoise_steps}")
         if not 1 <= self.max_steps <= 10_000:
             raise ConfigError(f"--max-steps must be within [1, 10000], got {self.max_steps}")
         if self.obstacles < 0:
@@ -174,6 +177,8 @@ class EvalConfig:
             del d["world"]  # nor did folders written before world profiles
         if d["depth_model"] == "shipped":
             del d["depth_model"]  # nor folders written before --depth-model
+        if d["denoise_steps"] is None:
+            del d["denoise_steps"]  # nor folders written before --denoise-steps
         if d["tour_robot"] == "builtin":
             del d["tour_robot"]  # nor folders written before --tour-robot
         return d

@@ -132,11 +132,18 @@ class NavPolicy:
         batch_samples: bool = True,
         stop_patience: int = 2,  # validated on held-out training scenes 916-925: 1 -> 23%, 2 -> 43%, 3 -> 37% SR
         fast: bool = True,
+        denoise_steps: int | None = None,
     ) -> None:
         """`fast=False` runs the denoiser and critic through the network's modules (the reference the
-        benchmark measures against); the default `FastDecoder` gives the same numbers with less work."""
+        benchmark measures against); the default `FastDecoder` gives the same numbers with less work.
+        `denoise_steps` (default: all the network's training steps, ancestral DDPM as trained) samples with
+        that many deterministic DDIM steps instead: fewer denoiser passes a call, other trajectories."""
         if samples < 1:
             raise InvalidInputError(f"samples must be >= 1, got {samples}")
+        trained = network.config.diffusion_steps
+        if denoise_steps is not None and not 1 <= denoise_steps <= trained:
+            raise InvalidInputError(f"denoise_steps must be within [1, {trained}] (the policy's training steps), "
+                                    f"got {denoise_steps}")
         if use_adapter and network.adapter is None:
             raise CheckpointError("adapter=True asked, but this policy checkpoint was built without an adapter")
         self.network = network.to(device).eval()
@@ -154,7 +161,8 @@ class NavPolicy:
         self.stop_patience = stop_patience
         self.embodiment = DEFAULT  # the robot whose frames arrive; the agent sets its own
         self._matches = 0
-        self.sampler = DiffusionSampler(self.config.diffusion_steps)
+        self.denoise_steps = denoise_steps
+        self.sampler = DiffusionSampler(trained, method="ddpm" if denoise_steps is None else "ddim")
         self.fast = FastDecoder(self.network) if fast else None
         self._queue: torch.Tensor | None = None
         self._generator = torch.Generator(device=self.device)
@@ -249,6 +257,7 @@ class NavPolicy:
                 (n, c.horizon, c.waypoint_dim),
                 generator=self._generator,
                 device=self.device,
+                inference_steps=self.denoise_steps,
             )
             x0_parts.append(x0)
             critic_parts.append(self.network.predict_critic(x0, cond_n))
@@ -258,7 +267,7 @@ class NavPolicy:
         k, c = self.samples, self.config
         if self.fast is not None and self.batch_samples:
             x0 = self.sampler.sample(self.fast.denoiser(cond), (k, c.horizon, c.waypoint_dim),
-                                     generator=self._generator, device=self.device)
+                                     generator=self._generator, device=self.device, inference_steps=self.denoise_steps)
             critic = self.fast.critic(x0, cond).cpu().numpy()
         else:
             x0, critic = self._sample_reference(cond)

@@ -1,9 +1,12 @@
 //! Seed scoring of the scan matcher's global search (`mgnav.scan_match.ScanLocalizer._search`): every position
 //! seed x heading is scored by the mean likelihood of the rotated scan's points on a raster. The arithmetic is
 //! the numpy reference's, operation for operation (same additions, floor, clamp and numpy's pairwise summation
-//! order), so the scores are bit-identical and the seeds rank the same.
+//! order), so the scores are bit-identical and the seeds rank the same. [`icp`] refines the best seeds.
 
 use crate::error::{CoreError, Result};
+
+pub mod icp;
+pub use icp::{icp, IcpConfig, PointIndex};
 
 /// A raster of likelihoods over the map plane: `values[i * cols + j]` at cell (i, j), cell (0, 0) at `origin`.
 pub struct LikelihoodField<'a> {
