@@ -47,7 +47,7 @@ def main() -> None:
 
         policy.fast = None
         ScanLocalizer.score_seeds = ScanLocalizer.score_seeds_numpy
-        ScanLocalizer._icp = ScanLocalizer._icp_numpy
+        ScanLocalizer._icp = getattr(ScanLocalizer, "_icp_numpy", ScanLocalizer._icp)  # (an old checkout has one ICP)
 
     times: dict[str, list[float]] = {"step": [], "pointgoal": [], "imagegoal": []}
     actions: list[int] = []
