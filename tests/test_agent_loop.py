@@ -107,6 +107,38 @@ def test_reaches_goal_node_then_switches_to_image_goal_and_stops(scene):
     assert set(agent.timings) >= {"encoder", "retrieval", "policy"}
 
 
+def test_a_policy_called_every_other_step_tracks_its_last_plan_in_between(scene):
+    """t_local = 2: half the policy calls, the same goal reached; in between, the last trajectory is followed
+    as seen from where the robot stands (a turn made since is accounted for, not repeated forever)."""
+    world, memory, *_, episodes, _ = scene
+    ep = max(episodes, key=lambda e: e.geodesic_distance)
+    reached = []
+    for t_local in (1, 2):
+        env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
+        policy = StraightPolicy()
+        agent = _agent(scene, policy, t_local=t_local)
+        obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
+        agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+        action, steps = _drive(agent, env, obs, 300)
+        reached.append((action, steps, policy.calls["pointgoal"]))
+        goal_p = memory.graph.positions[agent.state.goal_node][[0, 2]]
+        assert action == STOP and np.linalg.norm(env.state.position[[0, 2]] - goal_p) < 1.0
+    (_, steps_1, calls_1), (_, steps_2, calls_2) = reached
+    assert calls_2 < 0.7 * calls_1 and steps_2 <= 1.3 * steps_1
+
+
+def test_robot_frame_points_through_the_odometry_frame():
+    from mgnav.frames import odometry_to_robot, robot_to_odometry
+
+    w = np.array([[1.0, 0.0], [2.0, 0.5]])
+    # planned at the start, then the robot turned 90 degrees left: what lay ahead is now on its right
+    np.testing.assert_allclose(odometry_to_robot(robot_to_odometry(w, (0.0, 0.0, 0.0)), (0.0, 0.0, np.pi / 2)),
+                               [[0.0, -1.0], [0.5, -2.0]], atol=1e-12)
+    # planned, then one step forward: everything is a step nearer
+    np.testing.assert_allclose(odometry_to_robot(robot_to_odometry(w, (0.3, 1.0, 0.4)), (0.3 + 0.25 * np.cos(0.4), 1.0 + 0.25 * np.sin(0.4), 0.4)),
+                               w - [0.25, 0.0], atol=1e-12)
+
+
 def test_a_stalled_edge_is_detoured_then_blocked_and_replanned(scene):
     world, memory, *_, episodes, _ = scene
     env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)

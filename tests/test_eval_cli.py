@@ -73,11 +73,15 @@ def test_bad_arguments_are_one_line_errors(tmp_path, capsys):
     assert main(["table", str(tmp_path / "nothing")]) == 2
     assert main(["eval", "--denoise-steps", "0", "--out", str(tmp_path)]) == 2
     assert "--denoise-steps must be 1 or more, got 0" in capsys.readouterr().err
+    assert main(["eval", "--policy-every", "0", "--out", str(tmp_path)]) == 2
+    assert "--policy-every must be within [1, 100] steps, got 0" in capsys.readouterr().err
 
 
-def test_denoise_steps_are_part_of_the_run_only_when_set():
+def test_policy_speed_settings_are_part_of_the_run_only_when_set():
     from mgnav.eval.config import EvalConfig
 
-    assert "denoise_steps" not in EvalConfig().to_json()  # folders written before the option stay the same run
-    fewer = EvalConfig(denoise_steps=4)
+    default = EvalConfig().to_json()
+    assert "denoise_steps" not in default and "policy_every" not in default  # older folders stay the same run
+    fewer = EvalConfig(denoise_steps=4, policy_every=2)
     assert fewer.to_json()["denoise_steps"] == 4 and EvalConfig.from_json(fewer.to_json()) == fewer
+    assert fewer.agent_config().loop.t_local == 2

@@ -75,3 +75,19 @@ def invert(rel: tuple[float, float, float]) -> tuple[float, float, float]:
 def focal_length(width: int, hfov_deg: float) -> float:
     """Pinhole focal length in pixels of an image `width` pixels wide with a horizontal field of view."""
     return (width / 2.0) / math.tan(math.radians(hfov_deg) / 2.0)
+
+
+def robot_to_odometry(points_fl: np.ndarray, odom: tuple[float, float, float]) -> np.ndarray:
+    """(N, 2) robot-frame (forward, left) points seen from odometry pose `odom` -> the odometry frame."""
+    f, l, yaw = odom
+    c, s = math.cos(yaw), math.sin(yaw)
+    p = np.asarray(points_fl, dtype=np.float64)[:, :2]
+    return np.stack([f + p[:, 0] * c - p[:, 1] * s, l + p[:, 0] * s + p[:, 1] * c], axis=1)
+
+
+def odometry_to_robot(points: np.ndarray, odom: tuple[float, float, float]) -> np.ndarray:
+    """The inverse of `robot_to_odometry`: odometry-frame points -> the robot frame at `odom`."""
+    f, l, yaw = odom
+    c, s = math.cos(yaw), math.sin(yaw)
+    d = np.asarray(points, dtype=np.float64) - np.array([f, l])
+    return np.stack([d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c], axis=1)

@@ -281,19 +281,22 @@ class MGNavAgent:
 
         ep = self.episode
         s = ep.state
-        if not local_due and ep.waypoints is not None:
-            return waypoints_to_action(ep.waypoints, self.tracking)  # between policy calls, keep tracking the last plan
         target = ep.progress.target()
+        pointgoal = s.mode == "point-goal" and target is not None
+        if pointgoal and not s.path and math.dist(s.map_pose[:2], target) <= self.config.last_leg.stop_radius:
+            return STOP  # arrived at the placed goal
+        if not local_due and ep.waypoints is not None:
+            # Between policy calls, keep tracking the last plan, seen from where the robot stands now.
+            planned = frames.robot_to_odometry(ep.waypoints, ep.waypoints_odom)
+            return waypoints_to_action(frames.odometry_to_robot(planned, ep.last_odom), self.tracking)
         with ep.timed("policy"):
-            if s.mode == "point-goal" and target is not None:
-                if not s.path and math.dist(s.map_pose[:2], target) <= self.config.last_leg.stop_radius:
-                    return STOP  # arrived at the placed goal
+            if pointgoal:
                 goal_fl = frames.world_to_robot(s.map_pose, target)
                 step = self.policy.pointgoal(rgb, depth, goal_fl.astype(np.float32))
             else:
                 s.mode = "image-goal"
                 step = self.policy.imagegoal(rgb, depth, ep.goal_rgb)
-        ep.waypoints = step.waypoints
+        ep.waypoints, ep.waypoints_odom = step.waypoints, ep.last_odom
         if s.mode == "image-goal" and step.stop:
             if ep.leg.at_stop(rgb, depth):
                 return self._local_step(rgb, depth, True)  # drive the hop (or stop if already there)

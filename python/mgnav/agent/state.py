@@ -60,6 +60,7 @@ class Episode:
     recent: deque = field(default_factory=deque)  # (depth, odometry pose) of the last views
     steps: int = 0
     waypoints: np.ndarray | None = None  # the last policy call's trajectory (reused between calls)
+    waypoints_odom: tuple[float, float, float] | None = None  # the odometry pose it was planned from
     last_action: int | None = None  # what the last act() returned, and the odometry pose it was taken from
     last_odom: tuple[float, float, float] | None = None
     escape: list[int] = field(default_factory=list)  # actions still to take to leave a wall (MGNavAgent._bumped)

@@ -30,6 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--denoise-steps", type=int, default=None, metavar="N",
                         help="sample the policy's trajectories with N deterministic DDIM steps instead of all its "
                              "training steps of ancestral DDPM (default): fewer denoiser passes, other trajectories")
+    parser.add_argument("--policy-every", type=int, default=1, metavar="N",
+                        help="call the policy every N steps (the paper's T_l), tracking its last trajectory in "
+                             "between (default 1: every step)")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--backend", choices=BACKENDS, default="local")
     parser.add_argument("--ray-address", help="HOST:PORT of a Ray cluster (default: a local Ray)")
@@ -105,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
         policy=args.policy,
         depth_model=args.depth_model,
         denoise_steps=args.denoise_steps,
+        policy_every=args.policy_every,
         seed=args.seed,
         episodes_file=args.episodes_file,
         max_steps=args.max_steps,

@@ -40,6 +40,7 @@ class EvalConfig:
     policy: str = "shipped"
     depth_model: str = "shipped"  # the goal-depth network: "shipped" or a `mgnav train depth` run folder / weights file
     denoise_steps: int | None = None  # the policy's DDIM steps; None: all its training steps of DDPM, as trained
+    policy_every: int = 1  # T_l: steps between policy calls (the last trajectory is tracked in between)
     resolution: int = DEFAULT.depth_width
     max_steps: int | None = None  # None: the embodiment's step limit (config.json stores the resolved value)
     localization: str = "visual"  # "visual": retrieval + scan matching; "start-pose": the start pose on the map is given
@@ -112,6 +113,8 @@ class EvalConfig:
             raise ConfigError(f"--tour-points must be within [1, 1000], got {self.tour_points}")
         if self.denoise_steps is not None and self.denoise_steps < 1:
             raise ConfigError(f"--denoise-steps must be 1 or more, got {self.denoise_steps}")
+        if not 1 <= self.policy_every <= 100:
+            raise ConfigError(f"--policy-every must be within [1, 100] steps, got {self.policy_every}")
         if not 1 <= self.max_steps <= 10_000:
             raise ConfigError(f"--max-steps must be within [1, 10000], got {self.max_steps}")
         if self.obstacles < 0:
@@ -152,9 +155,10 @@ class EvalConfig:
         return self.goal_placement in NEEDS_DEPTH
 
     def agent_config(self) -> AgentConfig:
-        """The agent's settings for this run: the variant, and the last leg named by --goal-placement; the rest
-        are the agent's defaults."""
-        return AgentConfig(loop=LoopConfig(variant=self.variant), last_leg=LastLegConfig(name=self.goal_placement))
+        """The agent's settings for this run: the variant, the policy's call period and the last leg named by
+        --goal-placement; the rest are the agent's defaults."""
+        return AgentConfig(loop=LoopConfig(variant=self.variant, t_local=self.policy_every),
+                           last_leg=LastLegConfig(name=self.goal_placement))
 
     @classmethod
     def from_json(cls, data: dict) -> EvalConfig:
@@ -179,6 +183,8 @@ class EvalConfig:
             del d["depth_model"]  # nor folders written before --depth-model
         if d["denoise_steps"] is None:
             del d["denoise_steps"]  # nor folders written before --denoise-steps
+        if d["policy_every"] == 1:
+            del d["policy_every"]  # nor before --policy-every
         if d["tour_robot"] == "builtin":
             del d["tour_robot"]  # nor folders written before --tour-robot
         return d
