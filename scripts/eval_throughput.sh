@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Evaluation throughput of two checkouts, back to back and twice, on the same InstanceImageNav episodes.
-# usage: scripts/eval_throughput.sh OLD_PYTHON_DIR NEW_PYTHON_DIR OUT_DIR [EPISODES]
+# usage: [NEW_ARGS="--policy-every 2 ..."] scripts/eval_throughput.sh OLD_PYTHON_DIR NEW_PYTHON_DIR OUT_DIR [EPISODES]
+# NEW_ARGS: `mgnav eval` settings of the new side only (what a speed setting is measured with).
 # Each *_PYTHON_DIR is a checkout's python/ folder with its built _core.abi3.so; caches should be warm (run each
 # once first), so the figure is episodes, not tour recording. Prints episodes/h, SR and SPL of each run.
 set -euo pipefail
@@ -10,9 +11,10 @@ for round in 1 2; do
   for side in old new; do
     dir=$out/$side-$round
     rm -rf "$dir"
-    src=$old; [ "$side" = new ] && src=$new
+    src=$old extra=()
+    [ "$side" = new ] && src=$new && read -ra extra <<< "${NEW_ARGS:-}"
     echo "== $side, round $round, load $(cut -d' ' -f1 /proc/loadavg)"
-    PYTHONPATH=$src python -m mgnav.cli eval "${args[@]}" --out "$dir" >/dev/null
+    PYTHONPATH=$src python -m mgnav.cli eval "${args[@]}" "${extra[@]}" --out "$dir" >/dev/null
     python - "$dir/summary.json" "$side" <<'PY'
 import json, sys
 d = json.load(open(sys.argv[1]))
