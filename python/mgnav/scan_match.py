@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -126,8 +127,9 @@ class ScanLocalizer:
         self.points = np.asarray(scan_map, dtype=np.float64).reshape(-1, 2)
         if len(self.points) < MIN_MAP_POINTS:
             raise InvalidInputError(f"scan map has {len(self.points)} points; at least {MIN_MAP_POINTS} are needed")
-        self.tree = cKDTree(self.points)
-        self.index = _scan_index(self.points, 2 * c.map_cell)  # buckets of about four map points
+        index = _core_attr("ScanIndex")
+        # buckets of about four map points; None without the extension (numpy ICP then)
+        self.index = None if index is None else index(np.ascontiguousarray(self.points), 2 * c.map_cell)
         # Likelihood field: distance to the nearest map point on a raster, for fast seed scoring.
         from scipy.ndimage import distance_transform_edt
 
@@ -164,12 +166,7 @@ class ScanLocalizer:
 
     def score_seeds(self, seeds: np.ndarray, rotated: np.ndarray) -> np.ndarray:
         """`score_seeds_numpy`'s numbers from the Rust core (GIL released), when the extension has it."""
-        try:
-            from mgnav import _core
-
-            fn = getattr(_core, "score_scan_seeds", None)
-        except ImportError:  # pragma: no cover - the extension is always built in an install
-            fn = None
+        fn = _core_attr("score_scan_seeds")
         if fn is None:
             return self.score_seeds_numpy(seeds, rotated)
         return fn(self.likelihood, (float(self.origin[0]), float(self.origin[1])), float(self.config.map_cell),
@@ -183,6 +180,11 @@ class ScanLocalizer:
         c = self.config
         return self.index.icp(np.ascontiguousarray(scan_fl, dtype=np.float64), tuple(map(float, pose)), c.iterations,
                               c.match_radius, c.inlier_m, c.min_matches)
+
+    @functools.cached_property
+    def tree(self) -> cKDTree:
+        """The map's k-d tree, built only when the numpy reference runs."""
+        return cKDTree(self.points)
 
     def _icp_numpy(self, scan_fl: np.ndarray, pose: tuple[float, float, float]) -> tuple[tuple[float, float, float], float]:
         """The reference of `_icp`: point-to-point ICP with k-d tree matches."""
@@ -299,14 +301,13 @@ class ScanLocalizer:
         return self._icp(scan, belief)
 
 
-def _scan_index(points: np.ndarray, bucket: float):
-    """The Rust core's nearest-point index of a scan map, or None without the extension (numpy ICP then)."""
+def _core_attr(name: str):
+    """`mgnav._core.<name>`, or None without the extension (the numpy references run then)."""
     try:
         from mgnav import _core
     except ImportError:  # pragma: no cover - the extension is always built in an install
         return None
-    cls = getattr(_core, "ScanIndex", None)
-    return None if cls is None else cls(np.ascontiguousarray(points, dtype=np.float64), float(bucket))
+    return getattr(_core, name, None)
 
 
 def odometry_origin(pose_now: tuple[float, float, float], odom: tuple[float, float, float]) -> tuple[float, float, float]:
