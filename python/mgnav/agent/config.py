@@ -162,7 +162,7 @@ class AgentConfig:
         for name, value in settings.items():
             for where in FLAT_NAMES.get(name, ()):
                 section, key = where.split(".")
-                parts[section][key] = value
+                parts[section][key] = _typed(name, value, getattr(_SECTIONS[section](), key))
         parts["last_leg"]["name"] = _last_leg_name(settings)
         leg = LastLegConfig(**parts["last_leg"], map=MapPlacementConfig(**parts["map"]),
                             local=LocalMatchConfig(**parts["local"]), object=ObjectWatchConfig(**parts["object"]),
@@ -194,6 +194,23 @@ FLAT_NAMES: dict[str, tuple[str, ...]] = {
     **{f"view_{n}": (f"view.{n}",) for n in ("min_score", "every", "confirm_radius")},
 }
 _LAST_LEG_SWITCHES = ("map_goal_placement", "goal_object", "goal_view")
+_SECTIONS = {"loop": LoopConfig, "pose": PoseConfig, "progress": ProgressConfig, "last_leg": LastLegConfig,
+             "map": MapPlacementConfig, "local": LocalMatchConfig, "object": ObjectWatchConfig, "view": ViewWatchConfig}
+
+
+def _typed(name: str, value: Any, default: Any) -> Any:
+    """`value` as the kind of its setting's default (an int is a fine float), or a ConfigError naming both."""
+    if isinstance(default, bool) or isinstance(value, bool):
+        ok = isinstance(value, bool) and isinstance(default, bool)
+    elif isinstance(default, float):
+        ok = isinstance(value, (int, float))
+        value = float(value) if ok else value
+    else:
+        ok = isinstance(value, type(default))
+    if not ok:
+        raise ConfigError(f"agent setting {name} = {value!r}; expected a value of type {type(default).__name__} like its "
+                          f"default {default!r}")
+    return value
 
 
 def _last_leg_name(settings: dict[str, Any]) -> str:

@@ -33,6 +33,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy-every", type=int, default=1, metavar="N",
                         help="call the policy every N steps (the paper's T_l), tracking its last trajectory in "
                              "between (default 1: every step)")
+    parser.add_argument("--agent-set", action="append", default=[], metavar="NAME=VALUE",
+                        help="one of the agent's settings by its flat name (mgnav.agent.FLAT_NAMES), e.g. "
+                             "object_min_similarity=0.7; repeat for more. Stored in config.json: another value is "
+                             "another run")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--backend", choices=BACKENDS, default="local")
     parser.add_argument("--ray-address", help="HOST:PORT of a Ray cluster (default: a local Ray)")
@@ -76,6 +80,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "invents, merges, splits and confuses, lighting and paint changed after the tour; or a "
                              "JSON file of a profile")
     parser.add_argument("--no-progress", action="store_true")
+
+
+def parse_agent_settings(items: list[str]) -> dict:
+    """`NAME=VALUE` strings -> {name: value}; a value is read as JSON (0.7, 3, true) and else kept as text."""
+    from mgnav.errors import ConfigError
+
+    settings: dict = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        if not sep or not name.strip():
+            raise ConfigError(f"--agent-set {item!r}; expected NAME=VALUE, e.g. object_min_similarity=0.7")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        settings[name.strip()] = value
+    return settings
 
 
 def run(args: argparse.Namespace) -> int:
@@ -122,6 +143,7 @@ def run(args: argparse.Namespace) -> int:
         tour_points=args.tour_points,
         world=args.world,
         tour_robot=args.tour_robot,
+        agent=parse_agent_settings(args.agent_set),
     )
     summary = evaluate(config, args.out, workers=args.workers, backend=args.backend,
                        ray_address=args.ray_address, cache=args.cache, progress=not args.no_progress)

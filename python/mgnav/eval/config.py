@@ -12,6 +12,9 @@ from mgnav.sim.raster import DEFAULT_RENDERER, RENDERERS
 from mgnav.sim.seeds import EVAL_SEED_START, parse_seeds  # noqa: F401  (re-exported for the CLI)
 
 TASKS = ("imagenav", "instance-imagenav")
+# agent settings that eval sets from its own options, not from --agent-set
+OWN_FIELDS = {"variant": "--variant", "t_local": "--policy-every", "last_leg": "--goal-placement",
+              "goal_object": "--goal-placement", "goal_view": "--goal-placement", "map_goal_placement": "--goal-placement"}
 MAX_EPISODES = 1_000_000  # one run; a larger count is a typo (a million episodes take weeks on a cluster)
 BACKENDS = ("local", "ray")
 SIMULATORS = ("builtin", "habitat")  # habitat: habitat-sim behind the same episode interface (mgnav.habitat.evaluation)
@@ -62,6 +65,9 @@ class EvalConfig:
     # who records the tour the memory is built from: "evaluated" (the robot's own camera, as a robot touring a home
     # would) or "builtin" (the built-in robot's tour, what runs before this option did); one for the built-in robot
     tour_robot: str = "evaluated"
+    # the agent's other settings by their flat names (mgnav.agent.FLAT_NAMES), e.g. {"object_min_similarity": 0.7};
+    # the variant, the policy's call period and the last leg have their own fields above
+    agent: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         robot = (Embodiment.from_dict(self.embodiment) if isinstance(self.embodiment, dict)
@@ -115,6 +121,11 @@ class EvalConfig:
             raise ConfigError(f"--denoise-steps must be 1 or more, got {self.denoise_steps}")
         if not 1 <= self.policy_every <= 100:
             raise ConfigError(f"--policy-every must be within [1, 100] steps, got {self.policy_every}")
+        own = sorted(set(self.agent) & set(OWN_FIELDS))
+        if own:
+            raise ConfigError(f"agent setting(s) {', '.join(own)} have their own options: "
+                              f"{', '.join(OWN_FIELDS[k] for k in own)}")
+        self.agent_config()  # refuses an unknown name or a bad value now, not in the first episode
         if not 1 <= self.max_steps <= 10_000:
             raise ConfigError(f"--max-steps must be within [1, 10000], got {self.max_steps}")
         if self.obstacles < 0:
@@ -155,10 +166,16 @@ class EvalConfig:
         return self.goal_placement in NEEDS_DEPTH
 
     def agent_config(self) -> AgentConfig:
-        """The agent's settings for this run: the variant, the policy's call period and the last leg named by
-        --goal-placement; the rest are the agent's defaults."""
-        return AgentConfig(loop=LoopConfig(variant=self.variant, t_local=self.policy_every),
-                           last_leg=LastLegConfig(name=self.goal_placement))
+        """The agent's settings for this run: the variant, the policy's call period, the last leg named by
+        --goal-placement and the `agent` settings; the rest are the agent's defaults."""
+        if not self.agent:
+            return AgentConfig(loop=LoopConfig(variant=self.variant, t_local=self.policy_every),
+                               last_leg=LastLegConfig(name=self.goal_placement))
+        try:
+            return AgentConfig.from_flat(variant=self.variant, t_local=self.policy_every,
+                                         last_leg=self.goal_placement, **self.agent)
+        except TypeError as exc:  # a value of the wrong kind for its dataclass field
+            raise ConfigError(f"agent settings {self.agent}: {exc}") from exc
 
     @classmethod
     def from_json(cls, data: dict) -> EvalConfig:
@@ -185,6 +202,8 @@ class EvalConfig:
             del d["denoise_steps"]  # nor folders written before --denoise-steps
         if d["policy_every"] == 1:
             del d["policy_every"]  # nor before --policy-every
+        if not d["agent"]:
+            del d["agent"]  # nor folders written before --agent-set
         if d["tour_robot"] == "builtin":
             del d["tour_robot"]  # nor folders written before --tour-robot
         return d

@@ -90,8 +90,10 @@ def check_trajectories_numpy(points: np.ndarray, trajs: np.ndarray, radius: floa
     return np.maximum(gap, 0.0).min(axis=1).astype(np.float32), first.astype(np.int64)
 
 
-def check_trajectories(points: np.ndarray, trajs: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """The Rust query when the extension has it (GIL released, parry3d), else the numpy reference."""
+def check_trajectories(points: np.ndarray, trajs: np.ndarray, radius: float,
+                       height: float = AGENT_HEIGHT_M) -> tuple[np.ndarray, np.ndarray]:
+    """The Rust query when the extension has it (GIL released, parry3d), else the numpy reference. Points
+    above `height` (the body's) are ignored by both."""
     try:
         from mgnav import _core
 
@@ -101,8 +103,8 @@ def check_trajectories(points: np.ndarray, trajs: np.ndarray, radius: float) -> 
     points = np.ascontiguousarray(points, dtype=np.float32)
     trajs = np.ascontiguousarray(trajs, dtype=np.float32)
     if fn is None:
-        return check_trajectories_numpy(points, trajs, radius)
-    clearance, first = fn(points, trajs, float(radius))
+        return check_trajectories_numpy(points[points[:, 1] < height], trajs, radius)
+    clearance, first = fn(points, trajs, float(radius), float(height))
     return np.asarray(clearance, dtype=np.float32), np.asarray(first, dtype=np.int64)
 
 
@@ -113,6 +115,7 @@ def check_trajectories(points: np.ndarray, trajs: np.ndarray, radius: float) -> 
 class SelectionConfig:
     progress_weight: float = 4.0  # critic units per metre of point-goal progress
     collision_radius: float = AGENT_RADIUS_M
+    collision_height: float = AGENT_HEIGHT_M  # points above the body pass over it
     # Waypoints beyond this index are not checked: the policy re-plans long before reaching them.
     check_waypoints: int = 6
 
@@ -140,7 +143,7 @@ def select_sample(
     colliding = np.zeros(len(samples), dtype=bool)
     if points is not None and len(points):
         trajs = robot_to_local_xyz(samples[:, : config.check_waypoints])
-        _, first = check_trajectories(points, trajs, config.collision_radius)
+        _, first = check_trajectories(points, trajs, config.collision_radius, config.collision_height)
         colliding = first >= 0
         if colliding.all():
             return int(np.argmax(first * 1000.0 + score)), score, colliding
