@@ -85,3 +85,24 @@ def test_policy_speed_settings_are_part_of_the_run_only_when_set():
     fewer = EvalConfig(denoise_steps=4, policy_every=2)
     assert fewer.to_json()["denoise_steps"] == 4 and EvalConfig.from_json(fewer.to_json()) == fewer
     assert fewer.agent_config().loop.t_local == 2
+
+
+def test_agent_settings_by_flat_name_reach_the_agent_and_the_folder(tmp_path, capsys):
+    from mgnav.eval.cli_eval import parse_agent_settings
+    from mgnav.eval.config import EvalConfig
+
+    assert "agent" not in EvalConfig().to_json()  # folders written before --agent-set stay the same run
+    settings = parse_agent_settings(["object_min_similarity=0.7", "stall_steps=30", "detour=false"])
+    assert settings == {"object_min_similarity": 0.7, "stall_steps": 30, "detour": False}
+    config = EvalConfig(agent=settings, policy_every=2)
+    agent = config.agent_config()
+    assert agent.last_leg.object.min_similarity == 0.7 and agent.progress.stall_steps == 30
+    assert not agent.progress.detour and agent.loop.t_local == 2 and agent.last_leg.name == config.goal_placement
+    assert EvalConfig.from_json(config.to_json()) == config
+    for bad, message in [("object_min_similarity=high", "expected a value of type float"),
+                         ("stall_steps=2.5", "expected a value of type int"),
+                         ("no_such_setting=1", "unknown agent settings ['no_such_setting']"),
+                         ("variant=full", "have their own options: --variant"),
+                         ("stall_steps", "expected NAME=VALUE")]:
+        assert main(["eval", "--agent-set", bad, "--out", str(tmp_path / "r")]) == 2
+        assert message in capsys.readouterr().err

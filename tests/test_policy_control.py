@@ -10,6 +10,7 @@ import pytest
 from mgnav.errors import InvalidInputError
 from mgnav.policy import waypoints_to_action, waypoints_to_velocity
 from mgnav.policy.critic import (
+    SelectionConfig,
     check_trajectories,
     check_trajectories_numpy,
     depth_to_points,
@@ -88,3 +89,13 @@ def test_continuous_form_and_bad_input():
         waypoints_to_action(np.zeros(3))
     with pytest.raises(InvalidInputError, match="NaN"):
         waypoints_to_action(np.array([[np.nan, 0.0]]))
+
+
+def test_the_check_reads_the_body_height_a_taller_robot_hits_a_shelf_above_the_built_in_one():
+    shelf = np.array([[0.0, 1.1, -1.0]], np.float32)  # above the built-in robot's 0.88 m, below a 1.41 m one
+    straight = robot_to_local_xyz(arc_trajectory(0.0, 0.25, 8)[None].astype(np.float32))
+    assert check_trajectories(shelf, straight, 0.18)[1][0] == -1  # the built-in body passes under it
+    assert check_trajectories(shelf, straight, 0.18, height=1.41)[1][0] >= 0
+    _, _, colliding = select_sample(np.stack([arc_trajectory(0.0, 0.25, 8)]).astype(np.float32), np.zeros(1), shelf,
+                                    None, SelectionConfig(collision_height=1.41))
+    assert colliding.tolist() == [True]
