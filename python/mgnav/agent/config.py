@@ -98,6 +98,10 @@ class ObjectWatchConfig:
     approach_similarity: float = 0.9  # cosine a farther sighting needs to send the agent toward it
     approach_range: float = 5.0  # metres; farther sightings are ignored (depth and masks are poor there)
     standoff: float = 1.0  # metres short of the sighted object the approach hop ends
+    patience: int = 0  # steps of watching after which, nothing recognised, the agent walks up to the best sighting
+    # so far and stops there (0: never). A narrow camera's views of the goal object match its goal image less
+    # well (HM3D's 42 degrees), and wandering on to the step limit fails for certain
+    patience_similarity: float = 0.5  # cosine the best sighting needs for that
 
 
 @dataclass(frozen=True)
@@ -190,7 +194,7 @@ FLAT_NAMES: dict[str, tuple[str, ...]] = {
     "goal_min_inliers": ("map.min_inliers",),
     **{f"local_goal_{n}": (f"local.{n}",) for n in ("radius", "max_turn", "min_range", "min_inliers", "tries")},
     **{f"object_{n}": (f"object.{n}",) for n in ("min_similarity", "stop_distance", "approach_similarity",
-                                                 "approach_range", "standoff")},
+                                                 "approach_range", "standoff", "patience", "patience_similarity")},
     **{f"view_{n}": (f"view.{n}",) for n in ("min_score", "every", "confirm_radius")},
 }
 _LAST_LEG_SWITCHES = ("map_goal_placement", "goal_object", "goal_view")

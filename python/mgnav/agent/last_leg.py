@@ -182,6 +182,8 @@ class ObjectWatch(NoLastLeg, _Approach):
         self.agent, self.episode = agent, episode
         self.config = agent.config.last_leg
         self.goal = None  # mgnav.goal_object.GoalObject, when the goal image shows one
+        self.watched = 0  # steps watched so far
+        self.best: tuple[float, tuple[float, float, float]] | None = None  # (cosine, hop end) of the best sighting
 
     def start(self, goal_rgb, goal_instances) -> None:
         from mgnav.goal_object import GoalObject
@@ -198,16 +200,37 @@ class ObjectWatch(NoLastLeg, _Approach):
         # the masks are the RGB camera's: depth seen through it
         depth = self.agent.frames.depth_on_rgb(depth)
         sighting = self.goal.find(*self.agent.view_objects(rgb, instance_ids), depth, self.agent.view.rgb_hfov)
+        self.watched += 1
+        if sighting is not None and sighting.distance <= c.approach_range and s.map_pose is not None \
+                and (self.best is None or sighting.similarity > self.best[0]):
+            self.best = (sighting.similarity, self._hop_end(sighting))
         if sighting is None or sighting.similarity < c.min_similarity:
-            return False
+            return self._out_of_patience()
         if sighting.distance <= c.stop_distance:
             return True
         if sighting.similarity < c.approach_similarity or sighting.distance > c.approach_range \
                 or s.map_pose is None:
-            return False
-        short = np.asarray(sighting.forward_left) * (1.0 - c.standoff / sighting.distance)
+            return self._out_of_patience()
+        self.hop_to(self._hop_end(sighting), sighting.similarity)
+        return False
+
+    def _hop_end(self, sighting) -> tuple[float, float, float]:
+        """Map pose `standoff` metres short of a sighted object, on the line it was seen along."""
+        s = self.episode.state
+        short = np.asarray(sighting.forward_left) * max(0.0, 1.0 - self.config.object.standoff / sighting.distance)
         x, z = frames.robot_to_world(s.map_pose, short)
-        self.hop_to((float(x), float(z), s.map_pose[2]), sighting.similarity)
+        return float(x), float(z), s.map_pose[2]
+
+    def _out_of_patience(self) -> bool:
+        """Watched `patience` steps and nothing recognised: a last hop to the best sighting, ending in a stop
+        (a placed goal with no path left stops on arrival). Never while a hop is under way."""
+        c = self.config.object
+        if not c.patience or self.watched < c.patience or self.episode.approaching or self.best is None \
+                or self.best[0] < c.patience_similarity:
+            return False
+        similarity, end = self.best
+        self.best = None  # once: a hop that fails to end leaves the agent to the policy again
+        self.hop_to(end, similarity)
         return False
 
 
