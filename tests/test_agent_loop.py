@@ -342,20 +342,23 @@ def test_a_sighted_goal_object_is_walked_up_to_and_stops_the_agent(scene):
     goals = ep.success_points()[:, [0, 2]]
     # goal_min_score above any score: the image-goal policy (which never moves) drives from the start, so only
     # the goal-object watch can take the agent anywhere. Low cosines: the test is about the loop, not the
-    # classical encoder's embeddings.
-    for watch in (True, False):
+    # classical encoder's embeddings. Cosines above any the encoder gives: only a patient watch gets there, by
+    # walking up to its best sighting.
+    low = dict(object_min_similarity=0.3, object_approach_similarity=0.3)
+    high = dict(object_min_similarity=1.01, object_approach_similarity=1.01)
+    for watch, settings, arrives in [(True, low, True), (False, low, False), (True, high, False),
+                                     (True, {**high, "object_patience": 5, "object_patience_similarity": 0.3}, True)]:
         policy = StillPolicy()
-        agent = _agent(scene, policy, goal_min_score=2.0, goal_object=watch, object_min_similarity=0.3,
-                       object_approach_similarity=0.3)
+        agent = _agent(scene, policy, goal_min_score=2.0, goal_object=watch, **settings)
         obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
         agent.reset(obs["instance_imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
         assert agent.state.goal_object is watch and agent.state.mode == "image-goal"
         action, steps = _drive(agent, env, obs, 60)
-        if watch:
+        if arrives:
             assert action == STOP and agent.state.approaches and policy.calls["pointgoal"] > 0
             assert np.min(np.linalg.norm(goals - env.state.position[[0, 2]], axis=1)) < 1.0
         else:
-            assert action != STOP and not agent.state.approaches
+            assert action != STOP and not agent.state.approaches, settings
 
 
 def test_an_aligned_goal_view_is_walked_to_and_stops_the_agent(scene):
