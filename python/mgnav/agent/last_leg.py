@@ -12,7 +12,8 @@ behind the `LastLeg` protocol, made per episode by `MGNavAgent.reset` from the r
   the last leg is a point-goal hop to it, ending with a stop on arrival.
 - `object` (InstanceImageNav, whose goal image is a close view of one object): near the goal the agent looks for
   that object in its own views (same category, object-embedding cosine) and reads its distance from the depth
-  sensor. Near enough, it stops; seen confidently farther away, it hops to just short of it.
+  sensor. Near enough, it stops; seen confidently farther away, it hops to just short of it. With
+  `patience` set, a watch that recognises nothing for that many steps hops to its best sighting and stops there.
 - `view` (ImageNav, whose goal image is a view of the room from the goal camera): `depth`, and near the goal, and
   at every stop the policy calls, the goal image lifted to 3-D by its predicted depth is aligned against the
   current RGB-D view (`mgnav.view_align`); a confirmed alignment is a hop to where the goal image was taken.

@@ -183,18 +183,16 @@ class NavPolicy:
     # --- public modes ---
 
     @torch.inference_mode()
-    def pointgoal(self, rgb: Any, depth: Any, goal_fl: Any, obstacles: np.ndarray | None = None) -> PolicyStep:
-        """Toward `goal_fl` (forward, left metres). `obstacles` (P, 3): points seen earlier, in the robot's frame
-        now (`mgnav.agent.obstacles`), checked beside the current view's (every mode takes them)."""
+    def pointgoal(self, rgb: Any, depth: Any, goal_fl: Any) -> PolicyStep:
         rgb_a, depth_a = self._check_obs(rgb, depth)
         goal = check_point_goal(goal_fl)
         rgb_t, memory = self._observe(rgb_a, depth_a)
         goal_token = self.network.point_goal_token(torch.from_numpy(goal)[None].to(self.device))
         cond = self.network.condition(memory, goal_token, None)
-        return self._act(cond, depth_a, goal, stop_prob=None, obstacles=obstacles)
+        return self._act(cond, depth_a, goal, stop_prob=None)
 
     @torch.inference_mode()
-    def imagegoal(self, rgb: Any, depth: Any, goal_rgb: Any, obstacles: np.ndarray | None = None) -> PolicyStep:
+    def imagegoal(self, rgb: Any, depth: Any, goal_rgb: Any) -> PolicyStep:
         rgb_a, depth_a = self._check_obs(rgb, depth)
         goal_a = check_rgb(goal_rgb, self.config.obs_size, "goal_rgb")
         rgb_t, memory = self._observe(rgb_a, depth_a)
@@ -204,15 +202,15 @@ class NavPolicy:
         stop_prob = None
         if self.network.stop is not None:
             stop_prob = float(torch.sigmoid(self.network.predict_stop(cond))[0])
-        return self._act(cond, depth_a, None, stop_prob, obstacles)
+        return self._act(cond, depth_a, None, stop_prob)
 
     @torch.inference_mode()
-    def nogoal(self, rgb: Any, depth: Any, obstacles: np.ndarray | None = None) -> PolicyStep:
+    def nogoal(self, rgb: Any, depth: Any) -> PolicyStep:
         """Exploration: the learned no-goal token (NavDP's third mode)."""
         rgb_a, depth_a = self._check_obs(rgb, depth)
         _, memory = self._observe(rgb_a, depth_a)
         cond = self.network.condition(memory, self.network.no_goal_token(1), None)
-        return self._act(cond, depth_a, None, None, obstacles)
+        return self._act(cond, depth_a, None, None)
 
     # --- internals ---
 
@@ -265,8 +263,7 @@ class NavPolicy:
             critic_parts.append(self.network.predict_critic(x0, cond_n))
         return torch.cat(x0_parts), torch.cat(critic_parts).cpu().numpy()
 
-    def _act(self, cond: torch.Tensor, depth: np.ndarray, goal: np.ndarray | None, stop_prob: float | None,
-             obstacles: np.ndarray | None = None) -> PolicyStep:
+    def _act(self, cond: torch.Tensor, depth: np.ndarray, goal: np.ndarray | None, stop_prob: float | None) -> PolicyStep:
         k, c = self.samples, self.config
         if self.fast is not None and self.batch_samples:
             x0 = self.sampler.sample(self.fast.denoiser(cond), (k, c.horizon, c.waypoint_dim),
@@ -278,8 +275,6 @@ class NavPolicy:
         e = self.embodiment  # the view of the frames the agent hands in (agent.frames.FramePrep.view): their true hfov
         points = (depth_to_points(depth, hfov_deg=e.depth_hfov, camera_height=e.sensor_height,
                                   max_height=e.height + 0.1) if self.check_collisions else None)
-        if points is not None and obstacles is not None and len(obstacles):
-            points = np.concatenate([points, np.asarray(obstacles, dtype=np.float32).reshape(-1, 3)])
         best, scores, colliding = select_sample(samples, critic, points, goal, self.selection)
         if stop_prob is not None:
             self._matches = self._matches + 1 if stop_prob > self.stop_threshold else 0
