@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 
-from mgnav.agent import NEEDS_DEPTH, VARIANTS, AgentConfig, LastLegConfig, LoopConfig
+from mgnav.agent import NEEDS_DEPTH, VARIANTS, AgentConfig
 from mgnav.embodiment import DEFAULT, PRESETS, Embodiment
 from mgnav.errors import ConfigError
 from mgnav.sim.raster import DEFAULT_RENDERER, RENDERERS
@@ -168,14 +168,8 @@ class EvalConfig:
     def agent_config(self) -> AgentConfig:
         """The agent's settings for this run: the variant, the policy's call period, the last leg named by
         --goal-placement and the `agent` settings; the rest are the agent's defaults."""
-        if not self.agent:
-            return AgentConfig(loop=LoopConfig(variant=self.variant, t_local=self.policy_every),
-                               last_leg=LastLegConfig(name=self.goal_placement))
-        try:
-            return AgentConfig.from_flat(variant=self.variant, t_local=self.policy_every,
-                                         last_leg=self.goal_placement, **self.agent)
-        except TypeError as exc:  # a value of the wrong kind for its dataclass field
-            raise ConfigError(f"agent settings {self.agent}: {exc}") from exc
+        return AgentConfig.from_flat(variant=self.variant, t_local=self.policy_every, last_leg=self.goal_placement,
+                                     **self.agent)
 
     @classmethod
     def from_json(cls, data: dict) -> EvalConfig:
