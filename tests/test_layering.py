@@ -28,7 +28,8 @@ REPO = PACKAGE_DIR.parent.parent
 # Bottom to top. A module belongs to the entry with the longest matching prefix ("mgnav" alone is the package
 # root only). An import may point into its own layer or any layer below it, never above.
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
-    ("base", ("mgnav", "mgnav.errors", "mgnav.frames", "mgnav.io_utils", "mgnav.faults", "mgnav._core")),
+    ("base", ("mgnav", "mgnav.errors", "mgnav.frames", "mgnav.io_utils", "mgnav.faults", "mgnav.native",
+              "mgnav._core")),
     ("core", ("mgnav.smg",)),
     ("sim", ("mgnav.sim", "mgnav.posed_images", "mgnav.embodiment", "mgnav.habitat")),
     ("perception", ("mgnav.perception",)),

@@ -23,6 +23,7 @@ from mgnav.embodiment import DEFAULT as _ROBOT
 from mgnav.embodiment import Embodiment
 from mgnav.errors import InvalidInputError
 from mgnav.frames import compose, focal_length, forward_vector, left_vector, world_to_robot
+from mgnav.native import core_attr
 
 
 CLIP_MARGIN = 0.05  # returns this close to the sensor's range are taken as clipped (m)
@@ -127,7 +128,7 @@ class ScanLocalizer:
         self.points = np.asarray(scan_map, dtype=np.float64).reshape(-1, 2)
         if len(self.points) < MIN_MAP_POINTS:
             raise InvalidInputError(f"scan map has {len(self.points)} points; at least {MIN_MAP_POINTS} are needed")
-        index = _core_attr("ScanIndex")
+        index = core_attr("ScanIndex")
         # buckets of about four map points; None without the extension (numpy ICP then)
         self.index = None if index is None else index(np.ascontiguousarray(self.points), 2 * c.map_cell)
         # Likelihood field: distance to the nearest map point on a raster, for fast seed scoring.
@@ -166,7 +167,7 @@ class ScanLocalizer:
 
     def score_seeds(self, seeds: np.ndarray, rotated: np.ndarray) -> np.ndarray:
         """`score_seeds_numpy`'s numbers from the Rust core (GIL released), when the extension has it."""
-        fn = _core_attr("score_scan_seeds")
+        fn = core_attr("score_scan_seeds")
         if fn is None:
             return self.score_seeds_numpy(seeds, rotated)
         return fn(self.likelihood, (float(self.origin[0]), float(self.origin[1])), float(self.config.map_cell),
@@ -299,15 +300,6 @@ class ScanLocalizer:
         if len(scan) < 30:
             return None
         return self._icp(scan, belief)
-
-
-def _core_attr(name: str):
-    """`mgnav._core.<name>`, or None without the extension (the numpy references run then)."""
-    try:
-        from mgnav import _core
-    except ImportError:  # pragma: no cover - the extension is always built in an install
-        return None
-    return getattr(_core, name, None)
 
 
 def odometry_origin(pose_now: tuple[float, float, float], odom: tuple[float, float, float]) -> tuple[float, float, float]:

@@ -15,6 +15,7 @@ import numpy as np
 from mgnav.embodiment import DEFAULT as _ROBOT
 from mgnav.errors import InvalidInputError
 from mgnav.frames import focal_length
+from mgnav.native import core_attr
 
 # The built-in robot's numbers (mgnav.embodiment); a policy serving another robot passes its own.
 AGENT_RADIUS_M = _ROBOT.radius
@@ -94,12 +95,7 @@ def check_trajectories(points: np.ndarray, trajs: np.ndarray, radius: float,
                        height: float = AGENT_HEIGHT_M) -> tuple[np.ndarray, np.ndarray]:
     """The Rust query when the extension has it (GIL released, parry3d), else the numpy reference. Points
     above `height` (the body's) are ignored by both."""
-    try:
-        from mgnav import _core
-
-        fn = getattr(_core, "check_trajectories_points", None)
-    except ImportError:  # pragma: no cover - the extension is always built in an install
-        fn = None
+    fn = core_attr("check_trajectories_points")
     points = np.ascontiguousarray(points, dtype=np.float32)
     trajs = np.ascontiguousarray(trajs, dtype=np.float32)
     if fn is None:
