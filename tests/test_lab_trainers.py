@@ -172,13 +172,19 @@ def test_depth_views_can_come_from_many_camera_heights():
     assert high["rgb"].shape == default["rgb"].shape and not np.array_equal(high["rgb"], default["rgb"])
 
 
-def test_a_height_conditioned_depth_run_exports_beside_the_built_in_robots(tmp_path, monkeypatch):
+@pytest.mark.parametrize("heights, weights, card, says", [
+    ("0.8-1.4", "depth-heights.safetensors", "CARD-heights.md", "given to the network as a fourth input channel"),
+    ("1.25", "depth-1.25m.safetensors", "CARD-1.25m.md", "camera 1.25 m above the floor"),
+])
+def test_a_depth_run_of_other_heights_exports_beside_the_built_in_robots(tmp_path, monkeypatch, heights, weights,
+                                                                        card, says):
     copy = tmp_path / "assets"
     shutil.copytree(ASSETS, copy)
     monkeypatch.setenv(EXPORT_ENV, str(copy))
     run = tmp_path / "run"
-    assert main(["train", "depth", *TINY["depth"], "--camera-heights", "0.8-1.4", "--out", str(run),
+    assert main(["train", "depth", *TINY["depth"], "--camera-heights", heights, "--out", str(run),
                  "--export-to-assets"]) == 0
-    assert (copy / "depth" / "depth-heights.safetensors").read_bytes() == (run / "model.safetensors").read_bytes()
+    assert (copy / "depth" / weights).read_bytes() == (run / "model.safetensors").read_bytes()
     assert (copy / "depth" / "depth.safetensors").read_bytes() == (ASSETS / "depth" / "depth.safetensors").read_bytes()
-    assert "given to the network as a fourth input channel" in (copy / "depth" / "CARD-heights.md").read_text()
+    text = (copy / "depth" / card).read_text()
+    assert says in text and f"`{weights}` when shipped" in text

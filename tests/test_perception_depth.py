@@ -98,3 +98,16 @@ def test_each_camera_height_gets_the_shipped_network_made_for_it():
     tall = PRESETS["habitat-imagenav"].sensor_height
     assert shipped_depth_path(tall).name == "depth-heights.safetensors"
     assert load_depth(camera_height=tall).config.height_input
+
+
+def test_a_network_shipped_for_one_height_serves_that_height_only(tmp_path, monkeypatch):
+    import mgnav.perception.depth as depth
+
+    for name in ("depth.safetensors", "depth-heights.safetensors", "depth-1.25m.safetensors"):
+        (tmp_path / name).write_bytes(b"")
+    monkeypatch.setattr(depth, "SHIPPED_DIR", tmp_path)
+    assert depth.shipped_depth_path(1.25).name == "depth-1.25m.safetensors"
+    assert depth.shipped_depth_path(1.251).name == "depth-1.25m.safetensors"  # to the centimetre
+    assert depth.shipped_depth_path(1.31).name == "depth-heights.safetensors"
+    assert depth.shipped_depth_path(None).name == "depth.safetensors"
+    assert depth.shipped_name((1.25, 1.25)) == ("depth-1.25m.safetensors", "CARD-1.25m.md")

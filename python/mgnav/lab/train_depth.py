@@ -41,7 +41,7 @@ from mgnav.lab.training import (
     save_checkpoint,
     warmup_cosine_lr,
 )
-from mgnav.perception.depth import HEIGHTS_WEIGHTS_NAME, WEIGHTS_NAME, DepthConfig, MonoDepth, save_depth, to_input
+from mgnav.perception.depth import DepthConfig, MonoDepth, save_depth, shipped_name, to_input
 
 HELP = "train the monocular depth network that places goal images on the scan map"
 SEEDS_PER_SHARD = 10
@@ -241,8 +241,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"{k:<16} {metrics['model'][k]:>8.3f} {metrics['mean_baseline'][k]:>14.3f}")
     print(f"run folder: {run_dir.path}")
     if args.export_to_assets:
-        # a height-conditioned network ships beside the built-in robot's, never over it
-        weights, card = (HEIGHTS_WEIGHTS_NAME, "CARD-heights.md") if config.height_input else (WEIGHTS_NAME, "CARD.md")
+        # a network of other heights ships beside the built-in robot's, never over it
+        weights, card = shipped_name(heights)
         run_dir.export_to_assets({WEIGHTS: weights, "card.md": card})
     return 0
 
@@ -270,7 +270,7 @@ Trained by this project on its own simulator; no pretrained weights were used.
 - Architecture: U-Net, strided 3x3 convolutions with batch norm to 1/32 (channels {list(config.widths)}),
   bilinear upsampling with skip connections back to 1/2; input {config.image_size} px, output
   {config.output_size} px log-depth.
-- File: `{WEIGHTS_NAME}` when shipped, `model.safetensors` in the run folder (fp16, {size_kb:.0f} KB); load with
+- File: `{shipped_name(tuple(report['camera_heights']))[0]}` when shipped, `model.safetensors` in the run folder (fp16, {size_kb:.0f} KB); load with
   `mgnav.perception.depth.load_depth()` (the shipped one) or `load_depth(RUN_DIR)`.
 
 ## Held-out depth error

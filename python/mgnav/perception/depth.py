@@ -159,12 +159,25 @@ def save_depth(model: MonoDepth, folder: str | os.PathLike, half: bool = True, e
     return path
 
 
+def shipped_name(heights: tuple[float, float]) -> tuple[str, str]:
+    """(weights, card) file names of a network trained on camera heights (lo, hi): `depth.safetensors` at the
+    built-in robot's height, `depth-1.25m.safetensors` at another single height (to the centimetre), and
+    `depth-heights.safetensors` for a range."""
+    lo, hi = heights
+    if lo != hi:
+        return HEIGHTS_WEIGHTS_NAME, "CARD-heights.md"
+    if math.isclose(lo, DEFAULT.sensor_height):
+        return WEIGHTS_NAME, "CARD.md"
+    tag = f"{round(lo, 2):g}m"
+    return f"depth-{tag}.safetensors", f"CARD-{tag}.md"
+
+
 def shipped_depth_path(camera_height: float | None = None) -> Path:
     """The shipped network for a camera `camera_height` m above the floor (None: the built-in robot's): the one
     trained at that height when there is one, else the height-conditioned one."""
-    if camera_height is None or math.isclose(camera_height, DEFAULT.sensor_height):
-        return SHIPPED_DIR / WEIGHTS_NAME
-    return SHIPPED_DIR / HEIGHTS_WEIGHTS_NAME
+    height = DEFAULT.sensor_height if camera_height is None else camera_height
+    own = SHIPPED_DIR / shipped_name((height, height))[0]
+    return own if own.is_file() else SHIPPED_DIR / HEIGHTS_WEIGHTS_NAME
 
 
 def load_depth(path: str | os.PathLike | None = None, camera_height: float | None = None) -> MonoDepth:
@@ -196,4 +209,4 @@ def load_depth(path: str | os.PathLike | None = None, camera_height: float | Non
 
 
 __all__ = ["DepthConfig", "MonoDepth", "load_depth", "predict_goal_depth", "save_depth", "shipped_depth_path",
-           "to_input", "SHIPPED_DIR"]
+           "shipped_name", "to_input", "SHIPPED_DIR"]
