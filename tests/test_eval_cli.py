@@ -26,6 +26,21 @@ def _lines(root):
     return [json.loads(l) for l in (root / "res" / "episodes.jsonl").read_text().splitlines()]
 
 
+def _check_goal_node_errors(folder, records, cache):
+    """Each record's goal-node error is the floor distance from its goal node to the nearest goal point."""
+    import math
+
+    from mgnav.eval.config import EvalConfig
+    from mgnav.eval.worker import EpisodeWorker
+
+    config = EvalConfig.from_json(json.loads((folder / "config.json").read_text()))
+    graph = EpisodeWorker(config, cache).scene(1000).memory.graph
+    for r in records:
+        at = graph.positions[r["goal_node"]]
+        nearest = min(math.dist((at[0], at[2]), g) for g in r["goal_points"])
+        assert r["goal_node_error"] == pytest.approx(nearest, abs=2e-3)
+
+
 @pytest.mark.slow
 def test_eval_resumes_and_never_repeats(run_dir, scene_cache, capsys):
     first = _lines(run_dir)[:2]
@@ -33,6 +48,9 @@ def test_eval_resumes_and_never_repeats(run_dir, scene_cache, capsys):
     assert all(r["steps"] <= 16 and set(r["time_s"]) >= {"encoder", "pose", "world"} for r in first)
     summary = json.loads((run_dir / "res" / "summary.json").read_text())
     assert summary["episodes"] >= 2 and 0.0 <= summary["sr"] <= 100.0
+    _check_goal_node_errors(run_dir / "res", first, scene_cache)
+    assert summary["goal_node_within_2m"] == 50.0 * sum(r["goal_node_error"] is not None and r["goal_node_error"] <= 2
+                                                        for r in first)
     assert _eval(run_dir, scene_cache, "--episodes", "3") == 0
     again = _lines(run_dir)
     assert len(again) == 3 and again[:2] == first  # the finished episodes were kept, not re-run

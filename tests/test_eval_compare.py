@@ -52,3 +52,20 @@ def test_the_command_prints_the_table_and_names_bad_folders(tmp_path, capsys):
     assert (tmp_path / "c.md").read_text().strip() == out.strip()
     assert main(["compare", str(tmp_path), str(tmp_path / "a")]) == 2
     assert "holds 2 results folders" in capsys.readouterr().err
+
+
+def test_the_goal_node_row_pairs_how_often_retrieval_placed_the_goal_near_it(tmp_path):
+    from mgnav.eval.results import summarize
+
+    def run(name, errors):
+        folder = ResultsFolder.open(tmp_path / name, BASE)
+        for i, error in enumerate(errors):
+            folder.append({"scene_id": "mgnav_01000", "episode_id": str(i), "success": 1, "spl": 1.0, "soft_spl": 1.0,
+                           "steps": 10, "collisions": 0, "distance_to_goal": 0.5, "goal_node_error": error})
+        return discover([tmp_path / name])[0]
+
+    a, b = run("a", [0.5, 3.0, None, 1.9]), run("b", [2.5, 1.0, 1.0, 0.2])
+    row = compare(a, b).rows[-1]
+    assert row.label == "goal node <= 2 m" and (row.a, row.b) == (50.0, 75.0) and row.mean == pytest.approx(25.0)
+    assert summarize(a.records)["goal_node_within_2m"] == 50.0  # no goal node counts as not localized
+    assert all(d.label != "goal node <= 2 m" for d in compare(a, _run(tmp_path / "old", BASE, [(1, 0)])).rows)

@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass
 
 from mgnav.errors import ResultsError
-from mgnav.eval.results import episode_key
+from mgnav.eval.results import GOAL_NODE_NEAR_M, episode_key, goal_localized
 from mgnav.eval.tables import Run
 
 # (record key, label, scale): rates are in percent as in the tables
@@ -50,7 +50,10 @@ def compare(a: Run, b: Run) -> Comparison:
     for key, label, scale in METRICS:
         va = [scale * float(recs_a[k].get(key, 0.0)) for k in keys]
         vb = [scale * float(recs_b[k].get(key, 0.0)) for k in keys]
-        rows.append(Difference(label, _mean(va), _mean(vb), *_mean_and_stderr([y - x for x, y in zip(va, vb)])))
+        rows.append(_difference(label, va, vb))
+    if all("goal_node_error" in recs_a[k] and "goal_node_error" in recs_b[k] for k in keys):  # older records lack it
+        rows.append(_difference(f"goal node <= {GOAL_NODE_NEAR_M:g} m", *(
+            [100.0 * goal_localized(recs[k]) for k in keys] for recs in (recs_a, recs_b))))
     won = [(recs_a[k]["success"] > 0, recs_b[k]["success"] > 0) for k in keys]
     names = sorted((set(a.config) | set(b.config)) - IGNORED)
     differs = {n: (a.config.get(n), b.config.get(n)) for n in names if a.config.get(n) != b.config.get(n)}
@@ -65,6 +68,10 @@ def render_comparison(c: Comparison, name_a: str, name_b: str) -> str:
     lines += [f"| {d.label} | {d.a:.1f} | {d.b:.1f} | {d.mean:+.1f} +- {d.stderr:.1f} |" for d in c.rows]
     lines += ["", f"episodes won by A only: {c.only_a}; by B only: {c.only_b}"]
     return "\n".join(lines)
+
+
+def _difference(label: str, va: list[float], vb: list[float]) -> Difference:
+    return Difference(label, _mean(va), _mean(vb), *_mean_and_stderr([y - x for x, y in zip(va, vb)]))
 
 
 def _mean(values: list[float]) -> float:

@@ -149,7 +149,7 @@ def skipped_record(config: EvalConfig, scene: PreparedScene, episode, reason: st
         "scene_id": episode.scene_id, "episode_id": episode.episode_id, "task": config.task,
         "variant": config.variant, "success": 0.0, "spl": 0.0, "soft_spl": 0.0, "distance_to_goal": d0,
         "start_distance": d0, "path_length": 0.0, "steps": 0, "collisions": 0, "called_stop": False,
-        "goal_node": None, "goal_score": 0.0, "goal_placed": False, "goal_inliers": 0.0, "local_goals": [],
+        "goal_node": None, "goal_node_error": None, "goal_score": 0.0, "goal_placed": False, "goal_inliers": 0.0, "local_goals": [],
         "goal_object": False, "approaches": [], "view_alignments": [], "relocalizations": 0, "replans": 0,
         "blocked_edges": [], "detours": [], "node_path": [], "memory": scene.memory_key, "obstacles": [],
         "goal_points": [[round(float(p[0]), 3), round(float(p[2]), 3)] for p in episode.success_points()],
@@ -179,6 +179,7 @@ def _record(config: EvalConfig, scene: PreparedScene, episode, info: dict, agent
         "collisions": int(info["collisions"]),
         "called_stop": bool(info["called_stop"]),
         "goal_node": state.goal_node,
+        "goal_node_error": _goal_node_error(scene, episode, state.goal_node),
         "goal_score": round(state.goal_score, 4),
         "goal_placed": state.goal_placed,
         "goal_inliers": round(state.goal_inliers, 4),
@@ -198,6 +199,16 @@ def _record(config: EvalConfig, scene: PreparedScene, episode, info: dict, agent
         "trajectory": positions,
         "estimated_trajectory": [[round(float(x), 3), round(float(z), 3)] for x, z in state.trajectory],
     }
+
+
+def _goal_node_error(scene: PreparedScene, episode, node: int | None) -> float | None:
+    """Metres (on the floor) from the node the goal image was localized on to the nearest goal point: how well
+    retrieval placed the goal, apart from everything after it. None when it was placed on no node."""
+    if node is None or scene.memory is None:
+        return None
+    at = np.asarray(scene.memory.graph.positions)[node, [0, 2]]
+    goals = np.asarray(episode.success_points(), dtype=np.float64)[:, [0, 2]]
+    return round(float(np.min(np.linalg.norm(goals - at, axis=1))), 3)
 
 
 def episode_seed(base: int, scene_seed: int, index: int) -> int:

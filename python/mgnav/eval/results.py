@@ -258,6 +258,15 @@ class ResultsFolder:
         return summary
 
 
+GOAL_NODE_NEAR_M = 2.0  # a goal image localized on a node this close to the goal counts as localized
+
+
+def goal_localized(record: dict[str, Any]) -> float:
+    """1.0 when the goal image was localized on a node within `GOAL_NODE_NEAR_M` of the goal, else 0.0."""
+    error = record.get("goal_node_error")
+    return float(error is not None and error <= GOAL_NODE_NEAR_M)
+
+
 def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
     """Means over episodes, rates in percent as the paper's tables."""
     n = len(records)
@@ -277,6 +286,8 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
         "collisions": mean("collisions"),
         "path_length": mean("path_length"),
     }
+    if all("goal_node_error" in r for r in records):  # older records lack it
+        out[f"goal_node_within_{GOAL_NODE_NEAR_M:g}m"] = 100.0 * sum(map(goal_localized, records)) / n
     timing_keys = sorted({k for r in records for k in r.get("time_s", {})})
     out["time_s_per_episode"] = {k: sum(r.get("time_s", {}).get(k, 0.0) for r in records) / n for k in timing_keys}
     return out
