@@ -60,33 +60,6 @@ def test_a_wide_camera_is_cropped_before_resizing_and_the_view_says_so():
     assert FramePrep(DEFAULT, (DEFAULT.depth_height, DEFAULT.depth_width), DEFAULT.rgb_hfov).view == DEFAULT
 
 
-def test_the_object_watch_frames_of_a_portrait_camera_keep_its_full_height():
-    from mgnav.goal_object import GoalObject
-    from mgnav.perception.segment import Instance
-
-    prep = FramePrep(HM3D, (64, 64), 90.0)
-    v = prep.tall_view
-    assert (v.rgb_width, v.rgb_height) == (64, 114) and v.rgb_hfov == HM3D.rgb_hfov == v.depth_hfov
-    # a chair 1 m ahead of a 1.31 m camera lies below the square crop's rows 140-500, inside the frame
-    rgb = np.zeros((640, 360, 3), np.uint8)
-    ids = np.zeros((640, 360), np.int32)
-    ids[560:620, 150:210] = 5
-    depth = np.full((640, 360, 1), 1.0, np.float32)  # normalised: 5 m
-    depth[450:640, 120:240] = (1.0 - HM3D.min_depth) / (HM3D.max_depth - HM3D.min_depth)  # 1 m, in the RGB's view
-    _, _, square_ids = prep.observation({"rgb": rgb, "depth": depth, "instance": ids})
-    assert not (square_ids == 5).any()  # the models' square view has lost it
-    t_rgb, t_depth, t_ids = prep.tall()
-    assert t_rgb.shape == (114, 64, 3) and t_depth.shape == t_ids.shape == (114, 64)
-    mask = t_ids == 5
-    assert mask.any() and np.allclose(t_depth[mask], 1.0, atol=1e-5)
-    goal = GoalObject(category=3, embedding=np.ones(1, np.float32))
-    sighting = goal.find([Instance(mask, 3, 1.0)], np.array([3]), np.ones((1, 1), np.float32), t_depth, v.rgb_hfov)
-    assert sighting.distance == pytest.approx(1.0) and abs(sighting.forward_left[1]) < 0.05  # ahead, 1 m away
-    # cameras no taller than the models' aspect have no such frames: their watch reads the models' view
-    assert FramePrep(DEFAULT, (128, 128), 90.0).tall_view is None
-    assert FramePrep(Embodiment.preset("habitat-hm3d-iin-v1"), (128, 128), 90.0).tall_view is None
-
-
 class _Card:
     obs_size = (32, 32)
 

@@ -10,11 +10,6 @@ matcher, critic, goal watches) is given it, so each uses the true intrinsics of 
 arrives normalised is converted to metres with the embodiment's range; depth that looks normalised while the
 embodiment says metres is refused (`Embodiment.check_depth`). Frames already at the input size and field of view
 pass through untouched.
-
-A camera taller than the models' aspect (HM3D's 360 x 640 portrait) loses its top and bottom to that crop, and
-with them what lies near the robot's feet: from 1.31 m, a 42-degree square view meets the floor 3.4 m ahead, so
-a chair a metre away is out of sight. The goal-object watch needs exactly those views, and reads instance crops,
-not whole frames, so it gets `FramePrep.tall`: the same frame cut to the models' width only, at their scale.
 """
 
 from __future__ import annotations
@@ -88,8 +83,6 @@ class FramePrep:
         self.hfov = hfov if size is not None else None  # without a size nothing is cropped either
         self.units_frames = e.turns_for(360.0)
         self.view = self._view()
-        self.tall_view = self._tall_view()
-        self._raw: dict[str, Any] | None = None  # the last observation, for `tall`
         self.reset()
 
     def _view(self) -> Embodiment:
@@ -103,50 +96,6 @@ class FramePrep:
         h, w = self.size
         return e.replace(rgb_width=w, rgb_height=h, depth_width=w, depth_height=h, rgb_hfov=rgb_hfov,
                          depth_hfov=depth_hfov)
-
-    def _tall_view(self) -> Embodiment | None:
-        """The embodiment of `tall`'s frames: the RGB camera's full height at the models' width and scale (the
-        depth camera seen through it). None when that is the delivered frame: no camera taller than the models'
-        aspect, or no resizing at all."""
-        e = self.embodiment
-        if self.size is None:
-            return None
-        _, _, bh, bw = self._box((e.rgb_height, e.rgb_width), e.rgb_hfov)
-        if bh == e.rgb_height:
-            return None
-        h, w = self._tall_size(e.rgb_height, bw)
-        rgb_hfov = box_hfov(e.rgb_width, bw, e.rgb_hfov)
-        return e.replace(rgb_width=w, rgb_height=h, depth_width=w, depth_height=h, rgb_hfov=rgb_hfov, depth_hfov=rgb_hfov)
-
-    def _tall_size(self, height: int, box_width: int) -> tuple[int, int]:
-        w = self.size[1]
-        return max(1, round(w * height / box_width)), w
-
-    def _tall_crop(self, a: np.ndarray, hfov: float) -> np.ndarray:
-        """The models' box of an RGB-camera buffer widened to the frame's full height, at the models' scale."""
-        _, left, _, bw = self._box(a.shape, hfov)
-        return a[:, left:left + bw]
-
-    def tall(self) -> tuple[np.ndarray, np.ndarray, Any]:
-        """(rgb, depth through the RGB camera, instance ids) of the last observation at `tall_view`; call only
-        when `tall_view` is not None."""
-        e, v, obs = self.embodiment, self.tall_view, self._raw
-        rgb, ids = self.tall_goal(np.asarray(obs["rgb"]), obs.get("instance"))
-        depth = e.depth_to_metres(obs["depth"])
-        if v.rgb_hfov < e.depth_hfov:  # a wider depth camera: its part the RGB camera sees
-            top, left, bh, bw = crop_box(depth.shape, e.depth_hfov, v.rgb_hfov, v.rgb_height / v.rgb_width)
-            depth = depth[top:top + bh, left:left + bw]
-        return rgb, _nearest(depth, (v.rgb_height, v.rgb_width)), ids
-
-    def tall_goal(self, rgb: np.ndarray, ids: Any = None) -> tuple[np.ndarray, Any]:
-        """An RGB frame (and its instance ids) of the RGB camera at `tall_view`."""
-        hfov = self.embodiment.rgb_hfov
-        cut = self._tall_crop(rgb, hfov)
-        size = self._tall_size(rgb.shape[0], cut.shape[1])
-        rgb = cv2.resize(np.ascontiguousarray(cut), (size[1], size[0]), interpolation=cv2.INTER_AREA)
-        if ids is not None and np.asarray(ids).ndim == 2:
-            ids = _nearest(self._tall_crop(np.asarray(ids).astype(np.int32), hfov), size)
-        return rgb, ids
 
     def _box(self, shape: tuple[int, ...], hfov: float) -> tuple[int, int, int, int]:
         if self.hfov is None or self.size is None:
@@ -164,7 +113,6 @@ class FramePrep:
         if "depth" not in observation:
             raise InvalidInputError("observation has no 'depth'")
         self._check_units(observation["depth"])
-        self._raw = observation
         rgb = self.goal(np.asarray(observation["rgb"]))
         depth = self._crop(self.embodiment.depth_to_metres(observation["depth"]), self.embodiment.depth_hfov)
         if self.size is not None and depth.shape[:2] != self.size:

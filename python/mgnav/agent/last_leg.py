@@ -189,11 +189,7 @@ class ObjectWatch(NoLastLeg, _Approach):
     def start(self, goal_rgb, goal_instances) -> None:
         from mgnav.goal_object import GoalObject
 
-        if self.agent.frames.tall_view is not None:  # the goal image as the watch reads views: full height
-            objects = self.agent.objects_of(*self.agent.frames.tall_goal(*self.episode.goal_frame))
-        else:
-            objects = self.agent.view_objects(goal_rgb, goal_instances)
-        self.goal = GoalObject.from_goal_image(*objects)
+        self.goal = GoalObject.from_goal_image(*self.agent.view_objects(goal_rgb, goal_instances))
         self.episode.state.goal_object = self.goal is not None
 
     def watch(self, rgb, depth, instance_ids) -> bool:
@@ -201,13 +197,10 @@ class ObjectWatch(NoLastLeg, _Approach):
         moves) a point-goal hop to just short of it."""
         if self.goal is None or not self.watching():
             return False
-        c, s, frames = self.config.object, self.episode.state, self.agent.frames
-        if frames.tall_view is not None:  # a camera taller than the models' view: all of its height
-            rgb, depth, instance_ids = frames.tall()
-            sighting = self.goal.find(*self.agent.objects_of(rgb, instance_ids), depth, frames.tall_view.rgb_hfov)
-        else:  # the masks are the RGB camera's: depth seen through it
-            depth = frames.depth_on_rgb(depth)
-            sighting = self.goal.find(*self.agent.view_objects(rgb, instance_ids), depth, self.agent.view.rgb_hfov)
+        c, s = self.config.object, self.episode.state
+        # the masks are the RGB camera's: depth seen through it
+        depth = self.agent.frames.depth_on_rgb(depth)
+        sighting = self.goal.find(*self.agent.view_objects(rgb, instance_ids), depth, self.agent.view.rgb_hfov)
         self.watched += 1
         if sighting is not None and sighting.distance <= c.approach_range and s.map_pose is not None \
                 and (self.best is None or sighting.similarity > self.best[0]):

@@ -115,12 +115,11 @@ class MGNavAgent:
             self.policy.reset()
             return
         self._pending_start = None
-        goal_frame = (_check_rgb(goal_image, "goal_image"), goal_instances)
-        goal_image = self.frames.goal(goal_frame[0])
+        goal_image = self.frames.goal(_check_rgb(goal_image, "goal_image"))
         if goal_instances is not None:
             goal_instances = self.frames.labels(goal_instances)
         c = self.config
-        ep = Episode(goal_rgb=goal_image, goal_frame=goal_frame, recent=deque(maxlen=max(1, c.loop.recent_views)))
+        ep = Episode(goal_rgb=goal_image, recent=deque(maxlen=max(1, c.loop.recent_views)))
         self.frames.reset()
         self.episode = ep
         if self.graph is not None:  # blocks are episode knowledge: a new episode starts from the full graph
@@ -262,18 +261,15 @@ class MGNavAgent:
     def view_objects(self, rgb: np.ndarray, instance_ids, patches=None):
         """(instances, categories, embeddings) of the current view, computed at most once per step."""
         ep = self.episode
-        if ep.seen is None or ep.seen[0] != ep.steps:
-            ep.seen = (ep.steps, self.objects_of(rgb, instance_ids, patches))
-        return ep.seen[1]
-
-    def objects_of(self, rgb: np.ndarray, instance_ids, patches=None):
-        """(instances, categories, embeddings) of any image (segmented and embedded now, not cached)."""
-        with self.episode.timed("encoder"):
+        if ep.seen is not None and ep.seen[0] == ep.steps:
+            return ep.seen[1]
+        with ep.timed("encoder"):
             instances, cats, embs = [], np.zeros(0, np.int32), np.zeros((0, 1), np.float32)
             if self.segmenter is not None and self.object_embedder is not None:
                 instances = self.segmenter.segment(rgb, instance_ids)
                 cats, embs = self.object_embedder.embed(rgb, instances, patches=patches)
-        return instances, cats, embs
+        ep.seen = (ep.steps, (instances, cats, embs))
+        return ep.seen[1]
 
     def _localize(self, cls, objects):
         with self.episode.timed("retrieval"):

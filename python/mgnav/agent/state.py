@@ -55,7 +55,6 @@ class Episode:
     progress, last leg), which `MGNavAgent.reset` builds."""
 
     goal_rgb: np.ndarray | None = None
-    goal_frame: tuple[np.ndarray, Any] | None = None  # the goal image and its instance ids as they came
     state: AgentState = field(default_factory=AgentState)
     timings: defaultdict[str, float] = field(default_factory=lambda: defaultdict(float))
     recent: deque = field(default_factory=deque)  # (depth, odometry pose) of the last views
