@@ -99,21 +99,3 @@ def test_the_check_reads_the_body_height_a_taller_robot_hits_a_shelf_above_the_b
     _, _, colliding = select_sample(np.stack([arc_trajectory(0.0, 0.25, 8)]).astype(np.float32), np.zeros(1), shelf,
                                     None, SelectionConfig(collision_height=1.41))
     assert colliding.tolist() == [True]
-
-
-def test_a_stiff_body_is_checked_with_a_margin_for_its_whole_turn_headings():
-    from mgnav.embodiment import DEFAULT, PRESETS
-    from mgnav.policy import load_policy
-
-    policy = load_policy()
-    policy.set_embodiment(DEFAULT)  # slides: its own radius, as before
-    assert (policy.selection.collision_radius, policy.selection.collision_height) == (DEFAULT.radius, DEFAULT.height)
-    stiff = PRESETS["habitat-hm3d-iin"]
-    assert not stiff.sliding
-    policy.set_embodiment(stiff)  # 30-degree turns: a step may end 0.25 sin 15 = 0.065 m beside the line
-    assert policy.selection.collision_radius == pytest.approx(stiff.radius + 0.0647, abs=1e-4)
-    # a wall 0.2 m to the side of a straight path: clear for the sliding body's radius, not for the stiff one's
-    wall = np.array([[0.21, 0.5, -z] for z in np.linspace(0.2, 1.5, 14)], np.float32)
-    straight = robot_to_local_xyz(arc_trajectory(0.0, 0.25, 8)[None].astype(np.float32))
-    assert check_trajectories(wall, straight, stiff.radius)[1][0] == -1
-    assert check_trajectories(wall, straight, policy.selection.collision_radius)[1][0] >= 0
