@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -170,14 +169,10 @@ class NavPolicy:
         self.reset()
 
     def set_embodiment(self, e: Embodiment) -> None:
-        """Serve robot `e`: its camera back-projects the collision check's points, its body is checked. A body
-        that does not slide is checked with a margin: its heading moves in whole turns, so each step may end up
-        to `forward_step * sin(turn / 2)` beside the planned line, and a graze that slides a sliding body along
-        stops a stiff one."""
+        """Serve robot `e`: its camera back-projects the collision check's points, its body is checked."""
         self.embodiment = e
-        radius = e.radius if e.sliding else e.radius + e.forward_step * math.sin(math.radians(e.turn_angle / 2))
-        if (self.selection.collision_radius, self.selection.collision_height) != (radius, e.height):
-            self.selection = dataclasses.replace(self.selection, collision_radius=radius, collision_height=e.height)
+        if (self.selection.collision_radius, self.selection.collision_height) != (e.radius, e.height):
+            self.selection = dataclasses.replace(self.selection, collision_radius=e.radius, collision_height=e.height)
 
     def reset(self) -> None:
         """New episode: empty memory queue, sampler noise restarted from the seed (episodes are repeatable)."""
