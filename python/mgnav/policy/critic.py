@@ -49,12 +49,9 @@ def depth_to_points(
     max_range: float = 4.9,
     min_height: float = 0.05,
     max_height: float = AGENT_HEIGHT_M + 0.1,
-    min_depth: float = 0.0,
 ) -> np.ndarray:
     """Back-projects a z-depth image (H, W, 1) to obstacle points (P, 3) in the agent's frame at heading 0
-    (Habitat axes: x right, y up from the floor, -z forward). Floor, ceiling and no-return pixels are dropped.
-    A reading at a sensor's `min_depth` (HM3D's 0.5 m) says only that something is nearer: it stands for points
-    all along its ray up to there."""
+    (Habitat axes: x right, y up from the floor, -z forward). Floor, ceiling and no-return pixels are dropped."""
     d = np.asarray(depth, dtype=np.float32)
     if d.ndim == 3:
         d = d[..., 0]
@@ -65,12 +62,6 @@ def depth_to_points(
     z = d[np.ix_(rows, cols)]
     u = (cols[None, :] + 0.5 - w / 2.0) / f
     v = (rows[:, None] + 0.5 - h / 2.0) / f
-    if min_depth > 0:
-        near = z <= min_depth + 1e-3
-        depths = np.linspace(0.1, min_depth, 5, dtype=np.float32)[:, None]
-        z = np.concatenate([z[~near], (depths * np.ones(int(near.sum()), np.float32)).ravel()])
-        u = np.concatenate([np.broadcast_to(u, near.shape)[~near], np.tile(np.broadcast_to(u, near.shape)[near], 5)])
-        v = np.concatenate([np.broadcast_to(v, near.shape)[~near], np.tile(np.broadcast_to(v, near.shape)[near], 5)])
     x = u * z
     y = camera_height - v * z
     keep = (z > 0.05) & (z < max_range) & (y > min_height) & (y < max_height)

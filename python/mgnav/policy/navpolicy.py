@@ -274,7 +274,7 @@ class NavPolicy:
         samples = (torch.cumsum(x0 * c.step_scale, dim=1)[..., :2]).cpu().numpy().astype(np.float32)
         e = self.embodiment  # the view of the frames the agent hands in (agent.frames.FramePrep.view): their true hfov
         points = (depth_to_points(depth, hfov_deg=e.depth_hfov, camera_height=e.sensor_height,
-                                  max_height=e.height + 0.1, min_depth=e.min_depth) if self.check_collisions else None)
+                                  max_height=e.height + 0.1) if self.check_collisions else None)
         best, scores, colliding = select_sample(samples, critic, points, goal, self.selection)
         if stop_prob is not None:
             self._matches = self._matches + 1 if stop_prob > self.stop_threshold else 0
