@@ -13,7 +13,8 @@ One trained with `--camera-heights LO-HI` takes the camera's height as a fourth 
 so one set of weights serves every robot; `predict(rgb, camera_height=...)`. Two networks are shipped
 (`shipped_depth_path`): the one trained at the built-in robot's 0.88 m for that height, where it is the better
 (held-out abs-rel 0.074 against 0.095, and 8.0 +- 3.0 SR on the README's 200 ImageNav episodes), and the
-height-conditioned one (`depth-heights.safetensors`, 0.6-1.5 m) for every other camera height.
+height-conditioned one (`depth-heights.safetensors`, 0.6-1.5 m) for every other camera height. A network trained
+at one other height ships as `depth-<h>m.safetensors` (`shipped_name`) and then serves that height.
 """
 
 from __future__ import annotations
