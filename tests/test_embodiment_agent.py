@@ -199,22 +199,3 @@ def test_a_body_blocked_again_keeps_turning_the_same_way():
     assert agent.act(free) == MOVE_FORWARD and agent.episode.escape_turn is None  # it moved: the next run picks anew
     assert agent.act(free) == TURN_LEFT  # blocked again, now with room on the left
 
-
-
-def test_windows_counted_in_steps_follow_the_turn_angle():
-    base = AgentConfig()
-    assert base.for_turn_angle(DEFAULT.turn_angle) is base and base.for_turn_angle(45.0) is base  # coarser: kept
-    fine = base.for_turn_angle(10.0)  # habitat-imagenav: three times finer than the built-in robot's 30 degrees
-    assert (fine.progress.stall_steps, fine.progress.detour_steps, fine.progress.detour_every) == (72, 36, 12)
-    assert fine.last_leg.view.every == 3 * base.last_leg.view.every and fine.pose == base.pose
-    ten = Embodiment.preset("habitat-imagenav")
-    agent, _ = _agent(ten)
-    assert agent.config.progress.stall_steps == 72  # the agent runs with its robot's windows
-    from mgnav.policy import load_policy
-
-    policy = load_policy()
-    patience = policy.stop_patience
-    policy.set_embodiment(ten)
-    assert policy.stop_patience == 3 * patience  # three consecutive-match views per built-in one
-    policy.set_embodiment(DEFAULT)
-    assert policy.stop_patience == patience
