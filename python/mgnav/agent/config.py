@@ -152,22 +152,6 @@ class AgentConfig:
     def variant(self) -> str:
         return self.loop.variant
 
-    def for_turn_angle(self, turn_angle: float) -> AgentConfig:
-        """The windows counted in steps (stalls, detours, goal-view alignments), for a robot whose turns are
-        `turn_angle` degrees. They were set for the built-in robot's turns; a robot with k times finer turns
-        takes k times the steps to turn as far, and its successive views differ k times less, so its windows
-        count k times the steps. Coarser turns keep them."""
-        from mgnav.embodiment import DEFAULT
-
-        k = max(1, round(DEFAULT.turn_angle / turn_angle))
-        if k == 1:
-            return self
-        p, leg = self.progress, self.last_leg
-        progress = dataclasses.replace(p, stall_steps=p.stall_steps * k, detour_steps=p.detour_steps * k,
-                                       detour_every=p.detour_every * k)
-        view = dataclasses.replace(leg.view, every=leg.view.every * k)
-        return dataclasses.replace(self, progress=progress, last_leg=dataclasses.replace(leg, view=view))
-
     @classmethod
     def from_flat(cls, **settings: Any) -> AgentConfig:
         """The configuration from settings by their flat names (`FLAT_NAMES`), e.g.

@@ -72,7 +72,6 @@ class MGNavAgent:
         if localizer is None:
             localizer = ScanLocalizer.for_memory(memory)
         self.embodiment = Embodiment.resolve(embodiment) if embodiment is not None else DEFAULT
-        self.config = self.config.for_turn_angle(self.embodiment.turn_angle)
         self.frames = FramePrep(self.embodiment, model_input_size(policy), model_input_hfov(policy))
         # The frames the parts read may be cropped (a wide camera): geometry uses their own field of view.
         self.view = self.frames.view

@@ -158,7 +158,7 @@ class NavPolicy:
         self.check_collisions = check_collisions
         self.batch_samples = batch_samples
         # Stop only after this many consecutive goal-match calls: one false match no longer ends an episode.
-        self.stop_patience = self._patience = stop_patience
+        self.stop_patience = stop_patience
         self.embodiment = DEFAULT  # the robot whose frames arrive; the agent sets its own
         self._matches = 0
         self.denoise_steps = denoise_steps
@@ -169,11 +169,8 @@ class NavPolicy:
         self.reset()
 
     def set_embodiment(self, e: Embodiment) -> None:
-        """Serve robot `e`: its camera back-projects the collision check's points, its body is checked, and a
-        stop needs its patience in views that differ as much as the built-in robot's: k times finer turns, k
-        times the consecutive matches."""
+        """Serve robot `e`: its camera back-projects the collision check's points, its body is checked."""
         self.embodiment = e
-        self.stop_patience = self._patience * max(1, round(DEFAULT.turn_angle / e.turn_angle))
         if (self.selection.collision_radius, self.selection.collision_height) != (e.radius, e.height):
             self.selection = dataclasses.replace(self.selection, collision_radius=e.radius, collision_height=e.height)
 
