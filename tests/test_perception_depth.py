@@ -111,3 +111,5 @@ def test_a_network_shipped_for_one_height_serves_that_height_only(tmp_path, monk
     assert depth.shipped_depth_path(1.31).name == "depth-heights.safetensors"
     assert depth.shipped_depth_path(None).name == "depth.safetensors"
     assert depth.shipped_name((1.25, 1.25)) == ("depth-1.25m.safetensors", "CARD-1.25m.md")
+    (tmp_path / "depth.safetensors").unlink()  # the built-in robot's is never swapped for another network
+    assert depth.shipped_depth_path(None).name == "depth.safetensors"

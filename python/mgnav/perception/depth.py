@@ -176,8 +176,9 @@ def shipped_name(heights: tuple[float, float]) -> tuple[str, str]:
 def shipped_depth_path(camera_height: float | None = None) -> Path:
     """The shipped network for a camera `camera_height` m above the floor (None: the built-in robot's): the one
     trained at that height when there is one, else the height-conditioned one."""
-    height = DEFAULT.sensor_height if camera_height is None else camera_height
-    own = SHIPPED_DIR / shipped_name((height, height))[0]
+    if camera_height is None or math.isclose(camera_height, DEFAULT.sensor_height):
+        return SHIPPED_DIR / WEIGHTS_NAME  # always shipped: a missing file is an error, not another network
+    own = SHIPPED_DIR / shipped_name((camera_height, camera_height))[0]
     return own if own.is_file() else SHIPPED_DIR / HEIGHTS_WEIGHTS_NAME
 
 
