@@ -48,6 +48,13 @@ class PoseConfig:
     track_min_inliers: float = 0.75  # scan-match quality a drift correction of a measured pose needs
     max_correction: float = 0.3  # metres; a tracked pose further than this from the belief is rejected
     pose_blend: float = 0.5  # weight of a new confident pose estimate against the current belief
+    track_every: int = 0  # steps between drift corrections by scan matching between global updates (0: only at
+    # global updates; 1 for odometry that drifts, as a noisy base's: a correction is only taken while the
+    # drift since the last one is small enough to tell from a wrong match)
+
+    def __post_init__(self) -> None:
+        if int(self.track_every) < 0:
+            raise ConfigError(f"track_every must be 0 (only at global updates) or a positive step count, got {self.track_every!r}")
 
 
 @dataclass(frozen=True)
@@ -183,7 +190,8 @@ FLAT_NAMES: dict[str, tuple[str, ...]] = {
     **{n: (f"loop.{n}",) for n in ("variant", "t_global", "t_local", "confidence_threshold", "hysteresis",
                                    "goal_min_score", "image_goal_hops")},
     "local_goal_views": ("loop.recent_views",),
-    **{n: (f"pose.{n}",) for n in ("initial_spin", "track_min_inliers", "max_correction", "pose_blend")},
+    **{n: (f"pose.{n}",) for n in ("initial_spin", "track_min_inliers", "max_correction", "pose_blend",
+                                   "track_every")},
     "spin_min_inliers": ("pose.panorama_min_inliers", "pose.first_fix_min_inliers"),  # once one setting for both
     **{n: (f"progress.{n}",) for n in ("arrive_radius", "stall_steps", "detour", "detour_steps", "detour_every")},
     "goal_stop_radius": ("last_leg.stop_radius",),

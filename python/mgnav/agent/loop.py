@@ -171,6 +171,8 @@ class MGNavAgent:
         if self.config.variant != "policy-only":
             if self.scheduler.tick():
                 self._global_update(rgb, depth, observation.get("instance"), odom)
+            else:
+                ep.pose.between(depth, odom)
             local_due = self.scheduler.local_due
         s = ep.state
         if s.map_from_odom is not None:

@@ -44,6 +44,7 @@ class PoseTracker:
         self.localizer = localizer
         self.oracle = start_pose is not None
         self.measured = False  # the belief comes from a scan match, not from a keyframe guess
+        self.steps_since = 0  # steps since the last scan-match correction
         self.spin: list | None = None  # views of the initial spin while it lasts
         if start_pose is not None:
             episode.state.map_from_odom = tuple(float(v) for v in start_pose)
@@ -70,12 +71,10 @@ class PoseTracker:
 
     def update(self, depth, node: int, odom, cls: np.ndarray) -> None:
         """Keeps the belief up to date at a global update. Without a measured pose, the keyframe of the
-        localized node most like the view (`cls`) is the guess. A measured belief is refined by scan matching
-        the current view; the result is blended in when it is good and close to the belief (drift is small
-        between global updates)."""
+        localized node most like the view (`cls`) is the guess; then the view is scan matched (`_correct`)."""
         from mgnav.scan_match import odometry_origin
 
-        s, c = self.episode.state, self.config
+        s = self.episode.state
         if self.oracle:
             return
         if s.map_from_odom is None or not self.measured:
@@ -85,13 +84,30 @@ class PoseTracker:
             s.map_from_odom = odometry_origin(self._keyframe_pose(kf), odom)
         if self.localizer is None:
             return
+        self._correct(depth, odom, first=not self.measured)
+
+    def between(self, depth, odom) -> None:
+        """A drift correction between global updates, every `track_every` steps (none when 0)."""
+        every = self.config.track_every
+        if every and self.measured and not self.oracle and self.localizer is not None:
+            self.steps_since += 1
+            if self.steps_since >= every:
+                self._correct(depth, odom, first=False)
+
+    def _correct(self, depth, odom, first: bool) -> None:
+        """Scan matches the current view from the belief; the result is blended in when it is good and close
+        to the belief (drift is small between corrections). `first`: it replaces a keyframe guess instead."""
+        from mgnav.scan_match import odometry_origin
+
+        s, c = self.episode.state, self.config
+        self.steps_since = 0
         belief = frames.compose(s.map_from_odom, odom)
         with self.episode.timed("pose"):
             found = self.localizer.track(depth, belief)
         if found is None or found[1] < c.first_fix_min_inliers:
             return
         origin = odometry_origin(found[0], odom)
-        if not self.measured:
+        if first:
             s.map_from_odom, self.measured = origin, True
             return
         # Tracking only corrects drift: a large correction from one view is more likely a wrong match.
