@@ -69,3 +69,25 @@ def test_the_goal_node_row_pairs_how_often_retrieval_placed_the_goal_near_it(tmp
     assert row.label == "goal node <= 2 m" and (row.a, row.b) == (50.0, 75.0) and row.mean == pytest.approx(25.0)
     assert summarize(a.records)["goal_node_within_2m"] == 50.0  # no goal node counts as not localized
     assert all(d.label != "goal node <= 2 m" for d in compare(a, _run(tmp_path / "old", BASE, [(1, 0)])).rows)
+
+
+def test_the_pose_error_pairs_believed_and_true_positions_step_by_step(tmp_path):
+    from mgnav.eval.results import pose_error, summarize
+
+    # three steps: the spin's first step had no belief; then the belief is 0.1 m and 0.3 m off
+    record = {"trajectory": [[0, 0], [0, 0], [1, 0], [2, 0]], "estimated_trajectory": [[0, 0.1], [1, 0.3]]}
+    assert pose_error(record) == pytest.approx(0.2)
+    assert pose_error({"trajectory": [[0, 0]], "estimated_trajectory": []}) is None
+
+    def run(name, offsets):
+        folder = ResultsFolder.open(tmp_path / name, BASE)
+        for i, off in enumerate(offsets):
+            folder.append({"scene_id": "mgnav_01000", "episode_id": str(i), "success": 1, "spl": 1.0, "soft_spl": 1.0,
+                           "steps": 2, "collisions": 0, "distance_to_goal": 0.5, "trajectory": [[0, 0], [1, 0], [2, 0]],
+                           "estimated_trajectory": [] if off is None else [[0, off], [1, off]]})
+        return discover([tmp_path / name])[0]
+
+    a, b = run("a", [0.1, 0.2, None]), run("b", [0.5, 0.2, 0.3])
+    assert summarize(a.records)["pose_error_m"] == pytest.approx(0.15)  # over the episodes with a belief
+    row = compare(a, b).rows[-1]
+    assert row.label == "pose error (cm, 2 episodes)" and row.mean == pytest.approx(20.0)

@@ -9,7 +9,7 @@ import math
 from dataclasses import dataclass
 
 from mgnav.errors import ResultsError
-from mgnav.eval.results import GOAL_NODE_NEAR_M, episode_key, goal_localized
+from mgnav.eval.results import GOAL_NODE_NEAR_M, episode_key, goal_localized, pose_error
 from mgnav.eval.tables import Run
 
 # (record key, label, scale): rates are in percent as in the tables
@@ -54,6 +54,10 @@ def compare(a: Run, b: Run) -> Comparison:
     if all("goal_node_error" in recs_a[k] and "goal_node_error" in recs_b[k] for k in keys):  # older records lack it
         rows.append(_difference(f"goal node <= {GOAL_NODE_NEAR_M:g} m", *(
             [100.0 * goal_localized(recs[k]) for k in keys] for recs in (recs_a, recs_b))))
+    errors = [(pose_error(recs_a[k]), pose_error(recs_b[k])) for k in keys]
+    errors = [(100.0 * x, 100.0 * y) for x, y in errors if x is not None and y is not None]
+    if errors:  # over the episodes where both had a map pose
+        rows.append(_difference(f"pose error (cm, {len(errors)} episodes)", *map(list, zip(*errors))))
     won = [(recs_a[k]["success"] > 0, recs_b[k]["success"] > 0) for k in keys]
     names = sorted((set(a.config) | set(b.config)) - IGNORED)
     differs = {n: (a.config.get(n), b.config.get(n)) for n in names if a.config.get(n) != b.config.get(n)}

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from mgnav.errors import ResultsError
 from mgnav import faults
 from mgnav.faults import point
@@ -267,6 +269,18 @@ def goal_localized(record: dict[str, Any]) -> float:
     return float(error is not None and error <= GOAL_NODE_NEAR_M)
 
 
+def pose_error(record: dict[str, Any]) -> float | None:
+    """Mean metres between where the agent believed it was and where it was, over the steps it had a map pose
+    (None without one). Its believed pose at step i is that of the observation before action i, the true
+    trajectory's entry i (the trajectory starts at the start position)."""
+    believed = np.asarray(record.get("estimated_trajectory") or [], dtype=np.float64).reshape(-1, 2)
+    true = np.asarray(record.get("trajectory") or [], dtype=np.float64).reshape(-1, 2)
+    steps = len(true) - 1
+    if len(believed) == 0 or len(believed) > steps:
+        return None
+    return float(np.mean(np.linalg.norm(true[steps - len(believed):steps] - believed, axis=1)))
+
+
 def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
     """Means over episodes, rates in percent as the paper's tables."""
     n = len(records)
@@ -288,6 +302,9 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
     }
     if all("goal_node_error" in r for r in records):  # older records lack it
         out[f"goal_node_within_{GOAL_NODE_NEAR_M:g}m"] = 100.0 * sum(map(goal_localized, records)) / n
+    errors = [e for e in map(pose_error, records) if e is not None]
+    if errors:
+        out["pose_error_m"] = sum(errors) / len(errors)
     timing_keys = sorted({k for r in records for k in r.get("time_s", {})})
     out["time_s_per_episode"] = {k: sum(r.get("time_s", {}).get(k, 0.0) for r in records) / n for k in timing_keys}
     return out

@@ -1,0 +1,74 @@
+"""The pose tracker's drift corrections between global updates (`PoseConfig.track_every`): how often it scan
+matches, and that it pulls a drifting belief back to the matched pose while refusing a correction too large to
+be drift."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from mgnav import frames
+from mgnav.agent.config import AgentConfig, PoseConfig
+from mgnav.agent.pose import PoseTracker
+from mgnav.agent.state import Episode
+from mgnav.errors import ConfigError
+
+
+class _Matcher:
+    """Scan matching that finds `truth` (a map pose) for every view, with a perfect score."""
+
+    def __init__(self, truth):
+        self.truth, self.calls = truth, 0
+
+    def track(self, depth, belief):
+        self.calls += 1
+        return self.truth, 1.0
+
+
+def _tracker(config: PoseConfig, truth) -> tuple[PoseTracker, _Matcher]:
+    matcher = _Matcher(truth)
+    episode = Episode()
+    episode.state.map_from_odom = (0.0, 0.0, 0.0)
+    tracker = PoseTracker(config, episode, None, matcher)
+    tracker.measured = True
+    return tracker, matcher
+
+
+def test_no_corrections_between_global_updates_by_default():
+    tracker, matcher = _tracker(PoseConfig(), (0.1, 0.0, 0.0))
+    for _ in range(20):
+        tracker.between(None, (0.0, 0.0, 0.0))
+    assert matcher.calls == 0 and tracker.episode.state.map_from_odom == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("every, calls", [(1, 12), (3, 4), (5, 2)])
+def test_corrections_come_every_track_every_steps(every, calls):
+    tracker, matcher = _tracker(PoseConfig(track_every=every), (0.0, 0.0, 0.0))
+    for _ in range(12):
+        tracker.between(None, (0.0, 0.0, 0.0))
+    assert matcher.calls == calls
+
+
+def test_a_drifted_belief_is_pulled_back_and_a_jump_is_refused():
+    odom = (2.0, 1.0, 0.0)
+    x, z, yaw = frames.compose((0.0, 0.0, 0.0), odom)
+    truth = (x + 0.1, z, yaw + math.radians(3.0))  # 0.1 m and 3 degrees from where odometry puts the robot
+    tracker, _ = _tracker(PoseConfig(track_every=1), truth)
+    errors = []
+    for _ in range(6):
+        tracker.between(None, odom)
+        belief = frames.compose(tracker.episode.state.map_from_odom, odom)
+        errors.append(math.dist(belief[:2], truth[:2]))
+    assert 0.03 < errors[0] < 0.07  # about half way (pose_blend 0.5)
+    assert errors[-1] < 0.005 and all(b < a for a, b in zip(errors, errors[1:]))
+
+    far, _ = _tracker(PoseConfig(track_every=1), (x + 0.6, z, yaw))  # 0.6 m: more than max_correction
+    far.between(None, odom)
+    assert far.episode.state.map_from_odom == (0.0, 0.0, 0.0)
+
+
+def test_track_every_is_a_flat_setting_and_checked():
+    assert AgentConfig.from_flat(track_every=2).pose.track_every == 2
+    with pytest.raises(ConfigError, match="track_every"):
+        PoseConfig(track_every=-1)
