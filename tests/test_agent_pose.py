@@ -72,3 +72,20 @@ def test_track_every_is_a_flat_setting_and_checked():
     assert AgentConfig.from_flat(track_every=2).pose.track_every == 2
     with pytest.raises(ConfigError, match="track_every"):
         PoseConfig(track_every=-1)
+
+
+def test_the_gates_widen_with_the_drift_since_the_last_correction():
+    odom = (2.0, 1.0, 0.0)
+    x, z, yaw = frames.compose((0.0, 0.0, 0.0), odom)
+    # 0.5 m and 15 degrees off: too far for exact odometry's gates (0.3 m, 10 degrees) at any time
+    truth = (x + 0.5, z, yaw + math.radians(15.0))
+    exact, _ = _tracker(PoseConfig(track_every=1), truth)
+    drifting, _ = _tracker(PoseConfig(track_every=1, drift_m=0.05, drift_deg=2.0), truth)
+    moved = []
+    for step in range(4):
+        for tracker in (exact, drifting):
+            tracker.between(None, odom)
+        moved.append(drifting.episode.state.map_from_odom != (0.0, 0.0, 0.0))
+    assert exact.episode.state.map_from_odom == (0.0, 0.0, 0.0)
+    # one step since the last correction allows 0.3 + 0.15 m: refused; two, 0.3 + 0.15 * sqrt(2) m and 18.5 degrees
+    assert moved == [False, True, True, True]

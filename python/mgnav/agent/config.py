@@ -49,12 +49,19 @@ class PoseConfig:
     max_correction: float = 0.3  # metres; a tracked pose further than this from the belief is rejected
     pose_blend: float = 0.5  # weight of a new confident pose estimate against the current belief
     track_every: int = 0  # steps between drift corrections by scan matching between global updates (0: only at
-    # global updates; 1 for odometry that drifts, as a noisy base's: a correction is only taken while the
-    # drift since the last one is small enough to tell from a wrong match)
+    # global updates; 1 for odometry that drifts, as a noisy base's)
+    drift_m: float = 0.0  # the odometry's drift per step (metres, one standard deviation; 0: exact odometry, as
+    # the built-in robot's and habitat's GPS): the correction a match may make widens by 3 x this x sqrt(steps
+    # since the last accepted correction), so a belief that drifted while no view could be matched (a blank
+    # wall) is still pulled back rather than lost for good
+    drift_deg: float = 0.0  # the same for the heading, degrees per step (the heading gate starts at 10 degrees)
 
     def __post_init__(self) -> None:
         if int(self.track_every) < 0:
             raise ConfigError(f"track_every must be 0 (only at global updates) or a positive step count, got {self.track_every!r}")
+        for name in ("drift_m", "drift_deg"):
+            if not float(getattr(self, name)) >= 0.0:
+                raise ConfigError(f"{name} must be a non-negative drift per step, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -191,7 +198,7 @@ FLAT_NAMES: dict[str, tuple[str, ...]] = {
                                    "goal_min_score", "image_goal_hops")},
     "local_goal_views": ("loop.recent_views",),
     **{n: (f"pose.{n}",) for n in ("initial_spin", "track_min_inliers", "max_correction", "pose_blend",
-                                   "track_every")},
+                                   "track_every", "drift_m", "drift_deg")},
     "spin_min_inliers": ("pose.panorama_min_inliers", "pose.first_fix_min_inliers"),  # once one setting for both
     **{n: (f"progress.{n}",) for n in ("arrive_radius", "stall_steps", "detour", "detour_steps", "detour_every")},
     "goal_stop_radius": ("last_leg.stop_radius",),

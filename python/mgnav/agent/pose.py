@@ -44,7 +44,8 @@ class PoseTracker:
         self.localizer = localizer
         self.oracle = start_pose is not None
         self.measured = False  # the belief comes from a scan match, not from a keyframe guess
-        self.steps_since = 0  # steps since the last scan-match correction
+        self.steps_since = 0  # steps since the last scan-match correction was tried
+        self.unmatched = 0  # steps since the last one was taken
         self.spin: list | None = None  # views of the initial spin while it lasts
         if start_pose is not None:
             episode.state.map_from_odom = tuple(float(v) for v in start_pose)
@@ -84,6 +85,7 @@ class PoseTracker:
             s.map_from_odom = odometry_origin(self._keyframe_pose(kf), odom)
         if self.localizer is None:
             return
+        self.unmatched += 1
         self._correct(depth, odom, first=not self.measured)
 
     def between(self, depth, odom) -> None:
@@ -91,6 +93,7 @@ class PoseTracker:
         every = self.config.track_every
         if every and self.measured and not self.oracle and self.localizer is not None:
             self.steps_since += 1
+            self.unmatched += 1
             if self.steps_since >= every:
                 self._correct(depth, odom, first=False)
 
@@ -110,11 +113,14 @@ class PoseTracker:
         if first:
             s.map_from_odom, self.measured = origin, True
             return
-        # Tracking only corrects drift: a large correction from one view is more likely a wrong match.
-        if found[1] < c.track_min_inliers or math.dist(belief[:2], found[0][:2]) > c.max_correction \
-                or abs(frames.wrap_angle(found[0][2] - belief[2])) > math.radians(10):
+        # Tracking only corrects drift: a correction larger than the drift since the last one could explain is
+        # more likely a wrong match.
+        spread = 3.0 * math.sqrt(self.unmatched)
+        if found[1] < c.track_min_inliers or math.dist(belief[:2], found[0][:2]) > c.max_correction + spread * c.drift_m \
+                or abs(frames.wrap_angle(found[0][2] - belief[2])) > math.radians(10 + spread * c.drift_deg):
             return
         s.map_from_odom = frames.blend(s.map_from_odom, origin, c.pose_blend)
+        self.unmatched = 0
 
     def _best_keyframe(self, node: int, cls: np.ndarray) -> int | None:
         graph = self.memory.graph
