@@ -67,7 +67,7 @@ class PoseTracker:
         with self.episode.timed("pose"):
             found = self.localizer.global_pose([(d, o) for _, d, o in views])
         if found is not None and found[1] >= self.config.panorama_min_inliers:
-            self.episode.state.map_from_odom, self.measured = found[0], True
+            self.episode.state.map_from_odom, self.measured, self.unmatched = found[0], True, 0
         return False
 
     def update(self, depth, node: int, odom, cls: np.ndarray) -> None:
@@ -111,7 +111,7 @@ class PoseTracker:
             return
         origin = odometry_origin(found[0], odom)
         if first:
-            s.map_from_odom, self.measured = origin, True
+            s.map_from_odom, self.measured, self.unmatched = origin, True, 0
             return
         # Tracking only corrects drift: a correction larger than the drift since the last one could explain is
         # more likely a wrong match.
