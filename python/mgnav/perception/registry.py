@@ -7,9 +7,6 @@
     random-dinov2-vitl14      ViT-L/14 with random weights (for cost measurements)
     hf:FOLDER                 a Hugging Face DINOv2 folder (save_pretrained / hub snapshot)
     classical                 HSV histogram + HOG (OpenCV), learning-free baseline
-
-Any spec followed by `+grey-world` (e.g. `compact+grey-world`) embeds grey-world colour-corrected images
-(`mgnav.perception.colour`): robust to a change of light between the tour and an episode.
 """
 
 from __future__ import annotations
@@ -20,7 +17,6 @@ import torch
 
 from mgnav.errors import ConfigError
 from mgnav.perception.classical import ClassicalEncoder
-from mgnav.perception.colour import SUFFIX, GreyWorldEncoder
 from mgnav.perception.compact import load_compact, random_compact
 from mgnav.perception.dinov2_checkpoint import load_official
 from mgnav.perception.encoder import Encoder
@@ -42,9 +38,6 @@ def load_encoder(
     ViT backends (a multiple of the patch size); `device` None picks CUDA when present."""
     if not isinstance(spec, str) or not spec:
         raise ConfigError(f"encoder spec {spec!r}: expected one of {', '.join(ENCODER_SPECS)}")
-    if spec.endswith(SUFFIX):
-        return GreyWorldEncoder(load_encoder(spec[:-len(SUFFIX)], device=device, image_size=image_size,
-                                             batch_size=batch_size))
     kind, _, arg = spec.partition(":")
     kw = {"device": device, "batch_size": batch_size}
     if kind == "classical":
