@@ -70,7 +70,7 @@ def test_a_drifted_belief_is_pulled_back_and_a_jump_is_refused():
 
 def test_track_every_is_a_flat_setting_and_checked():
     assert AgentConfig.from_flat(track_every=2).pose.track_every == 2
-    with pytest.raises(ConfigError, match="track_every"):
+    with pytest.raises(ConfigError, match="track_every -1"):
         PoseConfig(track_every=-1)
 
 
@@ -89,3 +89,23 @@ def test_the_gates_widen_with_the_drift_since_the_last_correction():
     assert exact.episode.state.map_from_odom == (0.0, 0.0, 0.0)
     # one step since the last correction allows 0.3 + 0.15 m: refused; two, 0.3 + 0.15 * sqrt(2) m and 18.5 degrees
     assert moved == [False, True, True, True]
+
+
+def test_a_tracker_that_matches_nothing_for_respin_after_steps_spins_again():
+    class Lost(_Matcher):
+        def track(self, depth, belief):
+            self.calls += 1
+            return None  # no view matches
+
+    tracker = PoseTracker(PoseConfig(track_every=1, respin_after=5), Episode(), None, Lost(None))
+    tracker.episode.state.map_from_odom, tracker.measured = (0.0, 0.0, 0.0), True
+    for step in range(4):
+        tracker.between(None, (0.0, 0.0, 0.0))
+    assert tracker.spin is None
+    tracker.between(None, (0.0, 0.0, 0.0))
+    assert tracker.spin == []  # the next steps turn in place and match a new panorama
+    never = PoseTracker(PoseConfig(track_every=1), Episode(), None, Lost(None))
+    never.episode.state.map_from_odom, never.measured = (0.0, 0.0, 0.0), True
+    for step in range(50):
+        never.between(None, (0.0, 0.0, 0.0))
+    assert never.spin is None

@@ -55,10 +55,12 @@ class PoseConfig:
     # since the last accepted correction), so a belief that drifted while no view could be matched (a blank
     # wall) is still pulled back rather than lost for good
     drift_deg: float = 0.0  # the same for the heading, degrees per step (the heading gate starts at 10 degrees)
+    respin_after: int = 0  # with `track_every`: this many steps without an accepted correction and the agent
+    # takes itself for lost and spins for a new panorama match (0: never)
 
     def __post_init__(self) -> None:
-        if int(self.track_every) < 0:
-            raise ConfigError(f"track_every must be 0 (only at global updates) or a positive step count, got {self.track_every!r}")
+        if int(self.track_every) < 0 or int(self.respin_after) < 0:
+            raise ConfigError(f"track_every {self.track_every!r} / respin_after {self.respin_after!r}: expected 0 (off) or a positive step count")
         for name in ("drift_m", "drift_deg"):
             if not float(getattr(self, name)) >= 0.0:
                 raise ConfigError(f"{name} must be a non-negative drift per step, got {getattr(self, name)!r}")
@@ -198,7 +200,7 @@ FLAT_NAMES: dict[str, tuple[str, ...]] = {
                                    "goal_min_score", "image_goal_hops")},
     "local_goal_views": ("loop.recent_views",),
     **{n: (f"pose.{n}",) for n in ("initial_spin", "track_min_inliers", "max_correction", "pose_blend",
-                                   "track_every", "drift_m", "drift_deg")},
+                                   "track_every", "drift_m", "drift_deg", "respin_after")},
     "spin_min_inliers": ("pose.panorama_min_inliers", "pose.first_fix_min_inliers"),  # once one setting for both
     **{n: (f"progress.{n}",) for n in ("arrive_radius", "stall_steps", "detour", "detour_steps", "detour_every")},
     "goal_stop_radius": ("last_leg.stop_radius",),

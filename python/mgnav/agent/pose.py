@@ -96,6 +96,9 @@ class PoseTracker:
             self.unmatched += 1
             if self.steps_since >= every:
                 self._correct(depth, odom, first=False)
+            if self.config.respin_after and self.unmatched >= self.config.respin_after:
+                self.unmatched = 0
+                self.start_spin()  # lost: the next steps turn in place for a new panorama
 
     def _correct(self, depth, odom, first: bool) -> None:
         """Scan matches the current view from the belief; the result is blended in when it is good and close
