@@ -188,3 +188,14 @@ def test_a_depth_run_of_other_heights_exports_beside_the_built_in_robots(tmp_pat
     assert (copy / "depth" / "depth.safetensors").read_bytes() == (ASSETS / "depth" / "depth.safetensors").read_bytes()
     text = (copy / "depth" / card).read_text()
     assert says in text and f"`{weights}` when shipped" in text
+
+
+def test_an_encoder_fine_tuned_from_the_shipped_weights_starts_where_they_are(tmp_path, capsys):
+    from mgnav.perception.compact import SHIPPED_WEIGHTS
+
+    assert main(["train", "encoder", *TINY["encoder"], "--init", str(SHIPPED_WEIGHTS), "--lighting", "strong",
+                 "--lr", "1e-9", "--out", str(tmp_path / "ft")]) == 0, capsys.readouterr().err
+    shipped = load_run_model("encoder", SHIPPED_WEIGHTS).module.state_dict()
+    tuned = load_run_model("encoder", tmp_path / "ft").module.state_dict()
+    # one step at a vanishing learning rate: the run starts from the shipped weights, not from scratch
+    assert max(float((shipped[k].float() - tuned[k].float()).abs().max()) for k in shipped) < 1e-2

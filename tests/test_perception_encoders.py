@@ -225,3 +225,27 @@ def test_shipped_compact_encoder_loads_and_is_small():
     assert out.cls.shape == (2, COMPACT_SPEC.embed_dim) and np.isfinite(out.cls).all()
     # trained weights differ from the untrained network of the same seed
     assert not np.allclose(out.cls, load_encoder("random-compact", device="cpu").encode(_images(2, side=128)).cls, atol=1e-2)
+
+
+def test_strong_lighting_augmentation_spans_the_hard_worlds_light():
+    from mgnav.lab.train_encoder import augment
+
+    x = torch.full((256, 3, 16, 16), 0.5)
+    g = torch.Generator().manual_seed(0)
+    mild = augment(x, g, "mild").mean(dim=(1, 2, 3))
+    strong = augment(x, torch.Generator().manual_seed(0), "strong")
+    means = strong.mean(dim=(1, 2, 3))
+    assert strong.min() >= 0 and strong.max() <= 1
+    assert means.std() > 2 * mild.std()  # exposure 0.6-1.4 and gamma against brightness +-20 %
+    channel_spread = strong.mean(dim=(2, 3)).std(dim=1)  # colour casts: channels move apart
+    assert channel_spread.mean() > 0.02
+
+
+def test_fine_tuning_starts_from_the_given_weights_and_checks_them(tmp_path):
+    from mgnav.errors import ConfigError
+    from mgnav.lab.train_encoder import TrainConfig
+
+    with pytest.raises(ConfigError, match="--init"):
+        TrainConfig(init=str(tmp_path / "missing.safetensors"))
+    with pytest.raises(ConfigError, match="--lighting"):
+        TrainConfig(lighting="dark")

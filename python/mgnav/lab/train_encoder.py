@@ -13,6 +13,7 @@ import argparse
 import math
 import time
 from dataclasses import asdict, dataclass, replace
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -57,6 +58,9 @@ class TrainConfig:
     checkpoint_every: int = 20
     stem: str = "conv"  # the compact ViT's patch embedding: "conv" (default) or "patch" (DINOv2's linear one)
     grey_zone: bool = True  # leave close-but-not-positive pairs out of the loss
+    lighting: str = "mild"  # photometric augmentation: "mild" (brightness, contrast, +-5 % per channel) or
+    # "strong" (the hard world's range of light: exposure 0.6-1.4, gamma 0.8-1.25, casts of 10 % per channel)
+    init: str = ""  # a compact encoder's weights to start from (fine-tuning; "" trains from scratch)
 
     def __post_init__(self) -> None:
         train = parse_train_seeds(self.scene_seeds)
@@ -66,6 +70,10 @@ class TrainConfig:
                               "validation scenes are held out of training")
         if self.batch_places > self.places or self.batch_scenes > len(train):
             raise ConfigError(f"batch of {self.batch_scenes} scenes x {self.batch_places} places exceeds the data ({len(train)} x {self.places})")
+        if self.lighting not in LIGHTING:
+            raise ConfigError(f"--lighting {self.lighting!r}: expected one of {', '.join(LIGHTING)}")
+        if self.init and not Path(self.init).is_file():
+            raise ConfigError(f"--init {self.init!r}: no such weights file")
         if self.stem not in ("conv", "patch"):
             raise ConfigError(f"--stem {self.stem!r}: expected 'conv' or 'patch'")
         if self.steps <= 0 or self.lr <= 0 or self.temperature <= 0:
@@ -83,6 +91,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument("--" + name.replace("_", "-"), type=float, default=getattr(d, name))
     p.add_argument("--stem", choices=("conv", "patch"), default=d.stem, help="patch embedding of the compact ViT")
     p.add_argument("--no-grey-zone", dest="grey_zone", action="store_false", help="push every non-positive pair apart")
+    p.add_argument("--lighting", choices=LIGHTING, default=d.lighting, help="photometric augmentation: mild "
+                   "(default) or strong (the hard world's range of exposure, gamma and colour casts)")
+    p.add_argument("--init", default=d.init, metavar="WEIGHTS", help="start from these compact weights (e.g. the "
+                   "shipped assets/encoder/compact.safetensors) instead of from scratch")
     p.add_argument("--max-minutes", type=float, default=None, help="stop (and write the model) after this much training wall time")
 
 
@@ -100,7 +112,10 @@ def sample_batch(frames: PlaceFrames, by_scene: dict[int, np.ndarray], cfg: Trai
     return np.array(idx)
 
 
-def augment(x: torch.Tensor, g: torch.Generator) -> torch.Tensor:
+LIGHTING = ("mild", "strong")
+
+
+def augment(x: torch.Tensor, g: torch.Generator, lighting: str = "mild") -> torch.Tensor:
     """Random crops (scale 0.8-1, small shifts) and photometric jitter on a float batch in [0, 1]."""
     b = len(x)
     scale = 0.8 + 0.2 * torch.rand(b, generator=g)
@@ -114,14 +129,19 @@ def augment(x: torch.Tensor, g: torch.Generator) -> torch.Tensor:
     contrast = 0.8 + 0.4 * torch.rand(b, 1, 1, 1, generator=g)
     gain = 0.95 + 0.1 * torch.rand(b, 3, 1, 1, generator=g)
     mean = x.mean(dim=(1, 2, 3), keepdim=True)
-    return ((x - mean) * contrast + mean).mul(bright * gain).clamp(0, 1)
+    if lighting == "mild":
+        return ((x - mean) * contrast + mean).mul(bright * gain).clamp(0, 1)
+    exposure = torch.exp(math.log(0.6) + math.log(1.4 / 0.6) * torch.rand(b, 1, 1, 1, generator=g))
+    cast = (1.0 + 0.1 * torch.randn(b, 3, 1, 1, generator=g)).clamp(0.5, 1.5)
+    gamma = 0.8 + 0.45 * torch.rand(b, 1, 1, 1, generator=g)
+    return ((x - mean) * contrast + mean).mul(exposure * cast).clamp(0, 1).pow(gamma)
 
 
-def prepare(rgb: np.ndarray, size: int, g: torch.Generator | None) -> torch.Tensor:
+def prepare(rgb: np.ndarray, size: int, g: torch.Generator | None, lighting: str = "mild") -> torch.Tensor:
     x = torch.from_numpy(rgb).permute(0, 3, 1, 2).float().div(255)
     x = F.interpolate(x, size=(size, size), mode="bilinear", antialias=True, align_corners=False)
     if g is not None:
-        x = augment(x, g)
+        x = augment(x, g, lighting)
     m = torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1)
     s = torch.tensor(IMAGENET_STD).view(1, 3, 1, 1)
     return (x - m) / s
@@ -200,6 +220,13 @@ def run(args: argparse.Namespace) -> int:
 
     torch.manual_seed(cfg.seed)
     model = build_vit(spec).to(device)
+    if cfg.init:
+        from mgnav.perception.compact import load_compact
+
+        start = load_compact(cfg.init, device="cpu")
+        if start.spec != spec:
+            raise ConfigError(f"--init {cfg.init}: a {start.spec.stem} encoder, this run trains {spec.stem}")
+        model.load_state_dict(start.module.state_dict())
     decay = [p for n, p in model.named_parameters() if p.ndim >= 2 and "pos_embed" not in n]
     no_decay = [p for n, p in model.named_parameters() if not (p.ndim >= 2 and "pos_embed" not in n)]
     opt = torch.optim.AdamW([{"params": decay, "weight_decay": cfg.weight_decay}, {"params": no_decay, "weight_decay": 0.0}], lr=cfg.lr)
@@ -215,7 +242,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         r0 = place_recall_at_1(embed(model, val.rgb, size, device=device), val, rule)
         state["history"].append({"step": 0, "val_recall_at_1": r0})
-        print(f"untrained: validation place recall@1 = {100 * r0:.1f}%")
+        print(f"{'from --init' if cfg.init else 'untrained'}: validation place recall@1 = {100 * r0:.1f}%")
 
     def save_checkpoint() -> None:
         save_train_state(run_dir.state, {"config": asdict(cfg), "model": model.state_dict(),
@@ -235,7 +262,7 @@ def run(args: argparse.Namespace) -> int:
         pose = (train.positions[idx], train.yaws[idx], train.scene[idx])
         positive = torch.from_numpy(rule.mask(*pose)).to(device)
         ignore = torch.from_numpy(rule.ignore_mask(*pose)).to(device) if cfg.grey_zone else None
-        z = F.normalize(model.forward_features(prepare(train.rgb[idx], size, g).to(device))[:, 0], dim=-1)
+        z = F.normalize(model.forward_features(prepare(train.rgb[idx], size, g, cfg.lighting).to(device))[:, 0], dim=-1)
         loss = multi_positive_infonce(z, positive, cfg.temperature, ignore)
         for group in opt.param_groups:
             group["lr"] = lr_at(state["step"], cfg)
