@@ -66,3 +66,17 @@ def test_scene_recall_counts_hits_per_encoder_mode_and_query_set(tmp_path):
     total.add(res)
     key = (encoders[0].name, "hybrid", "observation")
     assert total.totals[key] == 24 and total.recall(key) == res.recall(key)
+
+
+def test_relit_queries_change_only_their_pixels_each_under_its_own_light():
+    from mgnav.lab.recall import relit
+    from mgnav.sim.profile import HARD
+
+    tour = _CorridorTour()
+    queries = Queries(rgb=np.stack(tour._images[:6]), instance=np.stack(tour._ids[:6]),
+                      positions=tour.positions[:6], yaws=np.zeros(6))
+    lit = relit(queries, HARD.lighting, np.random.default_rng(0), 6)
+    assert lit.rgb.shape == queries.rgb.shape and lit.rgb.dtype == np.uint8
+    assert np.array_equal(lit.positions, queries.positions) and np.array_equal(lit.instance, queries.instance)
+    ratio = lit.rgb.reshape(6, -1).astype(float).mean(1) / np.maximum(queries.rgb.reshape(6, -1).mean(1), 1)
+    assert not np.allclose(lit.rgb, queries.rgb) and np.ptp(ratio) > 0.05  # each its own exposure

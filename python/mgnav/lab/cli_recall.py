@@ -17,7 +17,7 @@ from tqdm import tqdm
 
 from mgnav.errors import ConfigError
 from mgnav.io_utils import atomic_write_json
-from mgnav.lab.recall import MODES, SceneResult, goal_queries, observation_queries, scene_recall
+from mgnav.lab.recall import MODES, SceneResult, goal_queries, observation_queries, relit, scene_recall
 
 HELP = "localization recall@1 of encoders x retrieval modes on evaluation scenes"
 
@@ -47,6 +47,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--segmenter-seed", type=int, default=0)
     p.add_argument("--out", default="runs/recall", help="folder for recall.json and the tour embedding cache")
     p.add_argument("--threads", type=int, default=None)
+    p.add_argument("--world", default="default", metavar="default|hard|FILE", help="the world profile whose "
+                   "lighting the query images are taken under (the tour keeps the scene's own light; default: none)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
 
     from mgnav.perception import GroundTruthSegmenter, RealismProfile, load_encoder
     from mgnav.sim import CATEGORIES, World, generate_scene
+    from mgnav.sim.profile import WorldProfile
     from mgnav.sim.tour import Tour, record_tour
     from mgnav.smg import SmgConfig
 
@@ -63,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     if not modes or set(modes) - set(MODES):
         raise ConfigError(f"--modes {args.modes!r}: expected a comma list of {MODES}")
+    lighting = WorldProfile.resolve(args.world).lighting
     specs = [s.strip() for s in args.encoders.split(",") if s.strip()]
     encoders = [load_encoder(s) for s in specs]
     smg_config = SmgConfig(spacing=args.spacing, radius=args.radius)
@@ -78,12 +82,15 @@ def run(args: argparse.Namespace) -> int:
             rng = np.random.default_rng([args.seed, seed])
             queries = {"observation": observation_queries(world, args.queries, rng),
                        "goal": goal_queries(world, args.goals, rng)}
+            if lighting.enabled():
+                queries = {k: relit(q, lighting, np.random.default_rng([args.seed, seed, i]), len(world.instance_categories))
+                           for i, (k, q) in enumerate(queries.items())}
             result = scene_recall(tour, queries, encoders, segmenter, smg_config, modes, cache_dir=out / "cache")
         per_scene[seed] = {"|".join(k): [result.hits[k], result.totals[k]] for k in result.hits}
         total.add(result)
     rows = []
     print(f"\nlocalization recall@1 on scenes {args.scene_seeds} (d={args.spacing}, r={args.radius}; "
-          f"segmenter: ground truth, default realism profile)")
+          f"segmenter: ground truth, default realism profile; queries under the light of world {args.world!r})")
     print("| encoder | mode | observations R@1 | goal images R@1 | nodes |")
     print("|---|---|---|---|---|")
     for enc in encoders:

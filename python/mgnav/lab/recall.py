@@ -87,6 +87,13 @@ def _stack(frames: list[dict], views: list[tuple[np.ndarray, float]]) -> Queries
     )
 
 
+def relit(queries: Queries, lighting, rng: np.random.Generator, num_instances: int) -> Queries:
+    """The same queries, each under its own draw of `lighting` (a `mgnav.sim.photometric.LightingChange`), as an
+    episode of a world profile sees them against a tour taken under the scene's own light."""
+    rgb = np.stack([lighting.draw(rng, num_instances).apply(im, ins) for im, ins in zip(queries.rgb, queries.instance)])
+    return Queries(rgb, queries.instance, queries.positions, queries.yaws)
+
+
 def correct_nodes(node_positions: np.ndarray, cameras: np.ndarray, radius: float) -> np.ndarray:
     """Bool (Q, N): node n is correct for query q when its centre lies within `radius` of the camera on the
     floor plane, or when it is the nearest node and no centre is that close."""
