@@ -82,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
             rng = np.random.default_rng([args.seed, seed])
             queries = {"observation": observation_queries(world, args.queries, rng),
                        "goal": goal_queries(world, args.goals, rng)}
-            if lighting.enabled():
+            if lighting.enabled:
                 queries = {k: relit(q, lighting, np.random.default_rng([args.seed, seed, i]), len(world.instance_categories))
                            for i, (k, q) in enumerate(queries.items())}
             result = scene_recall(tour, queries, encoders, segmenter, smg_config, modes, cache_dir=out / "cache")
