@@ -63,7 +63,7 @@ def test_a_drifted_belief_is_pulled_back_and_a_jump_is_refused():
     assert 0.03 < errors[0] < 0.07  # about half way (pose_blend 0.5)
     assert errors[-1] < 0.005 and all(b < a for a, b in zip(errors, errors[1:]))
 
-    far, _ = _tracker(PoseConfig(track_every=1), (x + 0.6, z, yaw))  # 0.6 m: more than max_correction
+    far, _ = _tracker(PoseConfig(track_every=1, detect_drift=False), (x + 0.6, z, yaw))  # more than max_correction
     far.between(None, odom)
     assert far.episode.state.map_from_odom == (0.0, 0.0, 0.0)
 
@@ -79,8 +79,8 @@ def test_the_gates_widen_with_the_drift_since_the_last_correction():
     x, z, yaw = frames.compose((0.0, 0.0, 0.0), odom)
     # 0.5 m and 15 degrees off: too far for exact odometry's gates (0.3 m, 10 degrees) at any time
     truth = (x + 0.5, z, yaw + math.radians(15.0))
-    exact, _ = _tracker(PoseConfig(track_every=1), truth)
-    drifting, _ = _tracker(PoseConfig(track_every=1, drift_m=0.05, drift_deg=2.0), truth)
+    exact, _ = _tracker(PoseConfig(track_every=1, detect_drift=False), truth)
+    drifting, _ = _tracker(PoseConfig(track_every=1, drift_m=0.05, drift_deg=2.0, detect_drift=False), truth)
     moved = []
     for step in range(4):
         for tracker in (exact, drifting):
@@ -109,3 +109,20 @@ def test_a_tracker_that_matches_nothing_for_respin_after_steps_spins_again():
     for step in range(50):
         never.between(None, (0.0, 0.0, 0.0))
     assert never.spin is None
+
+
+def test_a_confident_match_far_from_exact_odometry_switches_drift_tracking_on():
+    odom = (2.0, 1.0, 0.0)
+    x, z, yaw = frames.compose((0.0, 0.0, 0.0), odom)
+    near, _ = _tracker(PoseConfig(), (x + 0.05, z, yaw))  # 5 cm: what exact odometry's matches show
+    near.update(None, 0, odom, None)
+    assert near.config == PoseConfig()
+    far, _ = _tracker(PoseConfig(), (x + 0.4, z, yaw))
+    far.update(None, 0, odom, None)
+    assert (far.config.track_every, far.config.drift_m, far.config.drift_deg, far.config.respin_after) == (1, 0.08, 4.5, 30)
+    own, _ = _tracker(PoseConfig(respin_after=50), (x, z, yaw + math.radians(8)))  # a user's value stays
+    own.update(None, 0, odom, None)
+    assert own.config.respin_after == 50 and own.config.track_every == 1
+    off, _ = _tracker(PoseConfig(detect_drift=False), (x + 0.4, z, yaw))
+    off.update(None, 0, odom, None)
+    assert off.config == PoseConfig(detect_drift=False)

@@ -57,6 +57,8 @@ class PoseConfig:
     drift_deg: float = 0.0  # the same for the heading, degrees per step (the heading gate starts at 10 degrees)
     respin_after: int = 0  # with `track_every`: this many steps without an accepted correction and the agent
     # takes itself for lost and spins for a new panorama match (0: never)
+    detect_drift: bool = True  # a confident scan match that moves the belief by more than exact odometry can
+    # explain switches the four settings above, where they are off, to `DRIFTING` for the rest of the episode
 
     def __post_init__(self) -> None:
         if int(self.track_every) < 0 or int(self.respin_after) < 0:
@@ -64,6 +66,11 @@ class PoseConfig:
         for name in ("drift_m", "drift_deg"):
             if not float(getattr(self, name)) >= 0.0:
                 raise ConfigError(f"{name} must be a non-negative drift per step, got {getattr(self, name)!r}")
+
+
+# Drift tracking for a base as noisy as LoCoBot's (habitat-lab's default noise model: about 0.08 m and 4.6
+# degrees, one std, per forward step); what `PoseConfig.detect_drift` switches on.
+DRIFTING = {"track_every": 1, "drift_m": 0.08, "drift_deg": 4.5, "respin_after": 30}
 
 
 @dataclass(frozen=True)
@@ -200,7 +207,8 @@ FLAT_NAMES: dict[str, tuple[str, ...]] = {
                                    "goal_min_score", "image_goal_hops")},
     "local_goal_views": ("loop.recent_views",),
     **{n: (f"pose.{n}",) for n in ("initial_spin", "track_min_inliers", "max_correction", "pose_blend",
-                                   "track_every", "drift_m", "drift_deg", "respin_after")},
+                                   "track_every", "drift_m", "drift_deg", "respin_after",
+                                   "detect_drift")},
     "spin_min_inliers": ("pose.panorama_min_inliers", "pose.first_fix_min_inliers"),  # once one setting for both
     **{n: (f"progress.{n}",) for n in ("arrive_radius", "stall_steps", "detour", "detour_steps", "detour_every")},
     "goal_stop_radius": ("last_leg.stop_radius",),

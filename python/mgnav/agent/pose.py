@@ -5,16 +5,23 @@ keyframe of the localized node, then refined at each global update by scan match
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
 import numpy as np
 
 from mgnav import frames
-from mgnav.agent.config import PoseConfig
+from mgnav.agent.config import DRIFTING, PoseConfig
 from mgnav.agent.state import Episode
 from mgnav.embodiment import DEFAULT, Embodiment
 from mgnav.errors import InvalidInputError
+
+
+# A confident scan match this far from a belief kept on exact odometry means the odometry drifts: exact
+# odometry's corrections stay within 2-3 cm (the built-in world's mean pose error is 1-4 cm).
+DRIFT_SEEN_M = 0.15
+DRIFT_SEEN_DEG = 5.0
 
 
 def odometry_pose(observation: dict[str, Any]) -> tuple[float, float, float]:
@@ -116,14 +123,25 @@ class PoseTracker:
         if first:
             s.map_from_odom, self.measured, self.unmatched = origin, True, 0
             return
+        moved = math.dist(belief[:2], found[0][:2])
+        turned = abs(math.degrees(frames.wrap_angle(found[0][2] - belief[2])))
+        if found[1] >= c.track_min_inliers and (moved > DRIFT_SEEN_M or turned > DRIFT_SEEN_DEG):
+            self._odometry_drifts()
         # Tracking only corrects drift: a correction larger than the drift since the last one could explain is
         # more likely a wrong match.
         spread = 3.0 * math.sqrt(self.unmatched)
-        if found[1] < c.track_min_inliers or math.dist(belief[:2], found[0][:2]) > c.max_correction + spread * c.drift_m \
-                or abs(frames.wrap_angle(found[0][2] - belief[2])) > math.radians(10 + spread * c.drift_deg):
+        if found[1] < c.track_min_inliers or moved > c.max_correction + spread * c.drift_m \
+                or turned > 10 + spread * c.drift_deg:
             return
         s.map_from_odom = frames.blend(s.map_from_odom, origin, c.pose_blend)
         self.unmatched = 0
+
+    def _odometry_drifts(self) -> None:
+        """Drift tracking from now on (`DRIFTING` for each of its settings that is off), when allowed."""
+        c = self.config
+        if c.detect_drift:
+            self.config = dataclasses.replace(c, detect_drift=False, **{
+                k: v for k, v in DRIFTING.items() if not getattr(c, k)})
 
     def _best_keyframe(self, node: int, cls: np.ndarray) -> int | None:
         graph = self.memory.graph
