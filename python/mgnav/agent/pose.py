@@ -1,7 +1,9 @@
 """Where the agent is on the map. The agent reads only GPS and compass (odometry from the episode start); node
 positions live in the tour's map frame, so it keeps the map pose of its odometry origin: measured by matching a
 panorama (the views of an initial spin in place) against the tour's scan map, else guessed from the best
-keyframe of the localized node, then refined at each global update by scan matching the current view."""
+keyframe of the localized node, then refined at each global update by scan matching the current view. On
+odometry that drifts (told by `PoseConfig`, or noticed: `detect_drift`) it is corrected every step, with gates
+as wide as the drift since the last correction, and a tracker that matches nothing for long spins again."""
 
 from __future__ import annotations
 
