@@ -309,8 +309,9 @@ def run(args: argparse.Namespace) -> int:
 def _card(args: argparse.Namespace, m: dict) -> str:
     return f"""# Compact encoder (`load_encoder("compact")`)
 
-A DINOv2-style ViT trained by this project from scratch on its own simulator for place recognition; its CLS
-token is the keyframe descriptor of the SMG. Written by `mgnav train encoder`.
+A DINOv2-style ViT {f"fine-tuned from `{args.init}`" if args.init else "trained by this project from scratch"} on the project's simulator for place
+recognition ({args.lighting} lighting augmentation); its CLS token is the keyframe descriptor of the SMG.
+Written by `mgnav train encoder`.
 
 - Command: `{command_of(args, "encoder")}`
 - Seed: {args.seed}; {m['steps_done']} steps; {m['train_wall_s'] / 60:.1f} min of training wall time.
