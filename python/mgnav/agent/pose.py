@@ -95,23 +95,23 @@ class PoseTracker:
         if self.localizer is None:
             return
         self.unmatched += 1
-        self._correct(depth, odom, first=not self.measured)
+        self._correct(depth, odom)
 
     def between(self, depth, odom) -> None:
         """A drift correction between global updates, every `track_every` steps (none when 0)."""
         every = self.config.track_every
-        if every and self.measured and not self.oracle and self.localizer is not None:
+        if every and self.measured:  # measured: the localizer placed the belief (never with an oracle's pose)
             self.steps_since += 1
             self.unmatched += 1
             if self.steps_since >= every:
-                self._correct(depth, odom, first=False)
+                self._correct(depth, odom)
             if self.config.respin_after and self.unmatched >= self.config.respin_after:
                 self.unmatched = 0
                 self.start_spin()  # lost: the next steps turn in place for a new panorama
 
-    def _correct(self, depth, odom, first: bool) -> None:
+    def _correct(self, depth, odom) -> None:
         """Scan matches the current view from the belief; the result is blended in when it is good and close
-        to the belief (drift is small between corrections). `first`: it replaces a keyframe guess instead."""
+        to the belief (drift is small between corrections), or replaces a belief that is a keyframe guess."""
         from mgnav.scan_match import odometry_origin
 
         s, c = self.episode.state, self.config
@@ -122,7 +122,7 @@ class PoseTracker:
         if found is None or found[1] < c.first_fix_min_inliers:
             return
         origin = odometry_origin(found[0], odom)
-        if first:
+        if not self.measured:
             s.map_from_odom, self.measured, self.unmatched = origin, True, 0
             return
         moved = math.dist(belief[:2], found[0][:2])
