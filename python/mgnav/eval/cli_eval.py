@@ -33,6 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy-every", type=int, default=1, metavar="N",
                         help="call the policy every N steps (the paper's T_l), tracking its last trajectory in "
                              "between (default 1: every step)")
+    parser.add_argument("--policy-samples", type=int, default=16, metavar="K",
+                        help="trajectories the policy samples and scores each call (default 16, as trained and "
+                             "calibrated): fewer make a call cheaper")
     parser.add_argument("--agent-set", action="append", default=[], metavar="NAME=VALUE",
                         help="one of the agent's settings by its flat name (mgnav.agent.FLAT_NAMES), e.g. "
                              "object_min_similarity=0.7; repeat for more. Stored in config.json: another value is "
@@ -130,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
         depth_model=args.depth_model,
         denoise_steps=args.denoise_steps,
         policy_every=args.policy_every,
+        policy_samples=args.policy_samples,
         seed=args.seed,
         episodes_file=args.episodes_file,
         max_steps=args.max_steps,

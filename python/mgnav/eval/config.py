@@ -44,6 +44,7 @@ class EvalConfig:
     depth_model: str = "shipped"  # the goal-depth network: "shipped" or a `mgnav train depth` run folder / weights file
     denoise_steps: int | None = None  # the policy's DDIM steps; None: all its training steps of DDPM, as trained
     policy_every: int = 1  # T_l: steps between policy calls (the last trajectory is tracked in between)
+    policy_samples: int = 16  # K: trajectories the policy samples and scores a call
     resolution: int = DEFAULT.depth_width
     max_steps: int | None = None  # None: the embodiment's step limit (config.json stores the resolved value)
     localization: str = "visual"  # "visual": retrieval + scan matching; "start-pose": the start pose on the map is given
@@ -121,6 +122,8 @@ class EvalConfig:
             raise ConfigError(f"--denoise-steps must be 1 or more, got {self.denoise_steps}")
         if not 1 <= self.policy_every <= 100:
             raise ConfigError(f"--policy-every must be within [1, 100] steps, got {self.policy_every}")
+        if not 1 <= self.policy_samples <= 256:
+            raise ConfigError(f"--policy-samples must be within [1, 256] trajectories, got {self.policy_samples}")
         own = sorted(set(self.agent) & set(OWN_FIELDS))
         if own:
             raise ConfigError(f"agent setting(s) {', '.join(own)} have their own options: "
@@ -196,6 +199,8 @@ class EvalConfig:
             del d["denoise_steps"]  # nor folders written before --denoise-steps
         if d["policy_every"] == 1:
             del d["policy_every"]  # nor before --policy-every
+        if d["policy_samples"] == 16:
+            del d["policy_samples"]  # nor before --policy-samples
         if not d["agent"]:
             del d["agent"]  # nor folders written before --agent-set
         if d["tour_robot"] == "builtin":

@@ -43,7 +43,7 @@ class EpisodeWorker:
             adapter = self.config.variant != "no-adapter"
             path = None if self.config.policy == "shipped" else self.config.policy
             self._policy = load_policy(path, adapter=adapter, geometry=load_geometry() if adapter else None,
-                                       denoise_steps=self.config.denoise_steps)
+                                       denoise_steps=self.config.denoise_steps, samples=self.config.policy_samples)
         return self._policy
 
     def setup(self, seed: int) -> SceneSetup:
