@@ -456,3 +456,48 @@ def test_a_registered_last_leg_is_chosen_by_name_and_state_lives_in_the_episode(
     assert set(vars(agent)) == before, "reset and act create no attributes on the agent"
     agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
     assert agent.episode is not first and agent.state.relocalizations == 0 and agent.episode.steps == 0
+
+
+def test_a_view_asked_for_one_category_embeds_only_that_category_and_skips_the_encoder_without_one(scene):
+    world, memory, encoder, segmenter, episodes, _ = scene
+
+    class Counting:
+        """The scene's encoder, counting the images it is handed."""
+        name, dim = encoder.name, encoder.dim
+        input_size = getattr(encoder, "input_size", (112, 112))
+
+        def __init__(self):
+            self.images = 0
+
+        def encode(self, images):
+            self.images += len(images)
+            return encoder.encode(images)
+
+    counting = Counting()
+    agent = MGNavAgent(memory, encoder, StraightPolicy(), segmenter=segmenter, object_embedder=ObjectEmbedder(counting))
+    env = NavEnv(task="instance-imagenav", scene_seeds=(1000,), resolution=64)
+    ep = generate_episodes("instance-imagenav", [world], 1, seed=0, progress=False)[0]
+    obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
+    agent.reset(obs["instance_imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+    rgb, ids = obs["rgb"], obs["instance"]
+    agent.episode.steps += 1  # a step of its own: nothing cached from reset
+    counting.images = 0
+    instances, cats, embs = agent.view_objects(rgb, ids)
+    assert len(instances) >= 2 and len(set(cats.tolist())) >= 2, "the start view should show two categories"
+    assert counting.images == len(instances) + 1  # the crops and the whole image
+    category = int(cats[0])
+    kept = np.flatnonzero(cats == category)
+    agent.episode.steps += 1
+    counting.images = 0
+    instances_c, cats_c, embs_c = agent.view_objects(rgb, ids, category=category)
+    assert counting.images == len(kept) + 1 and (cats_c == category).all()
+    np.testing.assert_array_equal(embs_c, embs[kept])
+    assert all((a.mask == instances[k].mask).all() for a, k in zip(instances_c, kept))
+    agent.episode.steps += 1
+    counting.images = 0
+    absent = int(np.max(world.instance_categories)) + 1
+    instances_a, cats_a, _ = agent.view_objects(rgb, ids, category=absent)
+    assert counting.images == 0 and instances_a == [] and cats_a.size == 0
+    # the step's full answer serves a question for one category; a one-category answer does not serve all
+    assert agent.view_objects(rgb, ids)[1].size == len(instances) and counting.images == len(instances) + 1
+    assert agent.view_objects(rgb, ids, category=absent)[1].size == len(instances)

@@ -200,7 +200,8 @@ class ObjectWatch(NoLastLeg, _Approach):
         c, s = self.config.object, self.episode.state
         # the masks are the RGB camera's: depth seen through it
         depth = self.agent.frames.depth_on_rgb(depth)
-        sighting = self.goal.find(*self.agent.view_objects(rgb, instance_ids), depth, self.agent.view.rgb_hfov)
+        objects = self.agent.view_objects(rgb, instance_ids, category=self.goal.category)
+        sighting = self.goal.find(*objects, depth, self.agent.view.rgb_hfov)
         self.watched += 1
         if sighting is not None and sighting.distance <= c.approach_range and s.map_pose is not None \
                 and (self.best is None or sighting.similarity > self.best[0]):

@@ -260,18 +260,23 @@ class MGNavAgent:
         ep.last_cls = cls
         return cls, objects
 
-    def view_objects(self, rgb: np.ndarray, instance_ids, patches=None):
-        """(instances, categories, embeddings) of the current view, computed at most once per step."""
+    def view_objects(self, rgb: np.ndarray, instance_ids, patches=None, category: int | None = None):
+        """(instances, categories, embeddings) of the current view, computed at most once per step.
+
+        `category` asks for that category's instances only (all a goal-object watch compares): the others are
+        not embedded, and a view without one costs no encoder pass. A step's full answer serves it too."""
         ep = self.episode
-        if ep.seen is not None and ep.seen[0] == ep.steps:
-            return ep.seen[1]
+        if ep.seen is not None and ep.seen[0] == ep.steps and ep.seen[1] in (None, category):
+            return ep.seen[2]
         with ep.timed("encoder"):
             instances, cats, embs = [], np.zeros(0, np.int32), np.zeros((0, 1), np.float32)
             if self.segmenter is not None and self.object_embedder is not None:
                 instances = self.segmenter.segment(rgb, instance_ids)
+                if category is not None:
+                    instances = [inst for inst in instances if inst.category == category]
                 cats, embs = self.object_embedder.embed(rgb, instances, patches=patches)
-        ep.seen = (ep.steps, (instances, cats, embs))
-        return ep.seen[1]
+        ep.seen = (ep.steps, category, (instances, cats, embs))
+        return ep.seen[2]
 
     def _localize(self, cls, objects):
         with self.episode.timed("retrieval"):

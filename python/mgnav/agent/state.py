@@ -65,7 +65,7 @@ class Episode:
     last_odom: tuple[float, float, float] | None = None
     escape: list[int] = field(default_factory=list)  # actions still to take to leave a wall (MGNavAgent._bumped)
     escape_turn: int | None = None  # the way this run of blocked steps turns; None once a step moved
-    seen: tuple[int, Any] | None = None  # (step, objects of that step's view)
+    seen: tuple[int, int | None, Any] | None = None  # (step, category asked or None: all, objects of that view)
     last_cls: np.ndarray | None = None  # CLS embedding of the last described view
     approaching: bool = False  # driving a hop to a recognised goal, past the graph
     pose: PoseTracker | None = None
