@@ -105,6 +105,22 @@ def test_policy_speed_settings_are_part_of_the_run_only_when_set():
     assert fewer.agent_config().loop.t_local == 2
 
 
+def test_the_policy_sample_counts_are_recorded_and_older_folders_read_as_16_in_both_modes(tmp_path, capsys):
+    from mgnav.eval.cli_eval import _sample_counts
+    from mgnav.eval.config import EvalConfig
+
+    assert EvalConfig().to_json()["policy_samples"] == [8, 16]
+    assert EvalConfig.from_json({}).policy_samples == (16, 16)  # written before --policy-samples
+    assert EvalConfig.from_json({"policy_samples": 8}).policy_samples == (8, 8)
+    assert "policy_samples" not in EvalConfig(policy_samples=(16, 16)).to_json()  # the same run as those
+    assert EvalConfig.from_json(EvalConfig().to_json()) == EvalConfig()
+    assert _sample_counts("4") == (4, 4) and _sample_counts("8,16") == (8, 16)
+    assert main(["eval", "--policy-samples", "8,16,32", "--out", str(tmp_path / "r")]) == 2
+    assert "expected K or POINT,IMAGE counts" in capsys.readouterr().err
+    assert main(["eval", "--policy-samples", "0,16", "--out", str(tmp_path / "r")]) == 2
+    assert "--policy-samples must be two counts (point-goal, image-goal) within [1, 256]" in capsys.readouterr().err
+
+
 def test_agent_settings_by_flat_name_reach_the_agent_and_the_folder(tmp_path, capsys):
     from mgnav.eval.cli_eval import parse_agent_settings
     from mgnav.eval.config import EvalConfig

@@ -59,6 +59,19 @@ def test_pointgoal_step_shapes_and_determinism_after_reset():
     assert not np.array_equal(b.samples, c.samples)
 
 
+def test_each_mode_draws_its_own_number_of_samples():
+    torch.manual_seed(0)
+    policy = NavPolicy(NavDPNetwork(TINY), geometry=FakeGeometry(), samples=(3, 5))
+    rgb, depth = obs()
+    assert policy.pointgoal(rgb, depth, np.array([2.0, -0.5])).samples.shape[0] == 3
+    assert policy.imagegoal(rgb, depth, obs(1)[0]).samples.shape[0] == 5
+    assert policy.nogoal(rgb, depth).samples.shape[0] == 5
+    assert make_policy().samples == (5, 5)  # one count serves every mode
+    for bad in (0, (3,), (3, 0), (3, 2.5)):
+        with pytest.raises(InvalidInputError, match="samples must be an int >= 1 or"):
+            NavPolicy(policy.network, geometry=FakeGeometry(), samples=bad)
+
+
 def test_imagegoal_runs_geometry_and_reports_stop_probability():
     policy = make_policy()
     rgb, depth = obs()

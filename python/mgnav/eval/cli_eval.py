@@ -33,9 +33,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--policy-every", type=int, default=1, metavar="N",
                         help="call the policy every N steps (the paper's T_l), tracking its last trajectory in "
                              "between (default 1: every step)")
-    parser.add_argument("--policy-samples", type=int, default=16, metavar="K",
-                        help="trajectories the policy samples and scores each call (default 16, as trained and "
-                             "calibrated): fewer make a call cheaper")
+    parser.add_argument("--policy-samples", type=_sample_counts, default=(8, 16), metavar="K|POINT,IMAGE",
+                        help="trajectories the policy samples and scores a call: one count for both modes, or the "
+                             "point-goal and image-goal counts (default 8,16)")
     parser.add_argument("--agent-set", action="append", default=[], metavar="NAME=VALUE",
                         help="one of the agent's settings by its flat name (mgnav.agent.FLAT_NAMES), e.g. "
                              "object_min_similarity=0.7; repeat for more. Stored in config.json: another value is "
@@ -83,6 +83,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "invents, merges, splits and confuses, lighting and paint changed after the tour; or a "
                              "JSON file of a profile")
     parser.add_argument("--no-progress", action="store_true")
+
+
+def _sample_counts(text: str) -> tuple[int, int]:
+    """`K` (both modes) or `POINT,IMAGE` -> (point-goal K, image-goal K); the range is EvalConfig's check."""
+    parts = text.split(",")
+    try:
+        counts = tuple(int(p) for p in parts)
+    except ValueError:
+        counts = ()
+    if len(counts) not in (1, 2):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected K or POINT,IMAGE counts, e.g. 8 or 8,16")
+    return counts * 2 if len(counts) == 1 else counts
 
 
 def parse_agent_settings(items: list[str]) -> dict:

@@ -44,7 +44,7 @@ class EvalConfig:
     depth_model: str = "shipped"  # the goal-depth network: "shipped" or a `mgnav train depth` run folder / weights file
     denoise_steps: int | None = None  # the policy's DDIM steps; None: all its training steps of DDPM, as trained
     policy_every: int = 1  # T_l: steps between policy calls (the last trajectory is tracked in between)
-    policy_samples: int = 16  # K: trajectories the policy samples and scores a call
+    policy_samples: tuple[int, int] = (8, 16)  # K in point-goal and image-goal mode (NavPolicy's defaults)
     resolution: int = DEFAULT.depth_width
     max_steps: int | None = None  # None: the embodiment's step limit (config.json stores the resolved value)
     localization: str = "visual"  # "visual": retrieval + scan matching; "start-pose": the start pose on the map is given
@@ -122,8 +122,10 @@ class EvalConfig:
             raise ConfigError(f"--denoise-steps must be 1 or more, got {self.denoise_steps}")
         if not 1 <= self.policy_every <= 100:
             raise ConfigError(f"--policy-every must be within [1, 100] steps, got {self.policy_every}")
-        if not 1 <= self.policy_samples <= 256:
-            raise ConfigError(f"--policy-samples must be within [1, 256] trajectories, got {self.policy_samples}")
+        k = self.policy_samples
+        if not (isinstance(k, tuple) and len(k) == 2 and all(isinstance(n, int) and 1 <= n <= 256 for n in k)):
+            raise ConfigError(f"--policy-samples must be two counts (point-goal, image-goal) within [1, 256] "
+                              f"trajectories, got {k!r}")
         own = sorted(set(self.agent) & set(OWN_FIELDS))
         if own:
             raise ConfigError(f"agent setting(s) {', '.join(own)} have their own options: "
@@ -181,6 +183,8 @@ class EvalConfig:
         known = {k: v for k, v in data.items() if k in cls.__dataclass_fields__}
         known.setdefault("renderer", "pybullet")  # folders written before the rasterizer rendered with TinyRenderer
         known.setdefault("tour_robot", "builtin")  # and before --tour-robot, with the built-in robot's tour
+        k = known.get("policy_samples", 16)  # and before --policy-samples, with 16 in both modes
+        known["policy_samples"] = (k, k) if isinstance(k, int) else tuple(k)
         return cls(**{**known, "scene_seeds": tuple(known.get("scene_seeds", ()))})
 
     def to_json(self) -> dict:
@@ -199,7 +203,8 @@ class EvalConfig:
             del d["denoise_steps"]  # nor folders written before --denoise-steps
         if d["policy_every"] == 1:
             del d["policy_every"]  # nor before --policy-every
-        if d["policy_samples"] == 16:
+        d["policy_samples"] = list(self.policy_samples)
+        if d["policy_samples"] == [16, 16]:
             del d["policy_samples"]  # nor before --policy-samples
         if not d["agent"]:
             del d["agent"]  # nor folders written before --agent-set

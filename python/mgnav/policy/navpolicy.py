@@ -123,7 +123,7 @@ class NavPolicy:
         network: NavDPNetwork,
         geometry: GeometrySource | None = None,
         use_adapter: bool = True,
-        samples: int = 16,
+        samples: int | tuple[int, int] = (8, 16),
         stop_threshold: float = 0.5,
         seed: int = 0,
         selection: SelectionConfig = SelectionConfig(),
@@ -137,9 +137,13 @@ class NavPolicy:
         """`fast=False` runs the denoiser and critic through the network's modules (the reference the
         benchmark measures against); the default `FastDecoder` gives the same numbers with less work.
         `denoise_steps` (default: all the network's training steps, ancestral DDPM as trained) samples with
-        that many deterministic DDIM steps instead: fewer denoiser passes a call, other trajectories."""
-        if samples < 1:
-            raise InvalidInputError(f"samples must be >= 1, got {samples}")
+        that many deterministic DDIM steps instead: fewer denoiser passes a call, other trajectories.
+        `samples` is K, the trajectories drawn a call: one count for every mode, or (point-goal, image-goal)
+        counts (no-goal mode takes the image-goal count). A hop toward a given point needs fewer, since the
+        progress term ranks them (docs/speed.md)."""
+        counts = (samples, samples) if isinstance(samples, int) else tuple(samples)
+        if len(counts) != 2 or not all(isinstance(k, int) and k >= 1 for k in counts):
+            raise InvalidInputError(f"samples must be an int >= 1 or (point-goal, image-goal) ints >= 1, got {samples!r}")
         trained = network.config.diffusion_steps
         if denoise_steps is not None and not 1 <= denoise_steps <= trained:
             raise InvalidInputError(f"denoise_steps must be within [1, {trained}] (the policy's training steps), "
@@ -150,7 +154,7 @@ class NavPolicy:
         self.config = network.config
         self.geometry = geometry
         self.use_adapter = use_adapter
-        self.samples = samples
+        self.samples = counts  # (point-goal K, image-goal K)
         self.stop_threshold = stop_threshold
         self.seed = seed
         self.selection = selection
@@ -189,7 +193,7 @@ class NavPolicy:
         rgb_t, memory = self._observe(rgb_a, depth_a)
         goal_token = self.network.point_goal_token(torch.from_numpy(goal)[None].to(self.device))
         cond = self.network.condition(memory, goal_token, None)
-        return self._act(cond, depth_a, goal, stop_prob=None)
+        return self._act(cond, depth_a, goal, stop_prob=None, k=self.samples[0])
 
     @torch.inference_mode()
     def imagegoal(self, rgb: Any, depth: Any, goal_rgb: Any) -> PolicyStep:
@@ -202,7 +206,7 @@ class NavPolicy:
         stop_prob = None
         if self.network.stop is not None:
             stop_prob = float(torch.sigmoid(self.network.predict_stop(cond))[0])
-        return self._act(cond, depth_a, None, stop_prob)
+        return self._act(cond, depth_a, None, stop_prob, k=self.samples[1])
 
     @torch.inference_mode()
     def nogoal(self, rgb: Any, depth: Any) -> PolicyStep:
@@ -210,7 +214,7 @@ class NavPolicy:
         rgb_a, depth_a = self._check_obs(rgb, depth)
         _, memory = self._observe(rgb_a, depth_a)
         cond = self.network.condition(memory, self.network.no_goal_token(1), None)
-        return self._act(cond, depth_a, None, None)
+        return self._act(cond, depth_a, None, None, k=self.samples[1])
 
     # --- internals ---
 
@@ -245,9 +249,9 @@ class NavPolicy:
             )
         return tokens.float()
 
-    def _sample_reference(self, cond: torch.Tensor) -> tuple[torch.Tensor, np.ndarray]:
+    def _sample_reference(self, cond: torch.Tensor, k: int) -> tuple[torch.Tensor, np.ndarray]:
         """The K samples and their critic scores through the network's modules (unbatched: one at a time)."""
-        k, c = self.samples, self.config
+        c = self.config
         groups = [k] if self.batch_samples else [1] * k  # unbatched: the benchmark's baseline
         x0_parts, critic_parts = [], []
         for n in groups:
@@ -263,14 +267,15 @@ class NavPolicy:
             critic_parts.append(self.network.predict_critic(x0, cond_n))
         return torch.cat(x0_parts), torch.cat(critic_parts).cpu().numpy()
 
-    def _act(self, cond: torch.Tensor, depth: np.ndarray, goal: np.ndarray | None, stop_prob: float | None) -> PolicyStep:
-        k, c = self.samples, self.config
+    def _act(self, cond: torch.Tensor, depth: np.ndarray, goal: np.ndarray | None, stop_prob: float | None,
+             k: int) -> PolicyStep:
+        c = self.config
         if self.fast is not None and self.batch_samples:
             x0 = self.sampler.sample(self.fast.denoiser(cond), (k, c.horizon, c.waypoint_dim),
                                      generator=self._generator, device=self.device, inference_steps=self.denoise_steps)
             critic = self.fast.critic(x0, cond).cpu().numpy()
         else:
-            x0, critic = self._sample_reference(cond)
+            x0, critic = self._sample_reference(cond, k)
         samples = (torch.cumsum(x0 * c.step_scale, dim=1)[..., :2]).cpu().numpy().astype(np.float32)
         e = self.embodiment  # the view of the frames the agent hands in (agent.frames.FramePrep.view): their true hfov
         points = (depth_to_points(depth, hfov_deg=e.depth_hfov, camera_height=e.sensor_height,
