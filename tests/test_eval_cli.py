@@ -115,7 +115,8 @@ def test_the_policy_sample_counts_are_recorded_and_older_folders_read_as_16_in_b
     assert "policy_samples" not in EvalConfig(policy_samples=(16, 16)).to_json()  # the same run as those
     assert EvalConfig.from_json(EvalConfig().to_json()) == EvalConfig()
     assert _sample_counts("4") == (4, 4) and _sample_counts("8,16") == (8, 16)
-    assert main(["eval", "--policy-samples", "8,16,32", "--out", str(tmp_path / "r")]) == 2
+    with pytest.raises(SystemExit):  # argparse's own exit, status 2
+        main(["eval", "--policy-samples", "8,16,32", "--out", str(tmp_path / "r")])
     assert "expected K or POINT,IMAGE counts" in capsys.readouterr().err
     assert main(["eval", "--policy-samples", "0,16", "--out", str(tmp_path / "r")]) == 2
     assert "--policy-samples must be two counts (point-goal, image-goal) within [1, 256]" in capsys.readouterr().err
