@@ -1,5 +1,6 @@
 """The policy's run-time decoder (`mgnav.policy.fast_decoder`) gives the reference modules' numbers: the same
-samples, critic scores, choice and stop decision for both modes, and the same noise stream afterwards."""
+samples, critic scores, choice and stop decision for both modes, and the same noise stream afterwards; its ONNX
+Runtime graph (`mgnav.policy.onnx_runtime`) gives them to float rounding."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from mgnav.policy.navpolicy import NavPolicy
 def _policies():
     torch.manual_seed(0)
     net = NavDPNetwork(PolicyConfig(adapter=False)).eval()
-    return NavPolicy(net, use_adapter=False, fast=True), NavPolicy(net, use_adapter=False, fast=False)
+    return NavPolicy(net, use_adapter=False, runtime="torch"), NavPolicy(net, use_adapter=False, runtime="reference")
 
 
 def _frames(seed: int):
@@ -44,3 +45,29 @@ def test_fast_denoiser_serves_one_condition_only():
     fast, _ = _policies()
     with pytest.raises(InvalidInputError, match=r"\(1, C, D\)"):
         fast.fast.denoiser(torch.zeros(2, 5, fast.config.token_dim))
+
+
+@pytest.mark.parametrize("denoise_steps", [None, 3])
+def test_the_onnx_runtime_graph_matches_the_fast_decoder_over_an_episode(denoise_steps):
+    torch.manual_seed(0)
+    net = NavDPNetwork(PolicyConfig(adapter=False)).eval()
+    onnx, fast = (NavPolicy(net, use_adapter=False, runtime=r, samples=(4, 6), denoise_steps=denoise_steps)
+                  for r in ("onnx", "torch"))
+    goal_rgb = _frames(99)[0]
+    for step in range(3):  # shapes seen again reuse their graph; the noise stream stays the same
+        rgb, depth = _frames(step)
+        for name, call in (("pointgoal", lambda p: p.pointgoal(rgb, depth, np.array([2.0, -0.5], np.float32))),
+                           ("imagegoal", lambda p: p.imagegoal(rgb, depth, goal_rgb))):
+            a, b = call(onnx), call(fast)
+            np.testing.assert_allclose(a.samples, b.samples, rtol=0, atol=1e-5, err_msg=name)
+            np.testing.assert_allclose(a.critic, b.critic, rtol=0, atol=1e-4, err_msg=name)
+            assert a.stop == b.stop
+    assert len(onnx.onnx._sessions) == 2  # one graph per (K, condition rows, threads)
+    assert all(p.requires_grad for p in net.parameters())  # the export leaves the weights as it found them
+
+
+def test_a_runtime_is_one_of_three():
+    net = NavDPNetwork(PolicyConfig(adapter=False)).eval()
+    assert NavPolicy(net, use_adapter=False).runtime == "onnx"  # the CPU's default
+    with pytest.raises(InvalidInputError, match="runtime must be one of onnx, torch, reference, got 'tensorrt'"):
+        NavPolicy(net, use_adapter=False, runtime="tensorrt")

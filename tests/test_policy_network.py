@@ -194,8 +194,8 @@ def test_sampler_denoises_towards_a_known_clean_sample():
 def test_denoise_steps_sample_with_fewer_ddim_passes():
     """`denoise_steps` runs that many denoiser passes (DDIM), on the fast path and the reference alike."""
     trained = TINY.diffusion_steps
-    for fast in (True, False):
-        policy = make_policy(denoise_steps=2, fast=fast)
+    for runtime in ("torch", "reference"):  # (the onnx graph's loop is test_policy_fast's)
+        policy = make_policy(denoise_steps=2, runtime=runtime)
         passes = []
         sample = policy.sampler.sample
 

@@ -45,7 +45,7 @@ def main() -> None:
     if args.reference:
         from mgnav.scan_match import ScanLocalizer
 
-        policy.fast = None
+        policy.runtime = "reference"
         ScanLocalizer.score_seeds = ScanLocalizer.score_seeds_numpy
         ScanLocalizer._icp = getattr(ScanLocalizer, "_icp_numpy", ScanLocalizer._icp)  # (an old checkout has one ICP)
 

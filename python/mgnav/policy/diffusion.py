@@ -55,9 +55,11 @@ class DiffusionSampler:
         return x0.clamp(-self.clip, self.clip)
 
     def ddpm_step(
-        self, eps: torch.Tensor, t: int, x_t: torch.Tensor, generator: torch.Generator | None = None
+        self, eps: torch.Tensor, t: int, x_t: torch.Tensor, generator: torch.Generator | None = None,
+        noise: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """One ancestral step x_t -> x_{t-1} (posterior mean + variance 'fixed_small')."""
+        """One ancestral step x_t -> x_{t-1} (posterior mean + variance 'fixed_small'); its noise is drawn from
+        `generator`, or given (`draws` says how many a sampling loop takes)."""
         abar = float(self.alphas_cumprod[t])
         abar_prev = float(self.alphas_cumprod[t - 1]) if t > 0 else 1.0
         beta = float(self.betas[t])
@@ -68,7 +70,8 @@ class DiffusionSampler:
         if t == 0:
             return mean
         variance = max(beta * (1 - abar_prev) / (1 - abar), 1e-20)
-        noise = torch.randn(x_t.shape, generator=generator, device=x_t.device, dtype=x_t.dtype)
+        if noise is None:
+            noise = torch.randn(x_t.shape, generator=generator, device=x_t.device, dtype=x_t.dtype)
         return mean + math.sqrt(variance) * noise
 
     def ddim_step(self, eps: torch.Tensor, t: int, t_prev: int, x_t: torch.Tensor) -> torch.Tensor:
@@ -85,6 +88,12 @@ class DiffusionSampler:
         if n < 1:
             raise ConfigError(f"inference steps must be >= 1, got {n}")
         return sorted({round(i * (self.steps - 1) / max(n - 1, 1)) for i in range(n)}, reverse=True)
+
+    def draws(self, inference_steps: int | None = None) -> int:
+        """How many noise tensors of the sample's shape one `sample` call draws, in order: the start, then one
+        per ancestral step above t = 0 (DDIM draws only the start)."""
+        steps = self.timesteps(inference_steps)
+        return 1 + (sum(t > 0 for t in steps) if self.method == "ddpm" else 0)
 
     @torch.no_grad()
     def sample(

@@ -58,12 +58,13 @@ class _Layer:
         b, w, d = x.shape
         h, hd = self.heads, d // self.heads
         y = F.layer_norm(x, (d,), *self.n1, self.eps[0])
-        if causal:
+        if causal or torch.onnx.is_in_onnx_export():
             qkv = F.linear(y, *self.sa_in).view(b, w, 3, h, hd)
             q, ks, vs = (qkv[:, :, i].transpose(1, 2) for i in range(3))
-            a = F.scaled_dot_product_attention(q, ks, vs, is_causal=True)
+            a = F.scaled_dot_product_attention(q, ks, vs, is_causal=causal)
             x = x + F.linear(a.transpose(1, 2).reshape(b, w, d), *self.sa_out)
         else:  # unmasked self-attention takes PyTorch's fused kernel in the reference: the module call keeps it
+            # (that kernel has no ONNX form: an exported graph takes the explicit path above)
             x = x + self.self_attn(y, y, y, need_weights=False)[0]
         y = F.layer_norm(x, (d,), *self.n2, self.eps[1])
         q = F.linear(y, *self.ca_q).view(b, w, h, hd).transpose(1, 2)

@@ -24,9 +24,11 @@ from mgnav.policy.critic import SelectionConfig, depth_to_points, select_sample
 from mgnav.policy.diffusion import DiffusionSampler
 from mgnav.policy.fast_decoder import FastDecoder
 from mgnav.policy.navdp import NavDPNetwork, PolicyConfig
+from mgnav.policy.onnx_runtime import OnnxSampling
 
 CHECKPOINT_FORMAT = "mgnav-policy"
 CHECKPOINT_VERSION = "1"
+RUNTIMES = ("onnx", "torch", "reference")  # what runs the sampling loop and the critic (NavPolicy's docstring)
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent.parent / "assets" / "policy" / "policy.safetensors"
 
 
@@ -131,11 +133,13 @@ class NavPolicy:
         check_collisions: bool = True,
         batch_samples: bool = True,
         stop_patience: int = 2,  # validated on held-out training scenes 916-925: 1 -> 23%, 2 -> 43%, 3 -> 37% SR
-        fast: bool = True,
+        runtime: str | None = None,
         denoise_steps: int | None = None,
     ) -> None:
-        """`fast=False` runs the denoiser and critic through the network's modules (the reference the
-        benchmark measures against); the default `FastDecoder` gives the same numbers with less work.
+        """`runtime` runs the sampling loop and the critic: "onnx" (the default on the CPU) as one ONNX
+        Runtime graph of `FastDecoder`'s arithmetic (`policy.onnx_runtime`), "torch" (the default elsewhere)
+        with `FastDecoder` in PyTorch, "reference" through the network's modules (what the benchmarks measure
+        against); all three give the same numbers, the onnx graph to float rounding.
         `denoise_steps` (default: all the network's training steps, ancestral DDPM as trained) samples with
         that many deterministic DDIM steps instead: fewer denoiser passes a call, other trajectories.
         `samples` is K, the trajectories drawn a call: one count for every mode, or (point-goal, image-goal)
@@ -167,7 +171,14 @@ class NavPolicy:
         self._matches = 0
         self.denoise_steps = denoise_steps
         self.sampler = DiffusionSampler(trained, method="ddpm" if denoise_steps is None else "ddim")
-        self.fast = FastDecoder(self.network) if fast else None
+        runtime = runtime or ("onnx" if self.device.type == "cpu" else "torch")
+        if runtime not in RUNTIMES:
+            raise InvalidInputError(f"runtime must be one of {', '.join(RUNTIMES)}, got {runtime!r}")
+        if runtime == "onnx" and self.device.type != "cpu":
+            raise InvalidInputError(f"runtime 'onnx' runs on the CPU; device {device!r} takes runtime 'torch'")
+        self.runtime = runtime
+        self.fast = FastDecoder(self.network)
+        self.onnx = OnnxSampling(self.fast, self.sampler, denoise_steps) if runtime == "onnx" else None
         self._queue: torch.Tensor | None = None
         self._generator = torch.Generator(device=self.device)
         self.reset()
@@ -270,7 +281,9 @@ class NavPolicy:
     def _act(self, cond: torch.Tensor, depth: np.ndarray, goal: np.ndarray | None, stop_prob: float | None,
              k: int) -> PolicyStep:
         c = self.config
-        if self.fast is not None and self.batch_samples:
+        if self.runtime == "onnx" and self.batch_samples:
+            x0, critic = self.onnx.sample(cond, k, self._generator)
+        elif self.runtime == "torch" and self.batch_samples:
             x0 = self.sampler.sample(self.fast.denoiser(cond), (k, c.horizon, c.waypoint_dim),
                                      generator=self._generator, device=self.device, inference_steps=self.denoise_steps)
             critic = self.fast.critic(x0, cond).cpu().numpy()
