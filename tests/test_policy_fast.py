@@ -59,7 +59,8 @@ def test_the_onnx_runtime_graph_matches_the_fast_decoder_over_an_episode(denoise
         for name, call in (("pointgoal", lambda p: p.pointgoal(rgb, depth, np.array([2.0, -0.5], np.float32))),
                            ("imagegoal", lambda p: p.imagegoal(rgb, depth, goal_rgb))):
             a, b = call(onnx), call(fast)
-            np.testing.assert_allclose(a.samples, b.samples, rtol=0, atol=1e-5, err_msg=name)
+            # (DDIM's first step divides by sqrt(alpha_bar) of the noisiest step: rounding grows to ~2e-5)
+            np.testing.assert_allclose(a.samples, b.samples, rtol=0, atol=1e-4, err_msg=name)
             np.testing.assert_allclose(a.critic, b.critic, rtol=0, atol=1e-4, err_msg=name)
             assert a.stop == b.stop
     assert len(onnx.onnx._sessions) == 2  # one graph per (K, condition rows, threads)
@@ -71,3 +72,19 @@ def test_a_runtime_is_one_of_three():
     assert NavPolicy(net, use_adapter=False).runtime == "onnx"  # the CPU's default
     with pytest.raises(InvalidInputError, match="runtime must be one of onnx, torch, reference, got 'tensorrt'"):
         NavPolicy(net, use_adapter=False, runtime="tensorrt")
+
+
+def test_the_onnx_geometry_graph_gives_the_models_pooled_tokens():
+    from mgnav.policy.geometry_model import GeometryConfig, GeometryModel
+    from mgnav.policy.onnx_runtime import OnnxGeometry
+
+    torch.manual_seed(0)
+    model = GeometryModel(GeometryConfig(image_size=32, patch_size=8, embed_dim=32, depth=2, num_heads=2,
+                                         pose_hidden=16)).eval()
+    onnx = OnnxGeometry(model)
+    for seed in range(2):
+        obs, goal = torch.rand(2, 1, 3, 32, 32, generator=torch.Generator().manual_seed(seed))
+        with torch.inference_mode():
+            expected = model.pooled_tokens(obs, goal)
+        np.testing.assert_allclose(onnx.pooled_tokens(obs, goal).numpy(), expected.numpy(), rtol=0, atol=1e-5)
+    assert len(onnx._sessions) == 1 and onnx.config is model.config

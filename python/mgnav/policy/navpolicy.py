@@ -24,7 +24,7 @@ from mgnav.policy.critic import SelectionConfig, depth_to_points, select_sample
 from mgnav.policy.diffusion import DiffusionSampler
 from mgnav.policy.fast_decoder import FastDecoder
 from mgnav.policy.navdp import NavDPNetwork, PolicyConfig
-from mgnav.policy.onnx_runtime import OnnxSampling
+from mgnav.policy.onnx_runtime import OnnxGeometry, OnnxSampling
 
 CHECKPOINT_FORMAT = "mgnav-policy"
 CHECKPOINT_VERSION = "1"
@@ -137,7 +137,8 @@ class NavPolicy:
         denoise_steps: int | None = None,
     ) -> None:
         """`runtime` runs the sampling loop and the critic: "onnx" (the default on the CPU) as one ONNX
-        Runtime graph of `FastDecoder`'s arithmetic (`policy.onnx_runtime`), "torch" (the default elsewhere)
+        Runtime graph of `FastDecoder`'s arithmetic (`policy.onnx_runtime`; the geometry model's pooled tokens
+        too, when it is a torch module), "torch" (the default elsewhere)
         with `FastDecoder` in PyTorch, "reference" through the network's modules (what the benchmarks measure
         against); all three give the same numbers, the onnx graph to float rounding.
         `denoise_steps` (default: all the network's training steps, ancestral DDPM as trained) samples with
@@ -179,6 +180,7 @@ class NavPolicy:
         self.runtime = runtime
         self.fast = FastDecoder(self.network)
         self.onnx = OnnxSampling(self.fast, self.sampler, denoise_steps) if runtime == "onnx" else None
+        self._onnx_geometry: OnnxGeometry | None = None  # the adapter's geometry tokens on the same runtime
         self._queue: torch.Tensor | None = None
         self._generator = torch.Generator(device=self.device)
         self.reset()
@@ -251,7 +253,12 @@ class NavPolicy:
             from mgnav.policy.geometry import load_geometry
 
             self.geometry = load_geometry()
-        tokens = geometry_tokens(self.geometry, rgb, goal, self.device)
+        geometry = self.geometry
+        if self.onnx is not None and isinstance(geometry, torch.nn.Module):
+            if self._onnx_geometry is None or self._onnx_geometry.model is not geometry:
+                self._onnx_geometry = OnnxGeometry(geometry)
+            geometry = self._onnx_geometry
+        tokens = geometry_tokens(geometry, rgb, goal, self.device)
         expected = (1, self.config.geometry_tokens, self.config.geometry_dim)
         if tuple(tokens.shape) != expected:
             raise CheckpointError(

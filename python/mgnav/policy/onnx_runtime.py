@@ -7,13 +7,15 @@ and PyTorch's dispatch costs more than their arithmetic; ONNX Runtime runs the f
 same arithmetic, so samples and scores agree with it to float rounding (~1e-6); the noise is drawn by the
 policy's own generator in `DiffusionSampler.sample`'s order, so the random stream is the same too.
 
-A graph is built per (K, condition rows), once, at the first call of that shape (about a second).
+A graph is built per (K, condition rows), once, at the first call of that shape (about a second). The
+geometry model's pooled tokens, the other large cost of an image-goal call, run the same way (`OnnxGeometry`).
 """
 
 from __future__ import annotations
 
 import io
 import warnings
+from collections.abc import Callable
 
 import numpy as np
 import torch
@@ -32,6 +34,61 @@ def _require_onnxruntime():
         raise ConfigError(f"the policy's onnx runtime needs the onnx and onnxruntime packages ({e.name} is missing): "
                           "pip install onnx onnxruntime, or NavPolicy(runtime='torch')") from e
     return onnxruntime
+
+
+def _ort_session(ort, owner: nn.Module, make: Callable[[], nn.Module], example: tuple[torch.Tensor, ...],
+             inputs: list[str], outputs: list[str], threads: int):
+    """An ONNX Runtime session of the module `make()` builds, traced on `example`; `owner` holds its weights."""
+    buffer = io.BytesIO()
+    params = [p.requires_grad for p in owner.parameters()]
+    try:  # the exporter takes no weight that requires grad (nor a view made of one); these graphs never train
+        for p in owner.parameters():
+            p.requires_grad_(False)
+        with warnings.catch_warnings(), torch.no_grad():
+            warnings.simplefilter("ignore")  # the exporter's notes on tracing python floats and loops
+            torch.onnx.export(make(), example, buffer, dynamo=False, input_names=inputs, output_names=outputs,
+                              opset_version=17)
+    finally:
+        for p, grad in zip(owner.parameters(), params):
+            p.requires_grad_(grad)
+    options = ort.SessionOptions()
+    options.intra_op_num_threads, options.inter_op_num_threads = threads, 1
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    return ort.InferenceSession(buffer.getvalue(), options, providers=["CPUExecutionProvider"])
+
+
+class _PooledTokens(nn.Module):
+    def __init__(self, model: nn.Module) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        return self.model.pooled_tokens(obs, goal)
+
+
+class OnnxGeometry:
+    """A geometry model's `pooled_tokens(obs, goal)` (what the adapter reads) as an ONNX Runtime graph per input
+    shape; the model's other uses stay in PyTorch. On the 2-core box: 14 -> 5 ms a pair (docs/speed.md)."""
+
+    def __init__(self, model: nn.Module) -> None:
+        self.ort = _require_onnxruntime()
+        self.model = model
+        self._sessions: dict[tuple, object] = {}
+
+    @property
+    def config(self):
+        return self.model.config
+
+    def pooled_tokens(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        obs = obs.detach().to("cpu", torch.float32).contiguous()
+        goal = goal.detach().to("cpu", torch.float32).contiguous()
+        threads = torch.get_num_threads()
+        key = (tuple(obs.shape), tuple(goal.shape), threads)
+        session = self._sessions.get(key)
+        if session is None:
+            session = self._sessions[key] = _ort_session(self.ort, self.model, lambda: _PooledTokens(self.model),
+                                                     (obs, goal), ["obs", "goal"], ["tokens"], threads)
+        return torch.from_numpy(session.run(None, {"obs": obs.numpy(), "goal": goal.numpy()})[0])
 
 
 class _SamplingLoop(nn.Module):
@@ -80,23 +137,10 @@ class OnnxSampling:
         net = self.fast.net
         c = net.config
         example = (torch.zeros(1, rows, c.token_dim), torch.zeros(self.draws, k, c.horizon, c.waypoint_dim))
-        buffer = io.BytesIO()
-        params = [p.requires_grad for p in net.parameters()]
-        try:  # the exporter takes no weight that requires grad (nor a view made of one); the loop never trains
-            for p in net.parameters():
-                p.requires_grad_(False)
-            with warnings.catch_warnings(), torch.no_grad():
-                warnings.simplefilter("ignore")  # the exporter's notes on tracing python floats and loops
-                loop = _SamplingLoop(FastDecoder(net), self.sampler, self.inference_steps, k, rows)
-                torch.onnx.export(loop, example, buffer, dynamo=False, input_names=["cond", "noise"],
-                                  output_names=["x0", "critic"], opset_version=17)
-        finally:
-            for p, grad in zip(net.parameters(), params):
-                p.requires_grad_(grad)
-        options = self.ort.SessionOptions()
-        options.intra_op_num_threads, options.inter_op_num_threads = threads, 1
-        options.graph_optimization_level = self.ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        return self.ort.InferenceSession(buffer.getvalue(), options, providers=["CPUExecutionProvider"])
+        def loop() -> nn.Module:  # a FastDecoder of its own: the one in use holds views of weights that need grad
+            return _SamplingLoop(FastDecoder(net), self.sampler, self.inference_steps, k, rows)
+
+        return _ort_session(self.ort, net, loop, example, ["cond", "noise"], ["x0", "critic"], threads)
 
     def sample(self, cond: torch.Tensor, k: int, generator: torch.Generator) -> tuple[torch.Tensor, np.ndarray]:
         c = self.fast.net.config
