@@ -1,5 +1,6 @@
 """`mgnav bench policy`: one policy call with K trajectory samples, batched (ours) against the same network
-drawing the K samples one at a time (baseline), plus the sample check against the depth point cloud."""
+drawing the K samples one at a time (baseline) and against the same batched call in PyTorch instead of ONNX
+Runtime, plus the sample check against the depth point cloud."""
 
 from __future__ import annotations
 
@@ -54,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
     note = f"{note}, {geo_note}"
     ours = NavPolicy(network, geometry=geometry, samples=k, batch_samples=True)
     base = NavPolicy(network, geometry=geometry, samples=k, batch_samples=False)
+    in_torch = NavPolicy(network, geometry=geometry, samples=k, runtime="torch")
     h, w = ours.config.obs_size
     rng = np.random.default_rng(0)
     rgb = rng.integers(0, 255, (h, w, 3), dtype=np.uint8)
@@ -66,11 +68,15 @@ def run(args: argparse.Namespace) -> int:
         ("pointgoal", lambda p: p.pointgoal(rgb, depth, goal)),
         ("imagegoal", lambda p: p.imagegoal(rgb, depth, goal_rgb)),
     ):
-        call(ours), call(base)  # warm-up (first call loads the geometry model)
+        call(ours), call(base), call(in_torch)  # warm-up (the first call builds the onnx graphs of its shapes)
         t_ours = best_of(lambda: call(ours), repeat=repeat)
         t_base = best_of(lambda: call(base), repeat=max(2, repeat // 3))
-        rows.append(Row(f"policy {mode} call", f"K={k}, W={ours.config.horizon}, {h}x{w}", t_ours,
-                        f"same network, K samples one at a time", t_base, target="<= 50 ms on 2 cores", note=note))
+        t_torch = best_of(lambda: call(in_torch), repeat=repeat)
+        size = f"K={k}, W={ours.config.horizon}, {h}x{w}"
+        rows.append(Row(f"policy {mode} call", size, t_ours, f"same network, K samples one at a time", t_base,
+                        target="<= 50 ms on 2 cores", note=note))
+        rows.append(Row(f"policy {mode} call, ONNX Runtime", size, t_ours, "the same batched call in PyTorch "
+                        "(runtime='torch')", t_torch, note="sampling loop, critic and geometry tokens"))
 
     from mgnav.policy.critic import check_trajectories, check_trajectories_numpy, depth_to_points, robot_to_local_xyz
 

@@ -53,6 +53,8 @@ def _ort_session(ort, owner: nn.Module, make: Callable[[], nn.Module], example: 
             p.requires_grad_(grad)
     options = ort.SessionOptions()
     options.intra_op_num_threads, options.inter_op_num_threads = threads, 1
+    # idle pool threads sleep instead of spinning: a spinning thread takes a core from PyTorch's own threads
+    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
     return ort.InferenceSession(buffer.getvalue(), options, providers=["CPUExecutionProvider"])
 
