@@ -144,6 +144,21 @@ def test_encode_contract_batching_and_determinism():
     assert not np.allclose(load_encoder("random-compact:4", device="cpu").encode(imgs[:1]).cls, a.cls[:1])
 
 
+def test_the_onnx_runtime_gives_pytorchs_embeddings_for_any_batch():
+    onnx = load_encoder("random-compact:3", device="cpu", batch_size=4)
+    torch_ = load_encoder("random-compact:3", device="cpu", batch_size=4, runtime="torch")
+    assert (onnx.runtime, torch_.runtime) == ("onnx", "torch")
+    imgs = _images(6, side=64)
+    for batch in (imgs[:1], imgs):  # one graph serves every batch size (6 = a batch of 4, then of 2)
+        a, b = onnx.encode(batch), torch_.encode(batch)
+        np.testing.assert_allclose(a.cls, b.cls, rtol=0, atol=1e-4)
+        np.testing.assert_allclose(a.patches, b.patches, rtol=0, atol=1e-4)
+    assert len(onnx._sessions) == 1
+    np.testing.assert_array_equal(onnx.encode(imgs[2:3]).cls[0], onnx.encode(imgs).cls[2])  # batch-invariant
+    with pytest.raises(ConfigError, match="encoder runtime must be 'onnx' or 'torch', got 'tvm'"):
+        load_encoder("random-compact:3", device="cpu", runtime="tvm")
+
+
 @pytest.mark.parametrize(
     "bad, match",
     [

@@ -33,13 +33,15 @@ def load_encoder(
     device: str | torch.device | None = None,
     image_size: int | None = None,
     batch_size: int = 64,
+    runtime: str | None = None,
 ) -> Encoder:
     """Build the encoder named by `spec` (see the module docstring). `image_size` overrides the input side of
-    ViT backends (a multiple of the patch size); `device` None picks CUDA when present."""
+    ViT backends (a multiple of the patch size); `device` None picks CUDA when present; `runtime` is the neural
+    backends' ("onnx", the CPU's default, or "torch": `TorchEncoder`)."""
     if not isinstance(spec, str) or not spec:
         raise ConfigError(f"encoder spec {spec!r}: expected one of {', '.join(ENCODER_SPECS)}")
     kind, _, arg = spec.partition(":")
-    kw = {"device": device, "batch_size": batch_size}
+    kw = {"device": device, "batch_size": batch_size, "runtime": runtime}
     if kind == "classical":
         return ClassicalEncoder()
     if kind == "compact":

@@ -1,9 +1,9 @@
-"""The policy's sampling loop on ONNX Runtime: the K-sample denoising of one call (every step, the noise given)
-and the critic of its result as one graph, run in one call.
+"""The policy's sampling loop on ONNX Runtime (`mgnav.onnx_session`): the K-sample denoising of one call (every
+step, the noise given) and the critic of its result as one graph, run in one call.
 
 At the policy's size (K x 8 waypoints, width 96, two layers) a denoising step is a few dozen small operations,
-and PyTorch's dispatch costs more than their arithmetic; ONNX Runtime runs the fused graph with little overhead
-(on the 2-core box, K = 8: 7.7 -> 4.0 ms a call; docs/speed.md). The graph is traced from `FastDecoder`, the
+and PyTorch's dispatch costs more than their arithmetic (on the 2-core box, K = 8: 7.7 -> 4.0 ms a call;
+docs/speed.md). The graph is traced from `FastDecoder`, the
 same arithmetic, so samples and scores agree with it to float rounding (~1e-6); the noise is drawn by the
 policy's own generator in `DiffusionSampler.sample`'s order, so the random stream is the same too.
 
@@ -13,50 +13,13 @@ geometry model's pooled tokens, the other large cost of an image-goal call, run 
 
 from __future__ import annotations
 
-import io
-import warnings
-from collections.abc import Callable
-
 import numpy as np
 import torch
 from torch import nn
 
-from mgnav.errors import ConfigError
+from mgnav.onnx_session import ort_session, require_onnxruntime
 from mgnav.policy.diffusion import DiffusionSampler
 from mgnav.policy.fast_decoder import FastDecoder
-
-
-def _require_onnxruntime():
-    try:
-        import onnx  # noqa: F401  (torch's exporter writes the graph with it)
-        import onnxruntime
-    except ImportError as e:
-        raise ConfigError(f"the policy's onnx runtime needs the onnx and onnxruntime packages ({e.name} is missing): "
-                          "pip install onnx onnxruntime, or NavPolicy(runtime='torch')") from e
-    return onnxruntime
-
-
-def _ort_session(ort, owner: nn.Module, make: Callable[[], nn.Module], example: tuple[torch.Tensor, ...],
-             inputs: list[str], outputs: list[str], threads: int):
-    """An ONNX Runtime session of the module `make()` builds, traced on `example`; `owner` holds its weights."""
-    buffer = io.BytesIO()
-    params = [p.requires_grad for p in owner.parameters()]
-    try:  # the exporter takes no weight that requires grad (nor a view made of one); these graphs never train
-        for p in owner.parameters():
-            p.requires_grad_(False)
-        with warnings.catch_warnings(), torch.no_grad():
-            warnings.simplefilter("ignore")  # the exporter's notes on tracing python floats and loops
-            torch.onnx.export(make(), example, buffer, dynamo=False, input_names=inputs, output_names=outputs,
-                              opset_version=17)
-    finally:
-        for p, grad in zip(owner.parameters(), params):
-            p.requires_grad_(grad)
-    options = ort.SessionOptions()
-    options.intra_op_num_threads, options.inter_op_num_threads = threads, 1
-    # idle pool threads sleep instead of spinning: a spinning thread takes a core from PyTorch's own threads
-    options.add_session_config_entry("session.intra_op.allow_spinning", "0")
-    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    return ort.InferenceSession(buffer.getvalue(), options, providers=["CPUExecutionProvider"])
 
 
 class _PooledTokens(nn.Module):
@@ -73,7 +36,7 @@ class OnnxGeometry:
     shape; the model's other uses stay in PyTorch. On the 2-core box: 14 -> 5 ms a pair (docs/speed.md)."""
 
     def __init__(self, model: nn.Module) -> None:
-        self.ort = _require_onnxruntime()
+        require_onnxruntime()  # now, not at the first call
         self.model = model
         self._sessions: dict[tuple, object] = {}
 
@@ -88,7 +51,7 @@ class OnnxGeometry:
         key = (tuple(obs.shape), tuple(goal.shape), threads)
         session = self._sessions.get(key)
         if session is None:
-            session = self._sessions[key] = _ort_session(self.ort, self.model, lambda: _PooledTokens(self.model),
+            session = self._sessions[key] = ort_session(self.model, lambda: _PooledTokens(self.model),
                                                      (obs, goal), ["obs", "goal"], ["tokens"], threads)
         return torch.from_numpy(session.run(None, {"obs": obs.numpy(), "goal": goal.numpy()})[0])
 
@@ -122,7 +85,7 @@ class OnnxSampling:
     """`sample(cond, k, generator) -> (x0 torch (K, W, dim), critic numpy (K,))` for one network on the CPU."""
 
     def __init__(self, fast: FastDecoder, sampler: DiffusionSampler, inference_steps: int | None) -> None:
-        self.ort = _require_onnxruntime()
+        require_onnxruntime()  # now, not at the first call
         self.fast, self.sampler, self.inference_steps = fast, sampler, inference_steps
         self.draws = sampler.draws(inference_steps)
         self._sessions: dict[tuple[int, int, int], object] = {}
@@ -142,7 +105,7 @@ class OnnxSampling:
         def loop() -> nn.Module:  # a FastDecoder of its own: the one in use holds views of weights that need grad
             return _SamplingLoop(FastDecoder(net), self.sampler, self.inference_steps, k, rows)
 
-        return _ort_session(self.ort, net, loop, example, ["cond", "noise"], ["x0", "critic"], threads)
+        return ort_session(net, loop, example, ["cond", "noise"], ["x0", "critic"], threads)
 
     def sample(self, cond: torch.Tensor, k: int, generator: torch.Generator) -> tuple[torch.Tensor, np.ndarray]:
         c = self.fast.net.config
