@@ -138,9 +138,9 @@ class NavPolicy:
     ) -> None:
         """`runtime` runs the sampling loop and the critic: "onnx" (the default on the CPU) as one ONNX
         Runtime graph of `FastDecoder`'s arithmetic (`policy.onnx_runtime`; the geometry model's pooled tokens
-        too, when it is a torch module), "torch" (the default elsewhere)
-        with `FastDecoder` in PyTorch, "reference" through the network's modules (what the benchmarks measure
-        against); all three give the same numbers, the onnx graph to float rounding.
+        too, when it is a torch module), "torch" (the default elsewhere) with `FastDecoder` in PyTorch,
+        "reference" through the network's modules (what the benchmarks measure against); all three give the
+        same numbers, the onnx graph to float rounding.
         `denoise_steps` (default: all the network's training steps, ancestral DDPM as trained) samples with
         that many deterministic DDIM steps instead: fewer denoiser passes a call, other trajectories.
         `samples` is K, the trajectories drawn a call: one count for every mode, or (point-goal, image-goal)
@@ -254,7 +254,7 @@ class NavPolicy:
 
             self.geometry = load_geometry()
         geometry = self.geometry
-        if self.onnx is not None and isinstance(geometry, torch.nn.Module):
+        if self.runtime == "onnx" and isinstance(geometry, torch.nn.Module):
             if self._onnx_geometry is None or self._onnx_geometry.model is not geometry:
                 self._onnx_geometry = OnnxGeometry(geometry)
             geometry = self._onnx_geometry
