@@ -29,7 +29,7 @@ REPO = PACKAGE_DIR.parent.parent
 # root only). An import may point into its own layer or any layer below it, never above.
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("base", ("mgnav", "mgnav.errors", "mgnav.frames", "mgnav.io_utils", "mgnav.faults", "mgnav.native",
-              "mgnav._core")),
+              "mgnav.onnx_session", "mgnav._core")),
     ("core", ("mgnav.smg",)),
     ("sim", ("mgnav.sim", "mgnav.posed_images", "mgnav.embodiment", "mgnav.habitat")),
     ("perception", ("mgnav.perception",)),
