@@ -8,9 +8,10 @@ traced graph with little overhead (docs/speed.md: 2-2.7x on this box). A module 
 
 from __future__ import annotations
 
-import io
+import tempfile
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 
 import torch
 from torch import nn
@@ -33,21 +34,24 @@ def ort_session(owner: nn.Module, make: Callable[[], nn.Module], example: tuple[
                 inputs: list[str], outputs: list[str], threads: int, dynamic_axes: dict | None = None):
     """A session of the module `make()` builds, traced on `example`; `owner` holds its weights."""
     ort = require_onnxruntime()
-    buffer = io.BytesIO()
-    params = [p.requires_grad for p in owner.parameters()]
-    try:  # the exporter takes no weight that requires grad (nor a view made of one); these graphs never train
-        for p in owner.parameters():
-            p.requires_grad_(False)
-        with warnings.catch_warnings(), torch.no_grad():
-            warnings.simplefilter("ignore")  # the exporter's notes on tracing python floats and loops
-            torch.onnx.export(make(), example, buffer, dynamo=False, input_names=inputs, output_names=outputs,
-                              opset_version=17, dynamic_axes=dynamic_axes)
-    finally:
-        for p, grad in zip(owner.parameters(), params):
-            p.requires_grad_(grad)
     options = ort.SessionOptions()
     options.intra_op_num_threads, options.inter_op_num_threads = threads, 1
     # idle pool threads sleep instead of spinning: a spinning thread takes a core from PyTorch's own threads
     options.add_session_config_entry("session.intra_op.allow_spinning", "0")
     options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-    return ort.InferenceSession(buffer.getvalue(), options, providers=["CPUExecutionProvider"])
+    params = [p.requires_grad for p in owner.parameters()]
+    # A file, not a buffer: a graph over protobuf's 2 GiB (a ViT-L) keeps its weights beside it, and the
+    # session has read them by the time the folder goes.
+    with tempfile.TemporaryDirectory(prefix="mgnav-onnx-") as folder:
+        path = Path(folder) / "graph.onnx"
+        try:  # the exporter takes no weight that requires grad (nor a view made of one); these graphs never train
+            for p in owner.parameters():
+                p.requires_grad_(False)
+            with warnings.catch_warnings(), torch.no_grad():
+                warnings.simplefilter("ignore")  # the exporter's notes on tracing python floats and loops
+                torch.onnx.export(make(), example, str(path), dynamo=False, input_names=inputs,
+                                  output_names=outputs, opset_version=17, dynamic_axes=dynamic_axes)
+        finally:
+            for p, grad in zip(owner.parameters(), params):
+                p.requires_grad_(grad)
+        return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
