@@ -27,18 +27,23 @@ def _frames(seed: int):
     return rgb, depth
 
 
-def test_fast_decoder_matches_reference_over_an_episode():
-    fast, ref = _policies()
+def _side_by_side(first: NavPolicy, second: NavPolicy, steps: int):
+    """(mode, first's step, second's step) over the same frames, both modes a step; the memory queue and the
+    generator carry over between calls."""
     goal_rgb = _frames(99)[0]
-    for step in range(4):  # the memory queue and the generator carry over between calls
+    for step in range(steps):
         rgb, depth = _frames(step)
         for name, call in (("pointgoal", lambda p: p.pointgoal(rgb, depth, np.array([2.0, -0.5], np.float32))),
                            ("imagegoal", lambda p: p.imagegoal(rgb, depth, goal_rgb))):
-            a, b = call(fast), call(ref)
-            np.testing.assert_allclose(a.samples, b.samples, rtol=0, atol=1e-5, err_msg=name)
-            np.testing.assert_allclose(a.critic, b.critic, rtol=0, atol=1e-5, err_msg=name)
-            np.testing.assert_array_equal(a.waypoints, b.waypoints)
-            assert a.stop == b.stop and a.stop_prob == b.stop_prob
+            yield name, call(first), call(second)
+
+
+def test_fast_decoder_matches_reference_over_an_episode():
+    for name, a, b in _side_by_side(*_policies(), steps=4):
+        np.testing.assert_allclose(a.samples, b.samples, rtol=0, atol=1e-5, err_msg=name)
+        np.testing.assert_allclose(a.critic, b.critic, rtol=0, atol=1e-5, err_msg=name)
+        np.testing.assert_array_equal(a.waypoints, b.waypoints)
+        assert a.stop == b.stop and a.stop_prob == b.stop_prob
 
 
 def test_fast_denoiser_serves_one_condition_only():
@@ -53,16 +58,11 @@ def test_the_onnx_runtime_graph_matches_the_fast_decoder_over_an_episode(denoise
     net = NavDPNetwork(PolicyConfig(adapter=False)).eval()
     onnx, fast = (NavPolicy(net, use_adapter=False, runtime=r, samples=(4, 6), denoise_steps=denoise_steps)
                   for r in ("onnx", "torch"))
-    goal_rgb = _frames(99)[0]
-    for step in range(3):  # shapes seen again reuse their graph; the noise stream stays the same
-        rgb, depth = _frames(step)
-        for name, call in (("pointgoal", lambda p: p.pointgoal(rgb, depth, np.array([2.0, -0.5], np.float32))),
-                           ("imagegoal", lambda p: p.imagegoal(rgb, depth, goal_rgb))):
-            a, b = call(onnx), call(fast)
-            # (DDIM's first step divides by sqrt(alpha_bar) of the noisiest step: rounding grows to ~2e-5)
-            np.testing.assert_allclose(a.samples, b.samples, rtol=0, atol=1e-4, err_msg=name)
-            np.testing.assert_allclose(a.critic, b.critic, rtol=0, atol=1e-4, err_msg=name)
-            assert a.stop == b.stop
+    for name, a, b in _side_by_side(onnx, fast, steps=3):  # shapes seen again reuse their graph
+        # (DDIM's first step divides by sqrt(alpha_bar) of the noisiest step: rounding grows to ~2e-5)
+        np.testing.assert_allclose(a.samples, b.samples, rtol=0, atol=1e-4, err_msg=name)
+        np.testing.assert_allclose(a.critic, b.critic, rtol=0, atol=1e-4, err_msg=name)
+        assert a.stop == b.stop
     assert len(onnx.onnx._sessions) == 2  # one graph per (K, condition rows, threads)
     assert all(p.requires_grad for p in net.parameters())  # the export leaves the weights as it found them
 
