@@ -63,7 +63,8 @@ class TorchEncoder:
     ) -> None:
         """`runtime`: "onnx" (the CPU's default) runs `encode`'s forwards as an ONNX Runtime graph of `_forward`
         (`mgnav.onnx_session`; embeddings agree with PyTorch's to ~1e-5), "torch" (another device's default)
-        in PyTorch. Training reads `module` directly, in PyTorch either way."""
+        in PyTorch. The graph is traced at the first `encode` and holds the weights of that moment; training
+        reads `module` directly, in PyTorch either way."""
         self.name = name
         self.dim = int(dim)
         self.input_size = (int(input_size[0]), int(input_size[1]))

@@ -3,12 +3,13 @@ step, the noise given) and the critic of its result as one graph, run in one cal
 
 At the policy's size (K x 8 waypoints, width 96, two layers) a denoising step is a few dozen small operations,
 and PyTorch's dispatch costs more than their arithmetic (on the 2-core box, K = 8: 7.7 -> 4.0 ms a call;
-docs/speed.md). The graph is traced from `FastDecoder`, the
-same arithmetic, so samples and scores agree with it to float rounding (~1e-6); the noise is drawn by the
-policy's own generator in `DiffusionSampler.sample`'s order, so the random stream is the same too.
+docs/speed.md). The graph is traced from `FastDecoder`, the same arithmetic, so samples and scores agree with
+it to float rounding (~1e-6); the noise is drawn by the policy's own generator in `DiffusionSampler.sample`'s
+order, so the random stream is the same too.
 
-A graph is built per (K, condition rows), once, at the first call of that shape (about a second). The
-geometry model's pooled tokens, the other large cost of an image-goal call, run the same way (`OnnxGeometry`).
+A graph is built per (K, condition rows), once, at the first call of that shape (about a second), and holds
+the weights of that moment: a policy whose weights change afterwards needs a new `NavPolicy`. The geometry
+model's pooled tokens, the other large cost of an image-goal call, run the same way (`OnnxGeometry`).
 """
 
 from __future__ import annotations
@@ -23,6 +24,8 @@ from mgnav.policy.fast_decoder import FastDecoder
 
 
 class _PooledTokens(nn.Module):
+    """A geometry model's `pooled_tokens` as the module's forward, for tracing."""
+
     def __init__(self, model: nn.Module) -> None:
         super().__init__()
         self.model = model
@@ -102,6 +105,7 @@ class OnnxSampling:
         net = self.fast.net
         c = net.config
         example = (torch.zeros(1, rows, c.token_dim), torch.zeros(self.draws, k, c.horizon, c.waypoint_dim))
+
         def loop() -> nn.Module:  # a FastDecoder of its own: the one in use holds views of weights that need grad
             return _SamplingLoop(FastDecoder(net), self.sampler, self.inference_steps, k, rows)
 
