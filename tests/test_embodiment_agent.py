@@ -199,3 +199,26 @@ def test_a_body_blocked_again_keeps_turning_the_same_way():
     assert agent.act(free) == MOVE_FORWARD and agent.episode.escape_turn is None  # it moved: the next run picks anew
     assert agent.act(free) == TURN_LEFT  # blocked again, now with room on the left
 
+
+
+def test_a_robot_with_finer_turns_takes_a_decided_turn_whole():
+    from mgnav.policy.tracking import MOVE_FORWARD, TURN_LEFT
+
+    fine = DEFAULT.replace(name="turn-10", turn_angle=10.0)
+    agent, _ = _agent(fine)
+    assert agent.turn_repeat == 3 and agent.tracking.turn_threshold_deg == 15.0  # decided as the built-in robot
+    agent.reset(_obs(fine)["rgb"])
+    decisions = iter([TURN_LEFT, MOVE_FORWARD, TURN_LEFT])
+    asked = []
+    agent._local_step = lambda *a: asked.append(agent.episode.steps) or next(decisions)
+    got = [agent.act(_obs(fine, goal_key=None)) for _ in range(7)]
+    # each decided turn is three of the robot's, undecided in between; the windows count the decisions
+    assert got == [TURN_LEFT] * 3 + [MOVE_FORWARD] + [TURN_LEFT] * 3
+    assert asked == [1, 2, 3] and agent.episode.steps == 3
+    # its own turn angle as the decision turns that off; a robot turning farther than a decision turns once
+    for e, setting, repeat in ((fine, 10.0, 1), (DEFAULT, 0.0, 1), (DEFAULT.replace(turn_angle=45.0), 0.0, 1),
+                               (DEFAULT.replace(turn_angle=20.0), 0.0, 1), (DEFAULT.replace(turn_angle=15.0), 0.0, 2)):
+        cfg = AgentConfig(loop=LoopConfig(variant="policy-only", decision_turn=setting))
+        assert MGNavAgent(None, None, RecordingPolicy(), config=cfg, embodiment=e).turn_repeat == repeat, (e, setting)
+    with pytest.raises(ConfigError, match="decision_turn"):
+        LoopConfig(decision_turn=-5.0)

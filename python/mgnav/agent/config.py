@@ -29,10 +29,17 @@ class LoopConfig:
     image_goal_hops: int = 0  # switch to image-goal mode this many hops before the goal node
     recent_views: int = 30  # the agent's last views kept (depth, odometry): their scans are the local map that
     # detours plan on and that a policy stop's goal is matched against
+    decision_turn: float = 0.0  # degrees the agent decides each turn in (0: the built-in robot's turn angle, at
+    # which the policy's waypoint tracking and every step window here were tuned). A robot with finer turns
+    # takes as many of its own as fit in it, and nothing is decided again until they are done
+    # (`MGNavAgent.turn_repeat`); its own turn angle turns this off
 
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ConfigError(f"unknown variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
+        if not 0.0 <= float(self.decision_turn) < 360.0:
+            raise ConfigError(f"decision_turn {self.decision_turn!r}: expected degrees in [0, 360) (0: the built-in "
+                              f"robot's turn angle)")
 
 
 @dataclass(frozen=True)
@@ -204,7 +211,7 @@ class AgentConfig:
 # The flat name of every setting -> where it lives ("section.field"; map/local/object/view are in last_leg).
 FLAT_NAMES: dict[str, tuple[str, ...]] = {
     **{n: (f"loop.{n}",) for n in ("variant", "t_global", "t_local", "confidence_threshold", "hysteresis",
-                                   "goal_min_score", "image_goal_hops")},
+                                   "goal_min_score", "image_goal_hops", "decision_turn")},
     "local_goal_views": ("loop.recent_views",),
     **{n: (f"pose.{n}",) for n in ("initial_spin", "track_min_inliers", "max_correction", "pose_blend",
                                    "track_every", "drift_m", "drift_deg", "respin_after",

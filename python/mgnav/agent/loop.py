@@ -81,9 +81,14 @@ class MGNavAgent:
         self.localizer = localizer
         from mgnav.policy.tracking import TrackingConfig
 
-        # Steps toward a waypoint are the robot's own: aim one step ahead, turn when off by over half a turn.
+        # A decided turn is as many of the robot's turns as fit in `decision_turn` (one for a robot turning as
+        # far or farther): the step windows and the waypoint tracking were tuned at the built-in robot's angle,
+        # and a robot re-deciding after every 10 degrees dithers and runs out of steps (docs/embodiment.md).
+        decided = self.config.loop.decision_turn or DEFAULT.turn_angle
+        self.turn_repeat = max(1, math.floor(decided / self.embodiment.turn_angle + 1e-6))
+        # Steps toward a waypoint: aim one forward step ahead, turn when off by over half a decided turn.
         self.tracking = TrackingConfig(lookahead_m=self.embodiment.forward_step,
-                                       turn_threshold_deg=self.embodiment.turn_angle / 2)
+                                       turn_threshold_deg=self.turn_repeat * self.embodiment.turn_angle / 2)
         if hasattr(policy, "set_embodiment"):
             policy.set_embodiment(self.view)
         self._pending_start = None  # start_pose of a reset() without a goal (habitat-lab style)
@@ -163,6 +168,9 @@ class MGNavAgent:
         odom = odometry_pose(observation)
         bumped = self._bumped(odom)
         ep.last_odom = odom
+        if ep.turns_left:  # the rest of a decided turn: nothing is decided (nor counted as a step) until it is done
+            ep.turns_left -= 1
+            return ep.last_action
         ep.steps += 1
         ep.recent.append((depth, odom))
         if ep.pose.spinning(rgb, depth, odom):
@@ -187,8 +195,14 @@ class MGNavAgent:
             ep.escape_turn = ep.escape_turn or _turn_to_open_side(depth)
             ep.escape = [ep.escape_turn, MOVE_FORWARD]
         if ep.escape:
-            return ep.escape.pop(0)
-        return self._local_step(rgb, depth, local_due)
+            return self._decided(ep.escape.pop(0))
+        return self._decided(self._local_step(rgb, depth, local_due))
+
+    def _decided(self, action: int) -> int:
+        """A decided turn: the robot's `turn_repeat - 1` further turns follow it undecided."""
+        if action in (TURN_LEFT, TURN_RIGHT):
+            self.episode.turns_left = self.turn_repeat - 1
+        return action
 
     def _bumped(self, odom: tuple[float, float, float]) -> bool:
         """Whether the last forward step of a body that does not slide (habitat-sim's `allow_sliding: false`)

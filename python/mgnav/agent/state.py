@@ -58,13 +58,14 @@ class Episode:
     state: AgentState = field(default_factory=AgentState)
     timings: defaultdict[str, float] = field(default_factory=lambda: defaultdict(float))
     recent: deque = field(default_factory=deque)  # (depth, odometry pose) of the last views
-    steps: int = 0
+    steps: int = 0  # decisions taken (the step windows count these; a decided turn's further robot turns are not)
     waypoints: np.ndarray | None = None  # the last policy call's trajectory (reused between calls)
     waypoints_odom: tuple[float, float, float] | None = None  # the odometry pose it was planned from
     last_action: int | None = None  # what the last act() returned, and the odometry pose it was taken from
     last_odom: tuple[float, float, float] | None = None
     escape: list[int] = field(default_factory=list)  # actions still to take to leave a wall (MGNavAgent._bumped)
     escape_turn: int | None = None  # the way this run of blocked steps turns; None once a step moved
+    turns_left: int = 0  # robot turns still to take of the last decided turn (MGNavAgent.turn_repeat)
     seen: tuple[int, int | None, Any] | None = None  # (step, category asked or None: all, objects of that view)
     last_cls: np.ndarray | None = None  # CLS embedding of the last described view
     approaching: bool = False  # driving a hop to a recognised goal, past the graph
