@@ -170,6 +170,7 @@ class MGNavAgent:
         ep.last_odom = odom
         if ep.turns_left:  # the rest of a decided turn: nothing is decided (nor counted as a step) until it is done
             ep.turns_left -= 1
+            self._follow_pose(odom)
             return ep.last_action
         ep.steps += 1
         ep.recent.append((depth, odom))
@@ -183,9 +184,7 @@ class MGNavAgent:
                 ep.pose.between(depth, odom)
             local_due = self.scheduler.local_due
         s = ep.state
-        if s.map_from_odom is not None:
-            s.map_pose = frames.compose(s.map_from_odom, odom)
-            s.trajectory.append(s.map_pose[:2])
+        self._follow_pose(odom)
         if s.mode == "point-goal":
             ep.progress.advance()
         if ep.leg.watch(rgb, depth, observation.get("instance")):
@@ -203,6 +202,13 @@ class MGNavAgent:
         if action in (TURN_LEFT, TURN_RIGHT):
             self.episode.turns_left = self.turn_repeat - 1
         return action
+
+    def _follow_pose(self, odom) -> None:
+        """The map pose of this observation (once the odometry origin is placed), kept for every robot step."""
+        s = self.episode.state
+        if s.map_from_odom is not None:
+            s.map_pose = frames.compose(s.map_from_odom, odom)
+            s.trajectory.append(s.map_pose[:2])
 
     def _bumped(self, odom: tuple[float, float, float]) -> bool:
         """Whether the last forward step of a body that does not slide (habitat-sim's `allow_sliding: false`)
