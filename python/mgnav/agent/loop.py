@@ -188,7 +188,7 @@ class MGNavAgent:
         if s.mode == "point-goal":
             ep.progress.advance()
         if ep.leg.watch(rgb, depth, observation.get("instance")):
-            return STOP
+            return self._stop("watch")
         if bumped:  # turn away, then one step clear of it whatever the plan says: the plan led into the wall
             # Always the same way until a step moves: turning back and forth facing a wall never gets out.
             ep.escape_turn = ep.escape_turn or _turn_to_open_side(depth)
@@ -202,6 +202,10 @@ class MGNavAgent:
         if action in (TURN_LEFT, TURN_RIGHT):
             self.episode.turns_left = self.turn_repeat - 1
         return action
+
+    def _stop(self, why: str) -> int:
+        self.episode.state.stopped_by = why
+        return STOP
 
     def _follow_pose(self, odom) -> None:
         """The map pose of this observation (once the odometry origin is placed), kept for every robot step."""
@@ -311,7 +315,7 @@ class MGNavAgent:
         target = ep.progress.target()
         pointgoal = s.mode == "point-goal" and target is not None
         if pointgoal and not s.path and math.dist(s.map_pose[:2], target) <= self.config.last_leg.stop_radius:
-            return STOP  # arrived at the placed goal
+            return self._stop("arrived")  # at the placed goal
         if not local_due and ep.waypoints is not None:
             # Between policy calls, keep tracking the last plan, seen from where the robot stands now.
             planned = frames.robot_to_odometry(ep.waypoints, ep.waypoints_odom)
@@ -327,7 +331,7 @@ class MGNavAgent:
         if s.mode == "image-goal" and step.stop:
             if ep.leg.at_stop(rgb, depth):
                 return self._local_step(rgb, depth, True)  # drive the hop (or stop if already there)
-            return STOP
+            return self._stop("policy")
         return waypoints_to_action(step.waypoints, self.tracking)
 
 

@@ -41,6 +41,8 @@ class AgentState:
     # toward a recognised goal: object-embedding cosine of a sighted object, or score of an aligned goal view
     map_from_odom: tuple[float, float, float] | None = None  # map pose of the odometry origin
     map_pose: tuple[float, float, float] | None = None
+    stopped_by: str | None = None  # what called STOP: "watch" (the last leg recognised the goal), "arrived" (at
+    # a placed goal) or "policy" (the image-goal policy's stop head); None while it has not
     relocalizations: int = 0
     replans: int = 0
     blocked: list[tuple[int, int]] = field(default_factory=list)  # every edge this episode found blocked

@@ -148,7 +148,7 @@ def skipped_record(config: EvalConfig, scene: PreparedScene, episode, reason: st
     record = {
         "scene_id": episode.scene_id, "episode_id": episode.episode_id, "task": config.task,
         "variant": config.variant, "success": 0.0, "spl": 0.0, "soft_spl": 0.0, "distance_to_goal": d0,
-        "start_distance": d0, "path_length": 0.0, "steps": 0, "collisions": 0, "called_stop": False,
+        "start_distance": d0, "path_length": 0.0, "steps": 0, "collisions": 0, "called_stop": False, "stopped_by": None,
         "goal_node": None, "goal_node_error": None, "goal_score": 0.0, "goal_placed": False, "goal_inliers": 0.0,
         "local_goals": [], "goal_object": False, "approaches": [], "view_alignments": [], "relocalizations": 0, "replans": 0,
         "blocked_edges": [], "detours": [], "node_path": [], "memory": scene.memory_key, "obstacles": [],
@@ -178,6 +178,7 @@ def _record(config: EvalConfig, scene: PreparedScene, episode, info: dict, agent
         "steps": int(info["steps"]),
         "collisions": int(info["collisions"]),
         "called_stop": bool(info["called_stop"]),
+        "stopped_by": state.stopped_by,
         "goal_node": state.goal_node,
         "goal_node_error": _goal_node_error(scene, episode, state.goal_node),
         "goal_score": round(state.goal_score, 4),
