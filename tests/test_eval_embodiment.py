@@ -90,21 +90,26 @@ class _Policy:
         pass
 
 
-def _agent(e: Embodiment) -> MGNavAgent:
-    return MGNavAgent(None, None, _Policy(), config=AgentConfig(loop=LoopConfig(variant="policy-only")), embodiment=e)
+def _agent(e: Embodiment, decision_turn: float = 0.0) -> MGNavAgent:
+    config = AgentConfig(loop=LoopConfig(variant="policy-only", decision_turn=decision_turn))
+    return MGNavAgent(None, None, _Policy(), config=config, embodiment=e)
 
 
 def test_actions_follow_the_embodiments_turn_angle_and_step():
     waypoints = np.array([[0.5 * math.cos(math.radians(10)), 0.5 * math.sin(math.radians(10))]])  # 10 deg left
-    fine, coarse = _agent(IMAGENAV), _agent(DEFAULT)
+    # deciding in its own 10-degree turns (by default it decides in the built-in robot's 30, as `coarse`)
+    fine, coarse = _agent(IMAGENAV, decision_turn=IMAGENAV.turn_angle), _agent(DEFAULT)
     assert waypoints_to_action(waypoints, fine.tracking) == TURN_LEFT  # a 10-degree turn gets closer
     assert waypoints_to_action(waypoints, coarse.tracking) == MOVE_FORWARD  # a 30-degree one would overshoot
+    assert waypoints_to_action(waypoints, _agent(IMAGENAV).tracking) == MOVE_FORWARD
     assert coarse.tracking.turn_threshold_deg == 15.0 and coarse.tracking.lookahead_m == DEFAULT.forward_step
     long_step = _agent(DEFAULT.replace(name="long", forward_step=0.5))
     assert waypoints_to_action(np.array([[0.3, 0.0], [0.6, 0.2]]), long_step.tracking) == TURN_LEFT  # aims 0.5 m on
-    # finer turns: a full turn takes more steps, so stalls wait for turning round
+    # finer decided turns: a full turn takes more decisions, so stalls wait for turning round
     assert Progress(fine.config.progress, AgentEpisode(), fine).turn_slack == 18 - 6
     assert Progress(coarse.config.progress, AgentEpisode(), coarse).turn_slack == 0
+    whole = _agent(IMAGENAV)  # three 10-degree turns a decision: turning round takes the built-in robot's six
+    assert Progress(whole.config.progress, AgentEpisode(), whole).turn_slack == 0
 
 
 class _Localizer:

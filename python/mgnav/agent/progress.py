@@ -29,10 +29,10 @@ class Progress:
         self.agent = agent
         self.ref: tuple[int, float, int] | None = None  # (next node, best distance, at step)
         self.detour: tuple[int, np.ndarray, int] | None = None  # (toward node or -1, way, planned at step)
-        # The step counts are the built-in robot's: a robot with finer turns gets the extra steps of turning
-        # round (half a full turn), so turning toward the node is not taken for a stall.
-        e = getattr(agent, "embodiment", DEFAULT)
-        self.turn_slack = max(0, e.turns_for(180.0) - DEFAULT.turns_for(180.0))
+        # The step counts are the built-in robot's decisions: a robot whose decided turns are finer gets the
+        # extra decisions of turning round (half a full turn), so turning toward the node is not taken for a stall.
+        e, repeat = getattr(agent, "embodiment", DEFAULT), getattr(agent, "turn_repeat", 1)
+        self.turn_slack = max(0, math.ceil(e.turns_for(180.0) / repeat) - DEFAULT.turns_for(180.0))
 
     def forget(self) -> None:
         """A new target: progress and detour start over."""
