@@ -195,6 +195,7 @@ def test_policy_only_goes_straight_to_image_goal_mode(scene):
     obs, _ = env.reset(seed=0, options={"episode": episodes[0], "world": world})
     agent.reset(obs["imagegoal"])
     assert agent.act(obs) == STOP and policy.calls == {"pointgoal": 0, "imagegoal": 1}
+    assert agent.state.stopped_by == "policy"  # the image-goal policy's stop head
 
 
 def test_memory_round_trip(scene, tmp_path):
@@ -262,6 +263,7 @@ def test_a_placed_goal_ends_with_a_point_goal_hop_and_a_stop_there(scene):
     assert agent.state.mode == "point-goal"
     action, _ = _drive(agent, env, obs, 300)
     assert action == STOP and agent.state.mode == "point-goal" and policy.calls["imagegoal"] == 0
+    assert agent.state.stopped_by == "arrived"
     assert np.linalg.norm(env.state.position[[0, 2]] - goal_xz) < 0.5
     assert "goal placement" in agent.timings
 
@@ -356,6 +358,7 @@ def test_a_sighted_goal_object_is_walked_up_to_and_stops_the_agent(scene):
         action, steps = _drive(agent, env, obs, 60)
         if arrives:
             assert action == STOP and agent.state.approaches and policy.calls["pointgoal"] > 0
+            assert agent.state.stopped_by in ("watch", "arrived")  # the object near, or at the hop's end
             assert np.min(np.linalg.norm(goals - env.state.position[[0, 2]], axis=1)) < 1.0
         else:
             assert action != STOP and not agent.state.approaches, settings
