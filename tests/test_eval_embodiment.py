@@ -121,8 +121,8 @@ class _Localizer:
         return None
 
 
-@pytest.mark.parametrize("e, spin, matched", [(DEFAULT, 12, 12), (IMAGENAV, 36, 12),
-                                              (DEFAULT.replace(name="t45", turn_angle=45.0), 8, 8)])
+@pytest.mark.parametrize("e, spin, matched", [(DEFAULT, 12, 12), (IMAGENAV, 34, 12),
+                                              (DEFAULT.replace(name="t45", turn_angle=45.0), 9, 9)])
 def test_the_start_spin_turns_all_the_way_round_at_any_turn_angle(e, spin, matched):
     loc = _Localizer()
     tracker = PoseTracker(PoseConfig(), AgentEpisode(), None, loc, embodiment=e)
@@ -133,7 +133,9 @@ def test_the_start_spin_turns_all_the_way_round_at_any_turn_angle(e, spin, match
     assert steps + 1 == spin and len(loc.views) == matched
     yaws = [o[2] for _, o in loc.views]
     assert math.degrees(yaws[-1] - yaws[0]) >= 360 - 2 * DEFAULT.turn_angle  # the matched views still go round
-    assert FramePrep(e, None).units_frames == spin  # the depth-units check spans the same full turn
+    # a finer robot ends facing where the built-in robot's spin ends (its 11 turns), its matched views the same
+    assert e.turn_angle != IMAGENAV.turn_angle or [round(math.degrees(y)) for y in yaws] == list(range(0, 331, 30))
+    assert FramePrep(e, None).units_frames * e.turn_angle >= 360  # the depth-units check spans a full turn
 
 
 def test_the_embodiments_step_limit_applies_unless_max_steps_is_given():

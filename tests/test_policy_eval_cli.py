@@ -42,6 +42,7 @@ def test_policy_eval_writes_episodes_and_summary(tiny_checkpoint, tmp_path, caps
         (["--tasks", "objectnav"], "unknown task"),
         (["--variants", "vggt"], "unknown variant"),
         (["--variants", "adapter+view"], "use --tasks imagegoal"),
+        (["--variants", "adapter+check"], "use --tasks imagegoal"),
         (["--validation", "--scene-seeds", "1000-1001"], "900-999"),
     ],
 )

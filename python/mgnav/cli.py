@@ -37,6 +37,7 @@ GROUPS: dict[str, tuple[str, dict[str, str]]] = {
             "encoder": "mgnav.lab.train_encoder",
             "geometry": "mgnav.lab.train_geometry",
             "depth": "mgnav.lab.train_depth",
+            "goal-check": "mgnav.lab.train_goal_check",
             "policy": "mgnav.lab.train_policy",
         },
     ),

@@ -40,13 +40,16 @@ class PoseTracker:
     """One episode's map pose of the odometry origin (`episode.state.map_from_odom`). `localizer` gives metric
     poses (`global_pose(views)`, `track(depth, belief)`), None without a scan map; `start_pose`, a map-frame
     (x, z, yaw), is an oracle for ablations and is never overridden. `embodiment` sets the spin: as many turns
-    as sweep `initial_spin` built-in turns, of which the views about one built-in turn apart are matched (the
-    panorama the matcher was tuned on, at the same cost)."""
+    as sweep the built-in robot's spin (`initial_spin - 1` of its turns), of which the views about one built-in
+    turn apart are matched (the panorama the matcher was tuned on, at the same cost)."""
 
     def __init__(self, config: PoseConfig, episode: Episode, memory, localizer, start_pose=None,
                  embodiment: Embodiment = DEFAULT) -> None:
         self.config = config
-        self.spin_views = embodiment.turns_for(config.initial_spin * DEFAULT.turn_angle)
+        # The built-in robot's panorama: its first view and `initial_spin - 1` turns; a finer-turning robot
+        # sweeps the same angle, so it ends the spin facing where the built-in robot would.
+        sweep = (config.initial_spin - 1) * DEFAULT.turn_angle
+        self.spin_views = embodiment.turns_for(sweep) + 1 if config.initial_spin > 0 else 0
         self.match_every = max(1, round(DEFAULT.turn_angle / embodiment.turn_angle))
         self.episode = episode
         self.memory = memory

@@ -32,7 +32,7 @@ import numpy as np
 from mgnav.errors import ConfigError
 from mgnav.io_utils import atomic_write_json
 
-VARIANTS = ("adapter", "no-adapter", "adapter+view")
+VARIANTS = ("adapter", "no-adapter", "adapter+view", "adapter+check")
 HELP = "evaluate the local policy alone: point-goal hops and image-goal final approach, with/without adapter"
 
 
@@ -86,9 +86,11 @@ def run_pointgoal(world, policy, start, yaw, goal, max_steps: int, success_m: fl
     return d < success_m, max_steps, collisions, d, False
 
 
-def run_imagegoal(world, policy, start, yaw, goal, goal_rgb, max_steps: int, success_m: float, watch=None):
+def run_imagegoal(world, policy, start, yaw, goal, goal_rgb, max_steps: int, success_m: float, watch=None,
+                  check=None):
     """The final approach; with a `GoalViewWatch`, a confirmed goal camera becomes a point-goal hop (as the
-    agent's last leg does). The pose the watch is given is the simulator's, which GPS and compass would give."""
+    agent's last leg does). The pose the watch is given is the simulator's, which GPS and compass would give.
+    With a `GoalCheckStop`, the learned goal-view check decides the stop instead of the policy's stop head."""
     from mgnav.agent import LastLegConfig, ViewWatchConfig
     from mgnav.lab.policy_data import world_to_robot_batch
     from mgnav.policy.tracking import waypoints_to_action
@@ -107,7 +109,7 @@ def run_imagegoal(world, policy, start, yaw, goal, goal_rgb, max_steps: int, suc
             stop = bool(np.linalg.norm(goal_fl) <= stop_radius)
         else:
             out = policy.imagegoal(rgb, depth, goal_rgb)
-            stop = out.stop
+            stop = out.stop if check is None else check.update(rgb)
             if stop and watch is not None and step % every != 0:
                 target = watch.update(rgb, depth, (x, z, yaw))  # a confirmed goal view overrides the stop
                 stop = target is None
@@ -134,7 +136,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tasks", default="pointgoal,imagegoal")
     parser.add_argument("--variants", default="adapter,no-adapter",
                         help="comma list of adapter, no-adapter and adapter+view (image-goal only: the policy with "
-                             "the agent's goal-view watch)")
+                             "the agent's goal-view watch; adapter+check: the policy driving, the learned goal-view "
+                             "check deciding the stop)")
+    parser.add_argument("--goal-check", default=None, metavar="PATH",
+                        help="goal-view check of adapter+check (a file or run folder; default: the shipped one)")
     parser.add_argument("--checkpoint", default=None, help="policy checkpoint (default: the shipped one)")
     parser.add_argument("--geometry", default=None, help="geometry checkpoint (default: the shipped one)")
     parser.add_argument("--samples", type=int, default=16, help="K trajectories per call")
@@ -186,8 +191,9 @@ def run(args: argparse.Namespace) -> int:
     for v in variants:
         if v not in VARIANTS:
             raise ConfigError(f"unknown variant {v!r}; expected one of {', '.join(VARIANTS)}")
-    if "adapter+view" in variants and tasks != ["imagegoal"]:
-        raise ConfigError("the adapter+view variant only changes the image-goal approach: use --tasks imagegoal")
+    for v in ("adapter+view", "adapter+check"):
+        if v in variants and tasks != ["imagegoal"]:
+            raise ConfigError(f"the {v} variant only changes the image-goal approach: use --tasks imagegoal")
     if args.episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {args.episodes}")
     network = load_network(args.checkpoint or DEFAULT_CHECKPOINT)
@@ -216,6 +222,11 @@ def run(args: argparse.Namespace) -> int:
         from mgnav.perception.depth import load_depth
 
         depth_model = load_depth()
+    goal_check = None
+    if "adapter+check" in variants:
+        from mgnav.perception.goal_check import load_goal_check
+
+        goal_check = load_goal_check(args.goal_check)
     worlds: dict[int, WorldExpert] = {}
     results: list[EpisodeResult] = []
     per_episode = sum(len(variants) if t == "imagegoal" else 1 for t in tasks)
@@ -247,8 +258,13 @@ def run(args: argparse.Namespace) -> int:
                                                                 args.pointgoal_success)
                 else:
                     watch = None if variant != "adapter+view" else _goal_view_watch(goal_rgb, depth_model)
+                    check = None
+                    if variant == "adapter+check":
+                        from mgnav.perception.goal_check import GoalCheckStop
+
+                        check = GoalCheckStop(goal_check, goal_rgb, args.stop_patience)
                     ok, steps, coll, dist, stop = run_imagegoal(world, policy, start, yaw, goal, goal_rgb,
-                                                                args.max_steps, args.imagegoal_success, watch)
+                                                                args.max_steps, args.imagegoal_success, watch, check)
                 results.append(EpisodeResult(task, variant, seed, i, bool(ok), steps, coll, round(dist, 3), stop,
                                              round(time.perf_counter() - t0, 2)))
                 bar.update(1)
