@@ -504,3 +504,57 @@ def test_a_view_asked_for_one_category_embeds_only_that_category_and_skips_the_e
     # the step's full answer serves a question for one category; a one-category answer does not serve all
     assert agent.view_objects(rgb, ids)[1].size == len(instances) and counting.images == len(instances) + 1
     assert agent.view_objects(rgb, ids, category=absent)[1].size == len(instances)
+
+
+class NeverStops(StraightPolicy):
+    """Image-goal: turns on the spot, never calls stop."""
+
+    def imagegoal(self, rgb, depth, goal_rgb):
+        self.calls["imagegoal"] += 1
+        w = np.linspace(0, 1, 8)[1:, None] * np.array([[0.0, 1.0]])
+        return PolicyStep(w, w[None], np.zeros(1), False)
+
+
+class ScriptedCheck:
+    """A goal-view check answering fixed probabilities in turn (the last one from then on)."""
+
+    from mgnav.perception.goal_check import GoalCheckConfig as _Config
+
+    config = _Config(threshold=0.5)
+
+    def __init__(self, probs):
+        self.probs, self.asked = list(probs), 0
+
+    def check(self, rgb, goal_rgb):
+        from mgnav.perception.goal_check import GoalCheckResult
+
+        p = self.probs[min(self.asked, len(self.probs) - 1)]
+        self.asked += 1
+        return GoalCheckResult(p, (0.0, 0.0), 0.0)
+
+
+def test_the_goal_check_stops_the_agent_in_image_goal_mode_and_vetoes_the_policys_stops(scene):
+    world, memory, encoder, segmenter, episodes, _ = scene
+    env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
+    ep = episodes[0]
+
+    def run(probs, policy, **cfg):
+        check = ScriptedCheck(probs)
+        agent = MGNavAgent(memory, encoder, policy, segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
+                           config=AgentConfig.from_flat(variant="full", last_leg="none", image_goal_hops=99, **cfg),
+                           goal_check=check)
+        obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
+        agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+        out = _drive(agent, env, obs, 12)
+        assert agent.state.mode == "image-goal"  # (every hop is image-goal mode here)
+        return agent, check, out
+
+    # near twice in a row (a dip in between starts over): the check stops an agent whose policy never does
+    agent, check, (action, steps) = run([0.9, 0.1, 0.9, 0.9], NeverStops())
+    assert action == STOP and agent.state.stopped_by == "check" and check.asked == 4
+    # told not to stop by itself, it never does, and a policy stop it puts below the veto is not taken
+    agent, check, (action, steps) = run([0.05], StraightPolicy(), check_stops=False, check_veto_below=0.2)
+    assert action != STOP and steps == 12 and agent.policy.calls["imagegoal"] == 12
+    # above the veto the policy's stop stands
+    agent, _, (action, _) = run([0.3], StraightPolicy(), check_stops=False, check_veto_below=0.2)
+    assert action == STOP and agent.state.stopped_by == "policy"

@@ -28,6 +28,7 @@ from mgnav.agent.config import (
     ObjectWatchConfig,
     PoseConfig,
     ProgressConfig,
+    StopCheckConfig,
     ViewWatchConfig,
 )
 from mgnav.agent.last_leg import LAST_LEGS, NEEDS_DEPTH, LastLeg, register_last_leg
@@ -57,6 +58,7 @@ __all__ = [
     "TURN_LEFT",
     "TURN_RIGHT",
     "VARIANTS",
+    "StopCheckConfig",
     "ViewWatchConfig",
     "odometry_pose",
     "register_last_leg",

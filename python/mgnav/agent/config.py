@@ -145,6 +145,24 @@ class ViewWatchConfig:
 
 
 @dataclass(frozen=True)
+class StopCheckConfig:
+    """The learned goal-view check in image-goal mode (`MGNavAgent(goal_check=...)`; without one nothing here
+    applies): it looks at every decision's view, not during a hop to a recognised goal."""
+
+    stops: bool = True  # the agent stops when the check calls the goal near `patience` decisions in a row
+    patience: int = 2
+    threshold: float = 0.0  # probability that calls the goal near (0: the network's calibrated threshold)
+    veto_below: float = 0.0  # a policy stop at a view the check puts below this probability is not taken (0: none)
+
+    def __post_init__(self) -> None:
+        if int(self.patience) < 1:
+            raise ConfigError(f"goal check patience must be a positive number of decisions, got {self.patience!r}")
+        for name in ("threshold", "veto_below"):
+            if not 0.0 <= float(getattr(self, name)) < 1.0:
+                raise ConfigError(f"goal check {name} must be a probability in [0, 1), got {getattr(self, name)!r}")
+
+
+@dataclass(frozen=True)
 class LastLegConfig:
     """How the last leg ends: `name` picks one of `mgnav.agent.LAST_LEGS` (`none`, `depth`, `local`, `object`,
     `view`, or one registered with `register_last_leg`). The ways that need the goal image's depth (`depth`,
@@ -161,6 +179,7 @@ class LastLegConfig:
     local: LocalMatchConfig = field(default_factory=LocalMatchConfig)
     object: ObjectWatchConfig = field(default_factory=ObjectWatchConfig)
     view: ViewWatchConfig = field(default_factory=ViewWatchConfig)
+    check: StopCheckConfig = field(default_factory=StopCheckConfig)
 
     def __post_init__(self) -> None:
         from mgnav.agent.last_leg import LAST_LEGS
@@ -192,7 +211,7 @@ class AgentConfig:
         if unknown:
             raise ConfigError(f"unknown agent settings {unknown}; expected names from mgnav.agent.FLAT_NAMES")
         parts: dict[str, dict[str, Any]] = {"loop": {}, "pose": {}, "progress": {}, "last_leg": {},
-                                             "map": {}, "local": {}, "object": {}, "view": {}}
+                                             "map": {}, "local": {}, "object": {}, "view": {}, "check": {}}
         for name, value in settings.items():
             for where in FLAT_NAMES.get(name, ()):
                 section, key = where.split(".")
@@ -200,7 +219,7 @@ class AgentConfig:
         parts["last_leg"]["name"] = _last_leg_name(settings)
         leg = LastLegConfig(**parts["last_leg"], map=MapPlacementConfig(**parts["map"]),
                             local=LocalMatchConfig(**parts["local"]), object=ObjectWatchConfig(**parts["object"]),
-                            view=ViewWatchConfig(**parts["view"]))
+                            view=ViewWatchConfig(**parts["view"]), check=StopCheckConfig(**parts["check"]))
         return cls(LoopConfig(**parts["loop"]), PoseConfig(**parts["pose"]), ProgressConfig(**parts["progress"]), leg)
 
     def replace(self, **changes: Any) -> AgentConfig:
@@ -208,7 +227,7 @@ class AgentConfig:
         return dataclasses.replace(self, **changes)
 
 
-# The flat name of every setting -> where it lives ("section.field"; map/local/object/view are in last_leg).
+# The flat name of every setting -> where it lives ("section.field"; map/local/object/view/check are in last_leg).
 FLAT_NAMES: dict[str, tuple[str, ...]] = {
     **{n: (f"loop.{n}",) for n in ("variant", "t_global", "t_local", "confidence_threshold", "hysteresis",
                                    "goal_min_score", "image_goal_hops", "decision_turn")},
@@ -228,10 +247,12 @@ FLAT_NAMES: dict[str, tuple[str, ...]] = {
     **{f"object_{n}": (f"object.{n}",) for n in ("min_similarity", "stop_distance", "approach_similarity",
                                                  "approach_range", "standoff", "patience", "patience_similarity")},
     **{f"view_{n}": (f"view.{n}",) for n in ("min_score", "every", "confirm_radius")},
+    **{f"check_{n}": (f"check.{n}",) for n in ("stops", "patience", "threshold", "veto_below")},
 }
 _LAST_LEG_SWITCHES = ("map_goal_placement", "goal_object", "goal_view")
 _SECTIONS = {"loop": LoopConfig, "pose": PoseConfig, "progress": ProgressConfig, "last_leg": LastLegConfig,
-             "map": MapPlacementConfig, "local": LocalMatchConfig, "object": ObjectWatchConfig, "view": ViewWatchConfig}
+             "map": MapPlacementConfig, "local": LocalMatchConfig, "object": ObjectWatchConfig, "view": ViewWatchConfig,
+             "check": StopCheckConfig}
 
 
 def _typed(name: str, value: Any, default: Any) -> Any:

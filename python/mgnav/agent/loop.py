@@ -47,6 +47,7 @@ class MGNavAgent:
         config: AgentConfig | None = None,
         depth_model=None,
         embodiment: Embodiment | str | None = None,
+        goal_check=None,
     ) -> None:
         """`memory` is a `mgnav.memory.SceneMemory` (graph, keyframe poses and images, scan map); None only for
         the policy-only variant. `localizer` (default: a `ScanLocalizer` on the memory's scan map) gives metric
@@ -55,7 +56,9 @@ class MGNavAgent:
         the last leg that use the goal image's depth. `embodiment` (a preset name, a JSON file or an `Embodiment`;
         default the built-in robot) is the robot whose observations arrive: frames are resized to the models'
         input (`mgnav.agent.frames`), depth converted to metres with its range, and the scan matcher, critic and
-        goal watches use its camera."""
+        goal watches use its camera. `goal_check` (`mgnav.perception.goal_check.GoalCheck`, `check(rgb, goal_rgb)
+        -> probability`) lets the learned goal-view check stop the agent in image-goal mode, or refuse the
+        policy's stops (`AgentConfig.last_leg.check`)."""
         self.config = config or AgentConfig()
         if not isinstance(self.config, AgentConfig):
             raise ConfigError(f"config must be an AgentConfig (AgentConfig.from_flat builds one from flat "
@@ -69,6 +72,7 @@ class MGNavAgent:
         self.segmenter = segmenter
         self.object_embedder = object_embedder
         self.depth_model = depth_model
+        self.goal_check = goal_check
         if localizer is None:
             localizer = ScanLocalizer.for_memory(memory)
         self.embodiment = Embodiment.resolve(embodiment) if embodiment is not None else DEFAULT
@@ -139,6 +143,11 @@ class MGNavAgent:
             ep.state.mode = "image-goal"
             return
         ep.leg = LAST_LEGS[c.last_leg.name](self, ep)
+        if self.goal_check is not None:
+            from mgnav.perception.goal_check import GoalCheckStop
+
+            k = c.last_leg.check
+            ep.check = GoalCheckStop(self.goal_check, goal_image, k.patience, k.threshold or None)
         cls, objects = self._describe(goal_image, goal_instances)
         ep.leg.start(goal_image, goal_instances)
         loc = self._localize(cls, objects)
@@ -189,6 +198,8 @@ class MGNavAgent:
             ep.progress.advance()
         if ep.leg.watch(rgb, depth, observation.get("instance")):
             return self._stop("watch")
+        if self._goal_checked(rgb):
+            return self._stop("check")
         if bumped:  # turn away, then one step clear of it whatever the plan says: the plan led into the wall
             # Always the same way until a step moves: turning back and forth facing a wall never gets out.
             ep.escape_turn = ep.escape_turn or _turn_to_open_side(depth)
@@ -202,6 +213,21 @@ class MGNavAgent:
         if action in (TURN_LEFT, TURN_RIGHT):
             self.episode.turns_left = self.turn_repeat - 1
         return action
+
+    def _goal_checked(self, rgb: np.ndarray) -> bool:
+        """The learned goal-view check of this decision's view (image-goal mode, not during a hop); True when it
+        calls the goal near and may stop the agent."""
+        ep = self.episode
+        if ep.check is None or ep.state.mode != "image-goal" or ep.approaching:
+            return False
+        with ep.timed("goal check"):
+            near = ep.check.update(rgb)
+        return near and self.config.last_leg.check.stops
+
+    def _stop_vetoed(self) -> bool:
+        ep, veto = self.episode, self.config.last_leg.check.veto_below
+        return bool(veto) and ep.check is not None and ep.check.last is not None \
+            and ep.check.last.probability < veto
 
     def _stop(self, why: str) -> int:
         self.episode.state.stopped_by = why
@@ -329,6 +355,8 @@ class MGNavAgent:
                 step = self.policy.imagegoal(rgb, depth, ep.goal_rgb)
         ep.waypoints, ep.waypoints_odom = step.waypoints, ep.last_odom
         if s.mode == "image-goal" and step.stop:
+            if self._stop_vetoed():  # the check says this is not the goal's view: drive on
+                return waypoints_to_action(step.waypoints, self.tracking)
             if ep.leg.at_stop(rgb, depth):
                 return self._local_step(rgb, depth, True)  # drive the hop (or stop if already there)
             return self._stop("policy")

@@ -42,7 +42,7 @@ class AgentState:
     map_from_odom: tuple[float, float, float] | None = None  # map pose of the odometry origin
     map_pose: tuple[float, float, float] | None = None
     stopped_by: str | None = None  # what called STOP: "watch" (the last leg recognised the goal), "arrived" (at
-    # a placed goal) or "policy" (the image-goal policy's stop head); None while it has not
+    # a placed goal), "check" (the learned goal-view check) or "policy" (the image-goal policy's stop head)
     relocalizations: int = 0
     replans: int = 0
     blocked: list[tuple[int, int]] = field(default_factory=list)  # every edge this episode found blocked
@@ -74,6 +74,7 @@ class Episode:
     pose: PoseTracker | None = None
     progress: Progress | None = None
     leg: LastLeg | None = None
+    check: Any = None  # mgnav.perception.goal_check.GoalCheckStop, with a goal-view check
 
     def recent_views(self) -> tuple[list, list]:
         """Depths and map poses of the last views. One map-from-odometry transform for every view keeps their

@@ -42,6 +42,7 @@ class EvalConfig:
     segmenter: str = "default"
     policy: str = "shipped"
     depth_model: str = "shipped"  # the goal-depth network: "shipped" or a `mgnav train depth` run folder / weights file
+    goal_check: str = "none"  # the learned goal-view check: "none", "shipped" or a `mgnav train goal-check` run folder / file
     denoise_steps: int | None = None  # the policy's DDIM steps; None: all its training steps of DDPM, as trained
     policy_every: int = 1  # T_l: steps between policy calls (the last trajectory is tracked in between)
     policy_samples: tuple[int, int] = (8, 16)  # K in point-goal and image-goal mode (NavPolicy's defaults)
@@ -199,6 +200,8 @@ class EvalConfig:
             del d["world"]  # nor did folders written before world profiles
         if d["depth_model"] == "shipped":
             del d["depth_model"]  # nor folders written before --depth-model
+        if d["goal_check"] == "none":
+            del d["goal_check"]  # nor before --goal-check
         if d["denoise_steps"] is None:
             del d["denoise_steps"]  # nor folders written before --denoise-steps
         if d["policy_every"] == 1:

@@ -32,6 +32,7 @@ class Models(Protocol):
     object_embedder: Any
     policy: Any
     depth_model: Any
+    goal_check: Any  # None: no learned goal-view check
 
 
 def make_agent(config: EvalConfig, scene: PreparedScene, models: Models, embodiment=None):
@@ -42,7 +43,7 @@ def make_agent(config: EvalConfig, scene: PreparedScene, models: Models, embodim
     return MGNavAgent(scene.memory, models.encoder, models.policy, segmenter=scene.segmenter,
                       object_embedder=models.object_embedder, localizer=scene.localizer,
                       config=config.agent_config(), depth_model=models.depth_model,
-                      embodiment=embodiment or config.robot)
+                      embodiment=embodiment or config.robot, goal_check=getattr(models, "goal_check", None))
 
 
 def run_episode(config: EvalConfig, scene: PreparedScene, index: int, models: Models, recorder=None) -> dict[str, Any]:

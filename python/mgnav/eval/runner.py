@@ -50,6 +50,10 @@ def model_fingerprint(config: EvalConfig) -> dict[str, str]:
 
         shipped = shipped_depth_path(config.robot.sensor_height)
         out["depth"] = digest(shipped if config.depth_model == "shipped" else config.depth_model)
+    if config.goal_check != "none":
+        from mgnav.perception.goal_check import SHIPPED_DIR as CHECK_DIR
+
+        out["goal_check"] = digest(CHECK_DIR if config.goal_check == "shipped" else config.goal_check)
     return out
 
 

@@ -31,6 +31,11 @@ class EpisodeWorker:
 
             self.depth_model = load_depth(None if config.depth_model == "shipped" else config.depth_model,
                                           camera_height=config.robot.sensor_height)
+        self.goal_check = None
+        if config.goal_check != "none":
+            from mgnav.perception.goal_check import load_goal_check
+
+            self.goal_check = load_goal_check(None if config.goal_check == "shipped" else config.goal_check)
         self._scene: PreparedScene | None = None
 
     @property
