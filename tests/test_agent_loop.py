@@ -546,12 +546,14 @@ def test_the_goal_check_stops_the_agent_in_image_goal_mode_and_vetoes_the_policy
         obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
         agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
         out = _drive(agent, env, obs, 12)
-        assert agent.state.mode == "image-goal"  # (every hop is image-goal mode here)
+        assert check.asked > 0  # (every hop is image-goal mode here, so the check looks from the start)
         return agent, check, out
 
-    # near twice in a row (a dip in between starts over): the check stops an agent whose policy never does
+    # near twice in a row (a dip in between starts over): the check stops an agent whose policy never does, by
+    # a hop to the goal camera it estimates (here where the agent stands: it arrives at once)
     agent, check, (action, steps) = run([0.9, 0.1, 0.9, 0.9], NeverStops())
-    assert action == STOP and agent.state.stopped_by == "check" and check.asked == 4
+    assert action == STOP and agent.state.stopped_by == "arrived" and check.asked == 4
+    assert len(agent.state.approaches) == 1 and agent.state.approaches[0][2] == 0.9
     # told not to stop by itself, it never does, and a policy stop it puts below the veto is not taken
     agent, check, (action, steps) = run([0.05], StraightPolicy(), check_stops=False, check_veto_below=0.2)
     assert action != STOP and steps == 12 and agent.policy.calls["imagegoal"] == 12

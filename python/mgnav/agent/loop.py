@@ -199,7 +199,7 @@ class MGNavAgent:
         if ep.leg.watch(rgb, depth, observation.get("instance")):
             return self._stop("watch")
         if self._goal_checked(rgb):
-            return self._stop("check")
+            return self._stop("check")  # (no map pose to hop from)
         if bumped:  # turn away, then one step clear of it whatever the plan says: the plan led into the wall
             # Always the same way until a step moves: turning back and forth facing a wall never gets out.
             ep.escape_turn = ep.escape_turn or _turn_to_open_side(depth)
@@ -215,14 +215,25 @@ class MGNavAgent:
         return action
 
     def _goal_checked(self, rgb: np.ndarray) -> bool:
-        """The learned goal-view check of this decision's view (image-goal mode, not during a hop); True when it
-        calls the goal near and may stop the agent."""
-        ep = self.episode
-        if ep.check is None or ep.state.mode != "image-goal" or ep.approaching:
+        """The learned goal-view check of this decision's view (image-goal mode, not during a hop). When it
+        calls the goal near, the rest is a point-goal hop to the goal camera it estimates, which ends with a stop
+        on arrival (the check calls views up to ~1.5 m away near; its pose of the goal is off by ~0.5 m there).
+        True: stop here instead (no map pose, or no hops left)."""
+        ep, s = self.episode, self.episode.state
+        if ep.check is None or s.mode != "image-goal" or ep.approaching:
             return False
         with ep.timed("goal check"):
             near = ep.check.update(rgb)
-        return near and self.config.last_leg.check.stops
+        if not (near and self.config.last_leg.check.stops):
+            return False
+        if s.map_pose is None or len(s.approaches) >= self.config.last_leg.max_approaches:
+            return True
+        x, z = frames.robot_to_world(s.map_pose, np.asarray(ep.check.last.goal_forward_left))
+        goal = (float(x), float(z), frames.wrap_angle(s.map_pose[2] + ep.check.last.goal_turn))
+        ep.progress.forget()
+        s.approaches.append((goal[0], goal[1], ep.check.last.probability))
+        s.goal_pose, s.mode, s.path, ep.approaching = goal, "point-goal", [], True
+        return False
 
     def _stop_vetoed(self) -> bool:
         ep, veto = self.episode, self.config.last_leg.check.veto_below

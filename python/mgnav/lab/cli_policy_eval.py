@@ -90,9 +90,10 @@ def run_imagegoal(world, policy, start, yaw, goal, goal_rgb, max_steps: int, suc
                   check=None):
     """The final approach; with a `GoalViewWatch`, a confirmed goal camera becomes a point-goal hop (as the
     agent's last leg does). The pose the watch is given is the simulator's, which GPS and compass would give.
-    With a `GoalCheckStop`, the learned goal-view check decides the stop instead of the policy's stop head."""
+    With a `GoalCheckStop`, the learned goal-view check decides the stop instead of the policy's stop head: when
+    it calls the goal near, the rest is a point-goal hop to the goal camera it estimates, as the agent drives it."""
     from mgnav.agent import LastLegConfig, ViewWatchConfig
-    from mgnav.lab.policy_data import world_to_robot_batch
+    from mgnav.lab.policy_data import robot_to_world_batch, world_to_robot_batch
     from mgnav.policy.tracking import waypoints_to_action
 
     every, stop_radius = ViewWatchConfig.every, LastLegConfig.stop_radius
@@ -103,13 +104,15 @@ def run_imagegoal(world, policy, start, yaw, goal, goal_rgb, max_steps: int, suc
         rgb, depth = world.render(x, z, yaw)
         if watch is not None and step % every == 0:
             target = watch.update(rgb, depth, (x, z, yaw)) or target
+        if check is not None and target is None and check.update(rgb):  # its goal camera, in the world frame
+            target = tuple(robot_to_world_batch(x, z, yaw, np.asarray(check.last.goal_forward_left)))
         if target is not None:
             goal_fl = world_to_robot_batch(x, z, yaw, np.asarray(target[:2]))
             out = policy.pointgoal(rgb, depth, goal_fl.astype(np.float32))
             stop = bool(np.linalg.norm(goal_fl) <= stop_radius)
         else:
             out = policy.imagegoal(rgb, depth, goal_rgb)
-            stop = out.stop if check is None else check.update(rgb)
+            stop = out.stop and check is None  # with a check, only its hop ends the approach
             if stop and watch is not None and step % every != 0:
                 target = watch.update(rgb, depth, (x, z, yaw))  # a confirmed goal view overrides the stop
                 stop = target is None

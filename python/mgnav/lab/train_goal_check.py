@@ -246,7 +246,7 @@ def _card(args: argparse.Namespace, report: dict, config: GoalCheckConfig) -> st
 
 Trained by this project on its own simulator; no pretrained weights were used.
 
-- Command: `{command_of(args, "goal_check")}`
+- Command: `{command_of(args, "goal-check")}`
 - Seed: {args.seed}; {report['steps']} steps of batch {args.batch_size}; wall time {report['wall_s_total'] / 60:.1f} min over
   the invocations that trained it ({platform.machine()}, {args.threads} threads, device {args.device}), of which
   {report['wall_s_data_this_invocation'] / 60:.1f} min of rendering pairs in the last invocation.
