@@ -40,6 +40,7 @@ ALLOWED: dict[tuple[str, str], str] = {
     ("perception/depth.py", "image_size"): "the depth network's input size, stored in its checkpoint config",
     ("perception/depth.py", "max_depth"): "the depth network's output range, stored in its checkpoint config",
     ("perception/depth.py", "widths"): "channel counts of the network, not pixels",
+    ("perception/goal_check.py", "widths"): "channel counts of the network, not pixels",
     ("sim/tour.py", "turn_step"): "the tour walk's own look-around step (12 views a stop), not the robot's turn",
     ("sim/textures.py", "0.88"): "a texture's brightness",
     ("sim/furniture.py", "0.88"): "a material colour",

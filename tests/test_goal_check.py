@@ -81,22 +81,15 @@ def test_the_calibrated_threshold_is_the_lowest_that_keeps_the_precision():
     assert calibrate(prob, target, weight, 0.99) == pytest.approx(0.6)
 
 
-@pytest.mark.slow
-def test_the_trainer_writes_a_run_folder_that_loads_and_refuses_overlapping_seeds(tmp_path, monkeypatch):
+def test_the_trainer_refuses_a_threshold_calibrated_on_its_own_training_scenes(tmp_path):
     from mgnav.lab import train_goal_check as trainer
 
     parser = argparse.ArgumentParser()
     trainer.add_arguments(parser)
-    args = parser.parse_args(["--scene-seeds", "0-0", "--val-seeds", "900-900", "--eval-seeds", "1000-1000",
-                              "--steps", "3", "--batch-size", "4", "--goals-per-scene", "1",
-                              "--out", str(tmp_path / "run"), "--threads", "1"])
-    assert trainer.run(args) == 0
-    model = load_goal_check(tmp_path / "run")
-    assert 0.0 < model.config.threshold < 1.0
-    assert (tmp_path / "run" / "card.md").read_text().count("| evaluation, scenes 1000-1000 |") == 1
-    bad = parser.parse_args(["--scene-seeds", "0-950", "--out", str(tmp_path / "other")])
     with pytest.raises(ConfigError, match="overlap"):
-        trainer.run(bad)
+        trainer.run(parser.parse_args(["--scene-seeds", "0-950", "--out", str(tmp_path / "run")]))
+    with pytest.raises(ConfigError, match="precision"):
+        trainer.run(parser.parse_args(["--precision", "1.5", "--out", str(tmp_path / "run")]))
 
 
 def test_a_goal_is_called_near_only_after_patience_views_in_a_row():

@@ -34,6 +34,8 @@ TINY = {
                 "--batch-places", "1", "--steps", "1", "--val-every", "1", "--threads", "1"],
     "policy": ["--scene-seeds", "0", "--calibration-seeds", "900", "--samples-per-scene", "4", "--batch-size", "2",
                "--steps", "1"],
+    "goal-check": ["--scene-seeds", "0", "--val-seeds", "900", "--eval-seeds", "1000", "--goals-per-scene", "1",
+                   "--batch-size", "4", "--steps", "1", "--threads", "1"],
 }
 
 
@@ -63,6 +65,10 @@ def load_run_model(model: str, folder: Path):
         from mgnav.perception.compact import load_compact
 
         return load_compact(folder)
+    if model == "goal-check":
+        from mgnav.perception.goal_check import load_goal_check
+
+        return load_goal_check(folder)
     from mgnav.policy.navpolicy import load_network
 
     return load_network(folder)

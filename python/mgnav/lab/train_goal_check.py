@@ -59,7 +59,7 @@ class TrainSettings:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     s = TrainSettings()
-    add_train_arguments(parser, "goal_check", scene_seeds="0-399", steps=s.steps, seed=s.seed, threads=2)
+    add_train_arguments(parser, "goal-check", scene_seeds="0-399", steps=s.steps, seed=s.seed, threads=2)
     parser.add_argument("--val-seeds", default="900-939", help="held-out training scenes the threshold is "
                         "calibrated on (within 0-999, outside --scene-seeds; default %(default)s)")
     parser.add_argument("--eval-seeds", default="1000-1039", help="evaluation scenes (>= 1000) of the figures")
@@ -171,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
     if not 0.0 < args.precision < 1.0:
         raise ConfigError(f"--precision {args.precision}: expected a fraction in (0, 1)")
     device = resolve_device(args.device)
-    run_dir = RunFolder.open(args, "goal_check")
+    run_dir = RunFolder.open(args, "goal-check")
     s = TrainSettings(steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
     plan = PairPlan(goals_per_scene=args.goals_per_scene)
     config = GoalCheckConfig(image_size=plan.size)

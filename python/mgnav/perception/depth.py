@@ -33,7 +33,7 @@ from torch import Tensor, nn
 
 from mgnav.embodiment import DEFAULT
 from mgnav.errors import CheckpointError, InvalidInputError
-from mgnav.io_utils import atomic_write
+from mgnav.io_utils import atomic_write, read_checkpoint
 from mgnav.perception.images import IMAGENET_MEAN, IMAGENET_STD
 
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "assets" / "depth"
@@ -186,22 +186,13 @@ def load_depth(path: str | os.PathLike | None = None, camera_height: float | Non
     """The shipped model for `camera_height` (path None; `shipped_depth_path`), a file written by `save_depth`,
     or a folder holding one (a `mgnav train depth` run folder's `model.safetensors`, or the shipped layout's
     `depth.safetensors`). Returns it in eval mode."""
-    from safetensors import safe_open
-
     p = shipped_depth_path(camera_height) if path is None else Path(path)
     if p.is_dir():
         p = p / RUN_WEIGHTS_NAME if (p / RUN_WEIGHTS_NAME).is_file() else p / WEIGHTS_NAME
     if not p.is_file():
         hint = "; train one with `mgnav train depth`" if path is None else ""
         raise CheckpointError(f"depth checkpoint not found at {str(p)!r}{hint}")
-    try:
-        with safe_open(str(p), framework="pt") as fh:
-            meta = fh.metadata() or {}
-            state = {k: fh.get_tensor(k) for k in fh.keys()}
-    except Exception as exc:  # truncated or foreign file
-        raise CheckpointError(f"cannot read depth checkpoint {str(p)!r}: {exc}") from exc
-    if meta.get("format") != FORMAT:
-        raise CheckpointError(f"{str(p)!r} is not an MG-Nav depth checkpoint (format {meta.get('format')!r}, expected {FORMAT!r})")
+    meta, state = read_checkpoint(p, FORMAT, "depth")
     model = MonoDepth(DepthConfig.from_dict(json.loads(meta["config"])))
     try:
         model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state.items()})

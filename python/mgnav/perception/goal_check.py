@@ -8,7 +8,7 @@ their product, are compared by two more convolutions, so places are matched by w
 not only by what is in it. It outputs the logit of "taken within `near_m` of here, facing about the same way"
 and the goal camera's pose in the current robot frame (forward, left, and its heading relative to ours as sine
 and cosine). It is trained on rendered pairs of training scenes (`mgnav train goal-check`, its card in
-`assets/goal_check/CARD.md`).
+`assets/goal-check/CARD.md`).
 """
 
 from __future__ import annotations
@@ -24,11 +24,11 @@ import torch
 from torch import Tensor, nn
 
 from mgnav.errors import CheckpointError, InvalidInputError
-from mgnav.io_utils import atomic_write
+from mgnav.io_utils import atomic_write, read_checkpoint
 from mgnav.perception.depth import to_input
 from mgnav.perception.images import IMAGENET_MEAN, IMAGENET_STD
 
-SHIPPED_DIR = Path(__file__).resolve().parent.parent / "assets" / "goal_check"
+SHIPPED_DIR = Path(__file__).resolve().parent.parent / "assets" / "goal-check"
 WEIGHTS_NAME = "goal_check.safetensors"
 RUN_WEIGHTS_NAME = "model.safetensors"  # the weights of a training run folder (mgnav.lab.training)
 FORMAT = "mgnav-goal-check-v1"
@@ -151,23 +151,13 @@ def save_goal_check(model: GoalCheck, folder: str | os.PathLike, name: str = WEI
 def load_goal_check(path: str | os.PathLike | None = None) -> GoalCheck:
     """The shipped network (path None), a file written by `save_goal_check`, or a folder holding one (a
     `mgnav train goal-check` run folder). Returns it in eval mode."""
-    from safetensors import safe_open
-
     p = SHIPPED_DIR / WEIGHTS_NAME if path is None else Path(path)
     if p.is_dir():
         p = p / RUN_WEIGHTS_NAME if (p / RUN_WEIGHTS_NAME).is_file() else p / WEIGHTS_NAME
     if not p.is_file():
         hint = "; train one with `mgnav train goal-check`" if path is None else ""
         raise CheckpointError(f"goal-check checkpoint not found at {str(p)!r}{hint}")
-    try:
-        with safe_open(str(p), framework="pt") as fh:
-            meta = fh.metadata() or {}
-            state = {k: fh.get_tensor(k) for k in fh.keys()}
-    except Exception as exc:  # truncated or foreign file
-        raise CheckpointError(f"cannot read goal-check checkpoint {str(p)!r}: {exc}") from exc
-    if meta.get("format") != FORMAT:
-        raise CheckpointError(f"{str(p)!r} is not an MG-Nav goal-check checkpoint (format {meta.get('format')!r}, "
-                              f"expected {FORMAT!r})")
+    meta, state = read_checkpoint(p, FORMAT, "goal-check")
     model = GoalCheck(GoalCheckConfig.from_dict(json.loads(meta["config"])))
     try:
         model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state.items()})
