@@ -152,7 +152,7 @@ class MapPlacement(LocalMatch):
 
 
 class _Approach:
-    """Watching near the goal and hopping to a recognised one (shared by `object` and `view`)."""
+    """Watching near the goal (shared by `object` and `view`; a recognised goal is a hop, `MGNavAgent.hop_to`)."""
 
     agent: MGNavAgent
     episode: Episode
@@ -161,19 +161,6 @@ class _Approach:
         s = self.episode.state
         near_goal = s.goal_node is not None and len(s.path) <= self.agent.config.last_leg.watch_hops
         return s.mode == "image-goal" or self.episode.approaching or near_goal
-
-    def hop_to(self, goal: tuple[float, float, float], match: float) -> bool:
-        """Sends the agent straight to a recognised goal in point-goal mode, past the graph. A new hop counts
-        against `max_approaches`; during a hop, a new recognition only moves its end. True when it did."""
-        s, ep = self.episode.state, self.episode
-        if not ep.approaching:
-            if len(s.approaches) >= self.agent.config.last_leg.max_approaches:
-                return False
-            ep.progress.forget()
-            s.approaches.append((float(goal[0]), float(goal[1]), float(match)))
-        s.goal_pose, s.mode, ep.approaching = goal, "point-goal", True
-        s.path = []
-        return True
 
 
 class ObjectWatch(NoLastLeg, _Approach):
@@ -213,7 +200,7 @@ class ObjectWatch(NoLastLeg, _Approach):
         if sighting.similarity < c.approach_similarity or sighting.distance > c.approach_range \
                 or s.map_pose is None:
             return self._out_of_patience()
-        self.hop_to(self._hop_end(sighting), sighting.similarity)
+        self.agent.hop_to(self._hop_end(sighting), sighting.similarity)
         return False
 
     def _hop_end(self, sighting) -> tuple[float, float, float]:
@@ -232,7 +219,7 @@ class ObjectWatch(NoLastLeg, _Approach):
             return False
         similarity, end = self.best
         self.best = None  # once: a hop that fails to end leaves the agent to the policy again
-        self.hop_to(end, similarity)
+        self.agent.hop_to(end, similarity)
         return False
 
 
@@ -276,7 +263,7 @@ class ViewWatch(MapPlacement, _Approach):
             goal = self.goal_view.update(rgb, self.agent.frames.depth_on_rgb(depth), s.map_pose)
         if goal is None:
             return False
-        return self.hop_to(goal, self.goal_view.log[-1][3])
+        return self.agent.hop_to(goal, self.goal_view.log[-1][3])
 
 
 for _name, _factory in (("none", NoLastLeg), ("depth", MapPlacement), ("local", LocalMatch),

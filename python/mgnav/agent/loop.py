@@ -226,14 +226,25 @@ class MGNavAgent:
             near = ep.check.update(rgb)
         if not (near and self.config.last_leg.check.stops):
             return False
-        if s.map_pose is None or len(s.approaches) >= self.config.last_leg.max_approaches:
+        if s.map_pose is None:
             return True
         x, z = frames.robot_to_world(s.map_pose, np.asarray(ep.check.last.goal_forward_left))
         goal = (float(x), float(z), frames.wrap_angle(s.map_pose[2] + ep.check.last.goal_turn))
-        ep.progress.forget()
-        s.approaches.append((goal[0], goal[1], ep.check.last.probability))
-        s.goal_pose, s.mode, s.path, ep.approaching = goal, "point-goal", [], True
-        return False
+        return not self.hop_to(goal, ep.check.last.probability)
+
+    def hop_to(self, goal: tuple[float, float, float], match: float) -> bool:
+        """Sends the agent straight to a recognised goal (a map pose) in point-goal mode, past the graph; the hop
+        ends with a stop on arrival. A new hop counts against `max_approaches`; during a hop, a new recognition
+        only moves its end. True when it did."""
+        s, ep = self.episode.state, self.episode
+        if not ep.approaching:
+            if len(s.approaches) >= self.config.last_leg.max_approaches:
+                return False
+            ep.progress.forget()
+            s.approaches.append((float(goal[0]), float(goal[1]), float(match)))
+        s.goal_pose, s.mode, ep.approaching = goal, "point-goal", True
+        s.path = []
+        return True
 
     def _stop_vetoed(self) -> bool:
         ep, veto = self.episode, self.config.last_leg.check.veto_below

@@ -143,6 +143,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "check deciding the stop)")
     parser.add_argument("--goal-check", default=None, metavar="PATH",
                         help="goal-view check of adapter+check (a file or run folder; default: the shipped one)")
+    parser.add_argument("--check-threshold", type=float, default=None,
+                        help="probability at which adapter+check calls the goal near (default: the network's calibrated one)")
     parser.add_argument("--checkpoint", default=None, help="policy checkpoint (default: the shipped one)")
     parser.add_argument("--geometry", default=None, help="geometry checkpoint (default: the shipped one)")
     parser.add_argument("--samples", type=int, default=16, help="K trajectories per call")
@@ -265,7 +267,7 @@ def run(args: argparse.Namespace) -> int:
                     if variant == "adapter+check":
                         from mgnav.perception.goal_check import GoalCheckStop
 
-                        check = GoalCheckStop(goal_check, goal_rgb, args.stop_patience)
+                        check = GoalCheckStop(goal_check, goal_rgb, args.stop_patience, args.check_threshold)
                     ok, steps, coll, dist, stop = run_imagegoal(world, policy, start, yaw, goal, goal_rgb,
                                                                 args.max_steps, args.imagegoal_success, watch, check)
                 results.append(EpisodeResult(task, variant, seed, i, bool(ok), steps, coll, round(dist, 3), stop,
