@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from mgnav.errors import GraphFileError, InvalidInputError, ResultsError
-from mgnav.io_utils import atomic_write_text, clean_stale_temps, replace_dir
+from mgnav.io_utils import atomic_write, atomic_write_text, clean_stale_temps, replace_dir
 from mgnav.memory import SceneMemory
 from mgnav.smg import SmgConfig, SparseMemoryGraph
 from mgnav.viz.results import episode_pictures, inside, safe_name
@@ -79,12 +79,18 @@ def test_damaged_keyframes_are_a_graph_file_error(tmp_path):
 
 def test_files_and_folders_get_normal_permissions(tmp_path):
     old = os.umask(0o022)
+    def own_file(p):  # a writer that replaces the temporary file with one of its own, as safetensors does
+        p.unlink()
+        os.close(os.open(p, os.O_CREAT | os.O_WRONLY, 0o600))
+
     try:
         atomic_write_text(tmp_path / "a.json", "{}")
+        atomic_write(tmp_path / "b.safetensors", own_file)
         out = small_memory().save(tmp_path / "mem")
     finally:
         os.umask(old)
     assert stat.S_IMODE((tmp_path / "a.json").stat().st_mode) == 0o644
+    assert stat.S_IMODE((tmp_path / "b.safetensors").stat().st_mode) == 0o644
     assert stat.S_IMODE(out.stat().st_mode) == 0o755
     assert stat.S_IMODE((out / "keyframes.npz").stat().st_mode) == 0o644
 

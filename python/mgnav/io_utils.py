@@ -37,9 +37,10 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{path.suffix}", dir=path.parent)
     tmp_path = Path(tmp)
     try:
-        os.fchmod(fd, 0o666 & ~current_umask())
         os.close(fd)
         write(tmp_path)
+        # after writing: a writer may put its own file in place of the temporary one (safetensors makes it 0600)
+        os.chmod(tmp_path, 0o666 & ~current_umask())
         with open(tmp_path, "rb+") as fh:
             os.fsync(fh.fileno())
         point("atomic_write", path.name)  # fault tests: killed with the new file complete but not yet in place
