@@ -48,9 +48,9 @@ POSE_WEIGHT = 0.5
 
 
 @dataclass(frozen=True)
-class TrainSettings:
-    steps: int = 3000
-    batch_size: int = 96
+class TrainSettings:  # the defaults are the shipped network's run
+    steps: int = 2500
+    batch_size: int = 64
     lr: float = 2e-3
     weight_decay: float = 1e-4
     warmup: int = 100
