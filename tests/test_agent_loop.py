@@ -560,29 +560,3 @@ def test_the_goal_check_stops_the_agent_in_image_goal_mode_and_vetoes_the_policy
     # above the veto the policy's stop stands
     agent, _, (action, _) = run([0.3], StraightPolicy(), check_stops=False, check_veto_below=0.2)
     assert action == STOP and agent.state.stopped_by == "policy"
-
-
-def test_a_doubted_policy_stop_hops_to_the_best_sighting_unless_the_object_is_in_view():
-    from mgnav.agent import Episode
-    from mgnav.agent.last_leg import ObjectWatch
-    from mgnav.goal_object import Sighting
-
-    hops = []
-
-    class Agent:
-        config = AgentConfig.from_flat(object_doubt_stops=True)
-
-        def hop_to(self, goal, match):
-            hops.append((goal, match))
-            return True
-
-    watch = ObjectWatch(Agent(), Episode())
-    watch.goal, watch.best, watch.seen = object(), (0.7, (1.0, 2.0, 0.0)), None
-    assert watch.at_stop(None, None) and hops == [((1.0, 2.0, 0.0), 0.7)] and watch.best is None  # once
-    assert not watch.at_stop(None, None)
-    watch.best, watch.seen = (0.7, (1.0, 2.0, 0.0)), Sighting(0.6, 1.0, (1.0, 0.0))
-    assert not watch.at_stop(None, None)  # the goal object is in view: the stop stands
-    Agent.config = AgentConfig()  # off by default
-    watch = ObjectWatch(Agent(), Episode())
-    watch.goal, watch.best = object(), (0.9, (0.0, 0.0, 0.0))
-    assert not watch.at_stop(None, None) and len(hops) == 1

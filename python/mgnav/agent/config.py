@@ -132,8 +132,6 @@ class ObjectWatchConfig:
     # so far and stops there (0: never). A narrow camera's views of the goal object match its goal image less
     # well (HM3D's 42 degrees), and wandering on to the step limit fails for certain
     patience_similarity: float = 0.5  # cosine the best sighting needs for that
-    doubt_stops: bool = False  # a policy stop with no goal object in view (no sighting at `patience_similarity`
-    # within `approach_range`) is a hop to the best sighting so far instead, when there is one
 
 
 @dataclass(frozen=True)
@@ -247,8 +245,7 @@ FLAT_NAMES: dict[str, tuple[str, ...]] = {
     "goal_min_inliers": ("map.min_inliers",),
     **{f"local_goal_{n}": (f"local.{n}",) for n in ("radius", "max_turn", "min_range", "min_inliers", "tries")},
     **{f"object_{n}": (f"object.{n}",) for n in ("min_similarity", "stop_distance", "approach_similarity",
-                                                 "approach_range", "standoff", "patience", "patience_similarity",
-                                                 "doubt_stops")},
+                                                 "approach_range", "standoff", "patience", "patience_similarity")},
     **{f"view_{n}": (f"view.{n}",) for n in ("min_score", "every", "confirm_radius")},
     **{f"check_{n}": (f"check.{n}",) for n in ("stops", "patience", "threshold", "veto_below")},
 }

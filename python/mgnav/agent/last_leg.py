@@ -172,7 +172,6 @@ class ObjectWatch(NoLastLeg, _Approach):
         self.goal = None  # mgnav.goal_object.GoalObject, when the goal image shows one
         self.watched = 0  # steps watched so far
         self.best: tuple[float, tuple[float, float, float]] | None = None  # (cosine, hop end) of the best sighting
-        self.seen = None  # this step's sighting of the goal object (None: none)
 
     def start(self, goal_rgb, goal_instances) -> None:
         from mgnav.goal_object import GoalObject
@@ -189,7 +188,7 @@ class ObjectWatch(NoLastLeg, _Approach):
         # the masks are the RGB camera's: depth seen through it
         depth = self.agent.frames.depth_on_rgb(depth)
         objects = self.agent.view_objects(rgb, instance_ids, category=self.goal.category)
-        sighting = self.seen = self.goal.find(*objects, depth, self.agent.view.rgb_hfov)
+        sighting = self.goal.find(*objects, depth, self.agent.view.rgb_hfov)
         self.watched += 1
         if sighting is not None and sighting.distance <= c.approach_range and s.map_pose is not None \
                 and (self.best is None or sighting.similarity > self.best[0]):
@@ -203,19 +202,6 @@ class ObjectWatch(NoLastLeg, _Approach):
             return self._out_of_patience()
         self.agent.hop_to(self._hop_end(sighting), sighting.similarity)
         return False
-
-    def at_stop(self, rgb, depth) -> bool:
-        """With `doubt_stops`: a policy stop while the goal object is not in view becomes a hop to the best
-        sighting so far (the stop head fires on look-alike views of the narrow HM3D camera); else it stands."""
-        c = self.config.object
-        if not c.doubt_stops or self.goal is None or self.best is None or self.best[0] < c.patience_similarity:
-            return False
-        s = self.seen
-        if s is not None and s.similarity >= c.patience_similarity and s.distance <= c.approach_range:
-            return False  # the goal object may be right there
-        similarity, end = self.best
-        self.best = None  # once, as patience's hop
-        return self.agent.hop_to(end, similarity)
 
     def _hop_end(self, sighting) -> tuple[float, float, float]:
         """Map pose `standoff` metres short of a sighted object, on the line it was seen along."""
