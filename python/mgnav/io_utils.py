@@ -214,21 +214,3 @@ def recover_dir(out: Path) -> bool:
             continue
     return False
 
-
-def read_checkpoint(path: Path, fmt: str, what: str) -> tuple[dict[str, str], dict[str, Any]]:
-    """(metadata, tensors) of the safetensors file at `path` whose metadata names format `fmt`; a
-    CheckpointError naming `what` (e.g. "depth") for a missing, unreadable or foreign file."""
-    from safetensors import safe_open
-
-    from mgnav.errors import CheckpointError
-
-    try:
-        with safe_open(str(path), framework="pt") as fh:
-            meta = fh.metadata() or {}
-            state = {k: fh.get_tensor(k) for k in fh.keys()}
-    except Exception as exc:  # truncated or foreign file
-        raise CheckpointError(f"cannot read {what} checkpoint {str(path)!r}: {exc}") from exc
-    if meta.get("format") != fmt:
-        raise CheckpointError(f"{str(path)!r} is not an MG-Nav {what} checkpoint (format {meta.get('format')!r}, "
-                              f"expected {fmt!r})")
-    return meta, state

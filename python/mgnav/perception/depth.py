@@ -20,10 +20,9 @@ at one other height ships as `depth-<h>m.safetensors` (`shipped_name`) and then 
 from __future__ import annotations
 
 import inspect
-import json
 import math
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -32,9 +31,9 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from mgnav.embodiment import DEFAULT
-from mgnav.errors import CheckpointError, InvalidInputError
-from mgnav.io_utils import atomic_write, read_checkpoint
+from mgnav.errors import InvalidInputError
 from mgnav.perception.images import IMAGENET_MEAN, IMAGENET_STD
+from mgnav.perception.weights_file import load_weights, save_weights
 
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "assets" / "depth"
 WEIGHTS_NAME = "depth.safetensors"  # trained at the built-in robot's camera height only
@@ -149,15 +148,7 @@ def to_input(rgb: np.ndarray, size: int) -> Tensor:
 def save_depth(model: MonoDepth, folder: str | os.PathLike, half: bool = True, extra: dict[str, str] | None = None,
                name: str = WEIGHTS_NAME) -> Path:
     """`folder/name` (fp16 when `half`), with the config in its metadata; written atomically."""
-    from safetensors.torch import save_file
-
-    state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
-    if half:
-        state = {k: v.half() if v.is_floating_point() else v for k, v in state.items()}
-    metadata = {"format": FORMAT, "config": json.dumps(asdict(model.config)), **(extra or {})}
-    path = Path(folder) / name
-    atomic_write(path, lambda p: save_file(state, str(p), metadata=metadata))
-    return path
+    return save_weights(model, Path(folder) / name, FORMAT, half, extra)
 
 
 def shipped_name(heights: tuple[float, float]) -> tuple[str, str]:
@@ -187,18 +178,9 @@ def load_depth(path: str | os.PathLike | None = None, camera_height: float | Non
     or a folder holding one (a `mgnav train depth` run folder's `model.safetensors`, or the shipped layout's
     `depth.safetensors`). Returns it in eval mode."""
     p = shipped_depth_path(camera_height) if path is None else Path(path)
-    if p.is_dir():
-        p = p / RUN_WEIGHTS_NAME if (p / RUN_WEIGHTS_NAME).is_file() else p / WEIGHTS_NAME
-    if not p.is_file():
-        hint = "; train one with `mgnav train depth`" if path is None else ""
-        raise CheckpointError(f"depth checkpoint not found at {str(p)!r}{hint}")
-    meta, state = read_checkpoint(p, FORMAT, "depth")
-    model = MonoDepth(DepthConfig.from_dict(json.loads(meta["config"])))
-    try:
-        model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state.items()})
-    except RuntimeError as exc:
-        raise CheckpointError(f"depth checkpoint {str(p)!r} does not fit its own config: {exc}") from exc
-    return model.eval()
+    hint = "; train one with `mgnav train depth`" if path is None else ""
+    return load_weights(p, FORMAT, "depth", lambda config: MonoDepth(DepthConfig.from_dict(config)),
+                        (RUN_WEIGHTS_NAME, WEIGHTS_NAME), hint)
 
 
 __all__ = ["DepthConfig", "MonoDepth", "load_depth", "predict_goal_depth", "save_depth", "shipped_depth_path",

@@ -13,20 +13,19 @@ and cosine). It is trained on rendered pairs of training scenes (`mgnav train go
 
 from __future__ import annotations
 
-import json
 import math
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import Tensor, nn
 
-from mgnav.errors import CheckpointError, InvalidInputError
-from mgnav.io_utils import atomic_write, read_checkpoint
+from mgnav.errors import InvalidInputError
 from mgnav.perception.depth import to_input
 from mgnav.perception.images import IMAGENET_MEAN, IMAGENET_STD
+from mgnav.perception.weights_file import load_weights, save_weights
 
 SHIPPED_DIR = Path(__file__).resolve().parent.parent / "assets" / "goal-check"
 WEIGHTS_NAME = "goal_check.safetensors"
@@ -138,32 +137,16 @@ class GoalCheckStop:
 def save_goal_check(model: GoalCheck, folder: str | os.PathLike, name: str = WEIGHTS_NAME,
                     extra: dict[str, str] | None = None) -> Path:
     """`folder/name`, fp16, the config in its metadata; written atomically."""
-    from safetensors.torch import save_file
-
-    state = {k: (v.half() if v.is_floating_point() else v).detach().cpu().contiguous()
-             for k, v in model.state_dict().items()}
-    metadata = {"format": FORMAT, "config": json.dumps(asdict(model.config)), **(extra or {})}
-    path = Path(folder) / name
-    atomic_write(path, lambda p: save_file(state, str(p), metadata=metadata))
-    return path
+    return save_weights(model, Path(folder) / name, FORMAT, extra=extra)
 
 
 def load_goal_check(path: str | os.PathLike | None = None) -> GoalCheck:
     """The shipped network (path None), a file written by `save_goal_check`, or a folder holding one (a
     `mgnav train goal-check` run folder). Returns it in eval mode."""
     p = SHIPPED_DIR / WEIGHTS_NAME if path is None else Path(path)
-    if p.is_dir():
-        p = p / RUN_WEIGHTS_NAME if (p / RUN_WEIGHTS_NAME).is_file() else p / WEIGHTS_NAME
-    if not p.is_file():
-        hint = "; train one with `mgnav train goal-check`" if path is None else ""
-        raise CheckpointError(f"goal-check checkpoint not found at {str(p)!r}{hint}")
-    meta, state = read_checkpoint(p, FORMAT, "goal-check")
-    model = GoalCheck(GoalCheckConfig.from_dict(json.loads(meta["config"])))
-    try:
-        model.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state.items()})
-    except RuntimeError as exc:
-        raise CheckpointError(f"goal-check checkpoint {str(p)!r} does not fit its own config: {exc}") from exc
-    return model.eval()
+    hint = "; train one with `mgnav train goal-check`" if path is None else ""
+    return load_weights(p, FORMAT, "goal-check", lambda config: GoalCheck(GoalCheckConfig.from_dict(config)),
+                        (RUN_WEIGHTS_NAME, WEIGHTS_NAME), hint)
 
 
 __all__ = ["GoalCheck", "GoalCheckConfig", "GoalCheckResult", "GoalCheckStop", "load_goal_check", "save_goal_check", "SHIPPED_DIR"]
