@@ -16,12 +16,11 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
-from tqdm import tqdm
 
 from mgnav.embodiment import DEFAULT
 from mgnav.errors import ConfigError, InvalidInputError
 from mgnav.frames import focal_length, relative
-from mgnav.io_utils import atomic_write_npz
+from mgnav.lab.training import render_missing_shards
 from mgnav.sim.seeds import parse_seeds  # noqa: F401  (the one parser of seed ranges)
 
 FIELDS = ("obs_rgb", "goal_rgb", "obs_depth", "goal_depth", "pose", "overlap", "seed")
@@ -211,29 +210,19 @@ class PairShards:
     def _path(self, block: list[int]) -> Path:
         return self.folder / f"pairs_{block[0]:05d}-{block[-1]:05d}.npz"
 
-    def blocks(self, seeds: list[int]) -> list[list[int]]:
-        k = self.seeds_per_shard
-        return [seeds[i : i + k] for i in range(0, len(seeds), k)]
-
     def ensure(self, seeds: list[int], make_source: Callable[[int], ViewSource], desc: str = "pairs") -> dict[str, np.ndarray]:
         """Generates the shards that are missing (progress bar per scene), then loads all of them."""
-        blocks = self.blocks(seeds)
-        todo = [b for b in blocks if not self._path(b).is_file()]
-        with tqdm(total=sum(len(b) for b in todo), desc=desc, unit="scene", disable=not todo) as bar:
-            for block in todo:
-                parts = []
-                for seed in block:
-                    rng = np.random.default_rng([seed, 7919])  # pairs depend only on the scene seed
-                    source = make_source(seed)
-                    try:
-                        parts.append(scene_pairs(source, seed, self.cfg, rng))
-                    finally:
-                        close = getattr(source, "close", None)
-                        if close is not None:
-                            close()
-                    bar.update(1)
-                data = concat_pairs(parts)
-                atomic_write_npz(self._path(block), data)
+        def render(seed: int) -> dict[str, np.ndarray]:
+            rng = np.random.default_rng([seed, 7919])  # pairs depend only on the scene seed
+            source = make_source(seed)
+            try:
+                return scene_pairs(source, seed, self.cfg, rng)
+            finally:
+                close = getattr(source, "close", None)
+                if close is not None:
+                    close()
+
+        blocks = render_missing_shards(seeds, self.seeds_per_shard, self._path, render, concat_pairs, desc)
         return concat_pairs(self._load(self._path(b)) for b in blocks)
 
     @staticmethod

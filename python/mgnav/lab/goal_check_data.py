@@ -15,9 +15,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
-from mgnav.io_utils import atomic_write_npz
+from mgnav.lab.training import render_missing_shards
 
 SEEDS_PER_SHARD = 20
 KINDS = ("near", "approach", "turned", "elsewhere")
@@ -121,18 +120,9 @@ def scene_pairs(seed: int, plan: PairPlan) -> dict[str, np.ndarray]:
 def ensure_pairs(folder: Path, seeds: list[int], plan: PairPlan, desc: str) -> dict[str, np.ndarray]:
     """Renders the missing shards (written atomically: an interrupted run resumes), then loads all of them,
     with goal indices made global."""
-    folder.mkdir(parents=True, exist_ok=True)
-    blocks = [seeds[i : i + SEEDS_PER_SHARD] for i in range(0, len(seeds), SEEDS_PER_SHARD)]
     tag = f"g{plan.goals_per_scene}-v{plan.per_goal}-s{plan.size}"
     path = lambda b: folder / f"pairs_{b[0]:05d}-{b[-1]:05d}-{tag}.npz"  # noqa: E731
-    todo = [b for b in blocks if not path(b).is_file()]
-    with tqdm(total=sum(len(b) for b in todo), desc=desc, unit="scene", disable=not todo) as bar:
-        for block in todo:
-            parts = []
-            for seed in block:
-                parts.append(scene_pairs(seed, plan))
-                bar.update(1)
-            atomic_write_npz(path(block), _concat(parts))
+    blocks = render_missing_shards(seeds, SEEDS_PER_SHARD, path, lambda seed: scene_pairs(seed, plan), _concat, desc)
     loaded = []
     for b in blocks:
         with np.load(path(b)) as fh:

@@ -27,7 +27,6 @@ from tqdm import tqdm
 
 from mgnav.embodiment import DEFAULT, PRESETS
 from mgnav.errors import ConfigError
-from mgnav.io_utils import atomic_write_npz
 from mgnav.lab.training import (
     WEIGHTS,
     RunFolder,
@@ -36,6 +35,7 @@ from mgnav.lab.training import (
     command_of,
     parse_held_out_seeds,
     parse_train_seeds,
+    render_missing_shards,
     resolve_device,
     resume,
     save_checkpoint,
@@ -117,18 +117,11 @@ def scene_views(seed: int, count: int, config: DepthConfig, heights: tuple[float
 def ensure_views(folder: Path, seeds: list[int], count: int, config: DepthConfig, desc: str,
                  heights: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
     """Renders the missing shards (a progress bar per scene), then loads all of them."""
-    blocks = [seeds[i : i + SEEDS_PER_SHARD] for i in range(0, len(seeds), SEEDS_PER_SHARD)]
     tag = "" if heights in (None, BUILT_IN_HEIGHTS) else f"-h{heights[0]:g}-{heights[1]:g}-v2"
     path = lambda b: folder / f"views_{b[0]:05d}-{b[-1]:05d}-n{count}{tag}.npz"  # noqa: E731
-    todo = [b for b in blocks if not path(b).is_file()]
-    with tqdm(total=sum(len(b) for b in todo), desc=desc, unit="scene", disable=not todo) as bar:
-        for block in todo:
-            parts = []
-            for seed in block:
-                parts.append(scene_views(seed, count, config, heights))
-                bar.update(1)
-            data = {k: np.concatenate([p[k] for p in parts]) for k in ("rgb", "depth", "height")}
-            atomic_write_npz(path(block), data)
+    blocks = render_missing_shards(
+        seeds, SEEDS_PER_SHARD, path, lambda seed: scene_views(seed, count, config, heights),
+        lambda parts: {k: np.concatenate([p[k] for p in parts]) for k in ("rgb", "depth", "height")}, desc)
     loaded = []
     for b in blocks:
         with np.load(path(b)) as fh:

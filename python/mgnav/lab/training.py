@@ -27,6 +27,7 @@ import pickle
 import re
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -126,6 +127,28 @@ def command_of(args: argparse.Namespace, model: str) -> str:
         flag = "--" + key.replace("_", "-")
         parts.append(flag if value is True else f"{flag} {value}")
     return " ".join(parts)
+
+
+def render_missing_shards(seeds: list[int], per_shard: int, path_of: Callable[[list[int]], Path],
+                          render_scene: Callable[[int], Any], combine: Callable[[list[Any]], dict[str, Any]],
+                          desc: str) -> list[list[int]]:
+    """Generated data in shards of `per_shard` scenes: every shard not yet at `path_of(block)` is made scene by
+    scene (`render_scene(seed)`, one progress bar over the scenes), joined by `combine(parts)` and written
+    atomically, so an interrupted run resumes at the shard it was on. Returns the blocks, for loading."""
+    from tqdm import tqdm
+
+    from mgnav.io_utils import atomic_write_npz
+
+    blocks = [seeds[i : i + per_shard] for i in range(0, len(seeds), per_shard)]
+    todo = [b for b in blocks if not path_of(b).is_file()]
+    with tqdm(total=sum(len(b) for b in todo), desc=desc, unit="scene", disable=not todo) as bar:
+        for block in todo:
+            parts = []
+            for seed in block:
+                parts.append(render_scene(seed))
+                bar.update(1)
+            atomic_write_npz(path_of(block), combine(parts))
+    return blocks
 
 
 # --- the run folder -----------------------------------------------------------------------------------------------
