@@ -75,7 +75,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _batch(data: dict[str, np.ndarray], index: np.ndarray, size: int, rng: np.random.Generator | None):
     view, goal = data["view"][index], data["goal"][data["goal_index"][index]]
-    target, weight = (torch.from_numpy(a[index]) for a in labels(data))
+    target, weight = (torch.from_numpy(a) for a in labels({k: data[k][index] for k in ("distance", "turn")}))
     fl = data["goal_fl"][index].copy()
     turn = data["turn"][index].copy()
     if rng is not None:  # mirrored together: the goal's left and its turn change sign
