@@ -9,6 +9,7 @@ and decides to stop by itself, unless the way the last leg ends (`mgnav.agent.la
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from typing import Any
@@ -156,7 +157,7 @@ class MGNavAgent:
             # Documented fallback: a goal the graph cannot place is pursued by the policy alone.
             ep.state.mode = "image-goal"
             return
-        ep.state.goal_node = int(loc.node)
+        ep.state.goal_node, ep.goal_loc = int(loc.node), loc
         ep.leg.place(loc)
         ep.pose.start_spin()
 
@@ -237,6 +238,8 @@ class MGNavAgent:
         ends with a stop on arrival. A new hop counts against `max_approaches`; during a hop, a new recognition
         only moves its end. True when it did."""
         s, ep = self.episode.state, self.episode
+        if not self._away_from_rejected(goal):
+            return False
         if not ep.approaching:
             if len(s.approaches) >= self.config.last_leg.max_approaches:
                 return False
@@ -245,6 +248,49 @@ class MGNavAgent:
         s.goal_pose, s.mode, ep.approaching = goal, "point-goal", True
         s.path = []
         return True
+
+    def _arrive(self, rgb: np.ndarray) -> int | None:
+        """At a placed goal or a hop's end: STOP, or with `check.arrival_below` first a turn to the goal camera's
+        heading and a look by the goal-view check. A view it puts below that is not the goal's (a look-alike
+        place: the map placement and the view alignment accept some): the goal is placed again away from here
+        (`_reject_goal`), and None says to drive on."""
+        ep, s, k = self.episode, self.episode.state, self.config.last_leg.check
+        if ep.check is None or not k.arrival_below or len(s.rejected) >= k.max_rejections:
+            return self._stop("arrived")
+        off = frames.wrap_angle(s.goal_pose[2] - s.map_pose[2])
+        if abs(off) > math.radians(self.tracking.turn_threshold_deg):
+            return TURN_LEFT if off > 0 else TURN_RIGHT
+        with ep.timed("goal check"):
+            probability = self.goal_check.check(rgb, ep.goal_rgb).probability
+        s.arrival_checks.append((*s.map_pose[:2], probability))
+        if probability >= k.arrival_below or not self._reject_goal():
+            return self._stop("arrived")
+        return None
+
+    def _reject_goal(self) -> bool:
+        """The goal is not where the agent arrived: it is placed again from the goal image's retrieved candidates
+        farther than `reject_radius` from every rejected place (the best of them is the new goal node). True when
+        one is left to drive to."""
+        ep, s = self.episode, self.episode.state
+        s.rejected.append((float(s.goal_pose[0]), float(s.goal_pose[1])))
+        s.goal_pose, ep.approaching = None, False
+        ep.progress.forget()
+        loc = ep.goal_loc
+        keep = [i for i, n in enumerate(loc.candidates) if self._away_from_rejected(self.graph.positions[n][[0, 2]])]
+        if not keep:
+            return False
+        s.goal_node = int(loc.candidates[keep[0]])
+        ep.leg.place(dataclasses.replace(loc, node=s.goal_node, score=float(loc.candidate_scores[keep[0]]),
+                                         **{f: getattr(loc, f)[keep] for f in ("candidates", "candidate_scores",
+                                                                               "keyframe_scores", "object_scores")}))
+        if s.goal_pose is not None and not self._away_from_rejected(s.goal_pose):
+            s.goal_pose, s.goal_node = None, int(loc.candidates[keep[0]])  # placed back near a rejected place
+        self.replan()
+        return True
+
+    def _away_from_rejected(self, point) -> bool:
+        radius = self.config.last_leg.check.reject_radius
+        return all(math.dist(point[:2], r) > radius for r in self.episode.state.rejected)
 
     def _stop_vetoed(self) -> bool:
         ep, veto = self.episode, self.config.last_leg.check.veto_below
@@ -363,7 +409,10 @@ class MGNavAgent:
         target = ep.progress.target()
         pointgoal = s.mode == "point-goal" and target is not None
         if pointgoal and not s.path and math.dist(s.map_pose[:2], target) <= self.config.last_leg.stop_radius:
-            return self._stop("arrived")  # at the placed goal
+            action = self._arrive(rgb)
+            if action is not None:
+                return action
+            return self._local_step(rgb, depth, True)  # toward the goal placed again
         if not local_due and ep.waypoints is not None:
             # Between policy calls, keep tracking the last plan, seen from where the robot stands now.
             planned = frames.robot_to_odometry(ep.waypoints, ep.waypoints_odom)

@@ -39,6 +39,9 @@ class AgentState:
     # from every goal-view alignment
     approaches: list[tuple[float, float, float]] = field(default_factory=list)  # (x, z, match) of every hop
     # toward a recognised goal: object-embedding cosine of a sighted object, or score of an aligned goal view
+    arrival_checks: list[tuple[float, float, float]] = field(default_factory=list)  # (x, z, probability) of the
+    # goal-view check at every checked arrival
+    rejected: list[tuple[float, float]] = field(default_factory=list)  # (x, z) of every goal place the check rejected
     map_from_odom: tuple[float, float, float] | None = None  # map pose of the odometry origin
     map_pose: tuple[float, float, float] | None = None
     stopped_by: str | None = None  # what called STOP: "watch" (the last leg recognised the goal), "arrived" (at
@@ -75,6 +78,7 @@ class Episode:
     progress: Progress | None = None
     leg: LastLeg | None = None
     check: Any = None  # mgnav.perception.goal_check.GoalCheckStop, with a goal-view check
+    goal_loc: Any = None  # the graph's localization of the goal image (mgnav.smg.Localization)
 
     def recent_views(self) -> tuple[list, list]:
         """Depths and map poses of the last views. One map-from-odometry transform for every view keeps their
