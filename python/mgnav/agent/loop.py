@@ -229,9 +229,7 @@ class MGNavAgent:
             return False
         if s.map_pose is None:
             return True
-        x, z = frames.robot_to_world(s.map_pose, np.asarray(ep.check.last.goal_forward_left))
-        goal = (float(x), float(z), frames.wrap_angle(s.map_pose[2] + ep.check.last.goal_turn))
-        return not self.hop_to(goal, ep.check.last.probability)
+        return not self.hop_to(self._checked_goal(ep.check.last), ep.check.last.probability)
 
     def hop_to(self, goal: tuple[float, float, float], match: float) -> bool:
         """Sends the agent straight to a recognised goal (a map pose) in point-goal mode, past the graph; the hop
@@ -255,17 +253,27 @@ class MGNavAgent:
         place: the map placement and the view alignment accept some): the goal is placed again away from here
         (`_reject_goal`), and None says to drive on."""
         ep, s, k = self.episode, self.episode.state, self.config.last_leg.check
-        if ep.check is None or not k.arrival_below or len(s.rejected) >= k.max_rejections:
+        if ep.check is None or not k.arrival_below or len(s.rejected) >= k.max_rejections or ep.last_hop:
             return self._stop("arrived")
         off = frames.wrap_angle(s.goal_pose[2] - s.map_pose[2])
         if abs(off) > math.radians(self.tracking.turn_threshold_deg):
             return TURN_LEFT if off > 0 else TURN_RIGHT
         with ep.timed("goal check"):
-            probability = self.goal_check.check(rgb, ep.goal_rgb).probability
-        s.arrival_checks.append((*s.map_pose[:2], probability))
-        if probability >= k.arrival_below or not self._reject_goal():
-            return self._stop("arrived")
-        return None
+            seen = self.goal_check.check(rgb, ep.goal_rgb)
+        goal = self._checked_goal(seen)
+        s.arrival_checks.append((*s.map_pose[:2], seen.probability, *goal[:2]))
+        if seen.probability < k.arrival_below:
+            return None if self._reject_goal() else self._stop("arrived")
+        if k.hop_beyond and math.dist(goal[:2], s.map_pose[:2]) > k.hop_beyond and self.hop_to(goal, seen.probability):
+            ep.last_hop = True  # the check put the goal camera farther off: one hop there, ending in a stop
+            return None
+        return self._stop("arrived")
+
+    def _checked_goal(self, seen) -> tuple[float, float, float]:
+        """The map pose of the goal camera a goal-view check result puts in the current robot frame."""
+        s = self.episode.state
+        x, z = frames.robot_to_world(s.map_pose, np.asarray(seen.goal_forward_left))
+        return float(x), float(z), frames.wrap_angle(s.map_pose[2] + seen.goal_turn)
 
     def _reject_goal(self) -> bool:
         """The goal is not where the agent arrived: it is placed again from the goal image's retrieved candidates

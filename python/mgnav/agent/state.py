@@ -39,8 +39,8 @@ class AgentState:
     # from every goal-view alignment
     approaches: list[tuple[float, float, float]] = field(default_factory=list)  # (x, z, match) of every hop
     # toward a recognised goal: object-embedding cosine of a sighted object, or score of an aligned goal view
-    arrival_checks: list[tuple[float, float, float]] = field(default_factory=list)  # (x, z, probability) of the
-    # goal-view check at every checked arrival
+    arrival_checks: list[tuple[float, ...]] = field(default_factory=list)  # (x, z, probability, goal x, goal z)
+    # of the goal-view check at every checked arrival (goal: where it puts the goal camera)
     rejected: list[tuple[float, float]] = field(default_factory=list)  # (x, z) of every goal place the check rejected
     map_from_odom: tuple[float, float, float] | None = None  # map pose of the odometry origin
     map_pose: tuple[float, float, float] | None = None
@@ -78,6 +78,7 @@ class Episode:
     progress: Progress | None = None
     leg: LastLeg | None = None
     check: Any = None  # mgnav.perception.goal_check.GoalCheckStop, with a goal-view check
+    last_hop: bool = False  # the check's last hop is under way: its arrival stops unchecked
     goal_loc: Any = None  # the graph's localization of the goal image (mgnav.smg.Localization)
 
     def recent_views(self) -> tuple[list, list]:
