@@ -553,7 +553,7 @@ def test_the_goal_check_stops_the_agent_in_image_goal_mode_and_vetoes_the_policy
 
     # near twice in a row (a dip in between starts over): the check stops an agent whose policy never does, by
     # a hop to the goal camera it estimates (here where the agent stands: it arrives at once)
-    agent, check, (action, steps) = run([0.9, 0.1, 0.9, 0.9], NeverStops())
+    agent, check, (action, steps) = run([0.9, 0.1, 0.9, 0.9], NeverStops(), check_stops=True, check_arrival_below=0.0)
     assert action == STOP and agent.state.stopped_by == "arrived" and check.asked == 4
     assert len(agent.state.approaches) == 1 and agent.state.approaches[0][2] == 0.9
     # told not to stop by itself, it never does, and a policy stop it puts below the veto is not taken
@@ -572,7 +572,7 @@ def test_an_arrival_the_goal_check_rejects_places_the_goal_again_away_from_there
     check = ScriptedCheck([0.9, 0.9, 0.05])
     agent = MGNavAgent(memory, encoder, NeverStops(), segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
                        config=AgentConfig.from_flat(variant="full", last_leg="none", image_goal_hops=99,
-                                                    check_arrival_below=0.2, max_approaches=4),
+                                                    check_stops=True, check_arrival_below=0.2),
                        goal_check=check)
     obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
     agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
@@ -582,10 +582,11 @@ def test_an_arrival_the_goal_check_rejects_places_the_goal_again_away_from_there
     assert len(s.arrival_checks) == 1 and s.arrival_checks[0][2] == 0.05 and len(s.rejected) == 1
     goal = memory.graph.positions[s.goal_node][[0, 2]]
     assert math.dist(goal, s.rejected[0]) > 2.0 and s.goal_node in agent.episode.goal_loc.candidates
-    # unchecked (the default), the same arrival stops at once
+    # unchecked, the same arrival stops at once
     check = ScriptedCheck([0.9, 0.9, 0.05])
     agent = MGNavAgent(memory, encoder, NeverStops(), segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
-                       config=AgentConfig.from_flat(variant="full", last_leg="none", image_goal_hops=99),
+                       config=AgentConfig.from_flat(variant="full", last_leg="none", image_goal_hops=99,
+                                                    check_stops=True, check_arrival_below=0.0),
                        goal_check=check)
     obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
     agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))

@@ -55,9 +55,10 @@ def _remote_episode(url: str, worker, index: int, out: dict) -> None:
 
 
 def test_http_episodes_match_the_in_process_agent(worker):
+    assert worker.goal_check is not None  # ImageNav checks its arrivals by default: the server's agents must too
     local = [worker.run(SEED, i) for i in range(2)]
     factory = AgentFactory(ModelConfig(encoder="classical"), encoder=worker.encoder, policy=worker.policy,
-                           depth_model=worker.depth_model)
+                           depth_model=worker.depth_model, goal_check=worker.goal_check)
     app = create_app(ServeConfig(memories=(str(worker.scene(SEED).memory_dir),)), factory)
     remote: dict[int, dict] = {}
     with BackgroundServer(app) as url:

@@ -149,24 +149,24 @@ class StopCheckConfig:
     """The learned goal-view check in image-goal mode (`MGNavAgent(goal_check=...)`; without one nothing here
     applies): it looks at every decision's view, not during a hop to a recognised goal."""
 
-    stops: bool = True  # the agent stops when the check calls the goal near `patience` decisions in a row
+    # Defaults: the best of the README's 200 ImageNav episodes. A check stopping the agent cost 3.0 +- 1.9 SR
+    # (it calls 8 % of views elsewhere near, and an episode shows it dozens); checking arrivals gained 5.0.
+    stops: bool = False  # the agent stops when the check calls the goal near `patience` decisions in a row
     patience: int = 2
     threshold: float = 0.0  # probability that calls the goal near (0: the network's calibrated threshold)
-    veto_below: float = 0.0  # a policy stop at a view the check puts below this probability is not taken (0: none)
-    arrival_below: float = 0.0  # arrived at a placed goal or a hop's end, the agent turns to the goal camera's
+    veto_below: float = 0.1  # a policy stop at a view the check puts below this probability is not taken (0: none)
+    arrival_below: float = 0.3  # arrived at a placed goal or a hop's end, the agent turns to the goal camera's
     # heading and the check looks: below this probability the goal is not there, and it is placed again away
-    # from that place (0: the agent stops on arrival unchecked)
-    hop_beyond: float = 0.0  # metres: arrived where the check accepts the view, a goal camera it puts farther
-    # away than this is one last hop (0: none)
+    # from that place (0: the agent stops on arrival unchecked; right arrivals score ~0.99, wrong ones ~0.01)
     reject_radius: float = 2.0  # metres around a rejected place where the goal is neither placed nor hopped to again
     max_rejections: int = 2  # places rejected per episode; the next arrival stops unchecked
 
     def __post_init__(self) -> None:
         if int(self.patience) < 1:
             raise ConfigError(f"goal check patience must be a positive number of decisions, got {self.patience!r}")
-        if int(self.max_rejections) < 0 or not float(self.reject_radius) >= 0.0 or not float(self.hop_beyond) >= 0.0:
-            raise ConfigError(f"goal check max_rejections ({self.max_rejections!r}), reject_radius "
-                              f"({self.reject_radius!r}) and hop_beyond ({self.hop_beyond!r}) must not be negative")
+        if int(self.max_rejections) < 0 or not float(self.reject_radius) >= 0.0:
+            raise ConfigError(f"goal check max_rejections ({self.max_rejections!r}) and reject_radius "
+                              f"({self.reject_radius!r}) must not be negative")
         for name in ("threshold", "veto_below", "arrival_below"):
             if not 0.0 <= float(getattr(self, name)) < 1.0:
                 raise ConfigError(f"goal check {name} must be a probability in [0, 1), got {getattr(self, name)!r}")
@@ -258,7 +258,7 @@ FLAT_NAMES: dict[str, tuple[str, ...]] = {
                                                  "approach_range", "standoff", "patience", "patience_similarity")},
     **{f"view_{n}": (f"view.{n}",) for n in ("min_score", "every", "confirm_radius")},
     **{f"check_{n}": (f"check.{n}",) for n in ("stops", "patience", "threshold", "veto_below",
-                                                "arrival_below", "hop_beyond", "reject_radius", "max_rejections")},
+                                                "arrival_below", "reject_radius", "max_rejections")},
 }
 _LAST_LEG_SWITCHES = ("map_goal_placement", "goal_object", "goal_view")
 _SECTIONS = {"loop": LoopConfig, "pose": PoseConfig, "progress": ProgressConfig, "last_leg": LastLegConfig,

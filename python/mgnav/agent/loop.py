@@ -253,7 +253,7 @@ class MGNavAgent:
         place: the map placement and the view alignment accept some): the goal is placed again away from here
         (`_reject_goal`), and None says to drive on."""
         ep, s, k = self.episode, self.episode.state, self.config.last_leg.check
-        if ep.check is None or not k.arrival_below or len(s.rejected) >= k.max_rejections or ep.last_hop:
+        if ep.check is None or not k.arrival_below or len(s.rejected) >= k.max_rejections:
             return self._stop("arrived")
         off = frames.wrap_angle(s.goal_pose[2] - s.map_pose[2])
         if abs(off) > math.radians(self.tracking.turn_threshold_deg):
@@ -262,11 +262,10 @@ class MGNavAgent:
             seen = self.goal_check.check(rgb, ep.goal_rgb)
         goal = self._checked_goal(seen)
         s.arrival_checks.append((*s.map_pose[:2], seen.probability, *goal[:2]))
-        if seen.probability < k.arrival_below:
-            return None if self._reject_goal() else self._stop("arrived")
-        if k.hop_beyond and math.dist(goal[:2], s.map_pose[:2]) > k.hop_beyond and self.hop_to(goal, seen.probability):
-            ep.last_hop = True  # the check put the goal camera farther off: one hop there, ending in a stop
+        if seen.probability < k.arrival_below and self._reject_goal():
             return None
+        # (a hop to the camera it estimates gains nothing: at the arrivals it accepts 1-1.7 m short of the goal,
+        # it puts the goal where the agent stands; 200 ImageNav episodes, 89ccd24)
         return self._stop("arrived")
 
     def _checked_goal(self, seen) -> tuple[float, float, float]:

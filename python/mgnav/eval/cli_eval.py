@@ -27,9 +27,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--depth-model", default="shipped", metavar="shipped|PATH",
                         help="the goal-depth network of the ways that place the goal image: shipped, or a `mgnav train "
                              "depth` run folder or weights file")
-    parser.add_argument("--goal-check", default="none", metavar="none|shipped|PATH",
-                        help="the learned goal-view check in image-goal mode (docs/agent.md): none (default), shipped, "
-                             "or a `mgnav train goal-check` run folder or weights file")
+    parser.add_argument("--goal-check", default="auto", metavar="auto|none|shipped|PATH",
+                        help="the learned goal-view check of arrivals and stops (docs/agent.md): auto (default: shipped "
+                             "for ImageNav with a placed goal, else none), none, shipped, or a `mgnav train goal-check` "
+                             "run folder or weights file")
     parser.add_argument("--denoise-steps", type=int, default=None, metavar="N",
                         help="sample the policy's trajectories with N deterministic DDIM steps instead of all its "
                              "training steps of ancestral DDPM (default): fewer denoiser passes, other trajectories")
@@ -131,8 +132,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--policy {args.policy!r} is neither 'shipped' nor an existing checkpoint file")
     if args.depth_model != "shipped" and not Path(args.depth_model).exists():
         raise ConfigError(f"--depth-model {args.depth_model!r} is neither 'shipped' nor an existing run folder or weights file")
-    if args.goal_check not in ("none", "shipped") and not Path(args.goal_check).exists():
-        raise ConfigError(f"--goal-check {args.goal_check!r} is neither none, shipped nor an existing run folder or weights file")
+    if args.goal_check not in ("auto", "none", "shipped") and not Path(args.goal_check).exists():
+        raise ConfigError(f"--goal-check {args.goal_check!r} is neither auto, none, shipped nor an existing run folder or "
+                          f"weights file")
     if args.simulator == "habitat":  # before the results folder is made: one line naming what is missing
         from mgnav.habitat.evaluation import check_habitat_run
 

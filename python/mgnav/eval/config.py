@@ -29,6 +29,13 @@ GOAL_PLACEMENT = ("auto", "depth", "local", "object", "view", "none")  # "auto" 
 AUTO_GOAL_PLACEMENT = {"imagenav": "view", "instance-imagenav": "object"}
 
 
+def auto_goal_check(task: str, goal_placement: str) -> str:
+    """What `--goal-check auto` means: the shipped check where ImageNav places its goal (it was trained on
+    ImageNav's views of rooms and checks the arrivals of a placed goal), none for InstanceImageNav (a close view
+    of one object) and for the paper's image-goal last leg."""
+    return "shipped" if task == "imagenav" and goal_placement != "none" else "none"
+
+
 @dataclass(frozen=True)
 class EvalConfig:
     task: str = "instance-imagenav"
@@ -42,7 +49,9 @@ class EvalConfig:
     segmenter: str = "default"
     policy: str = "shipped"
     depth_model: str = "shipped"  # the goal-depth network: "shipped" or a `mgnav train depth` run folder / weights file
-    goal_check: str = "none"  # the learned goal-view check: "none", "shipped" or a `mgnav train goal-check` run folder / file
+    goal_check: str = "auto"  # the learned goal-view check: "none", "shipped", a `mgnav train goal-check` run folder /
+    # file, or "auto": the shipped one for ImageNav when the goal is placed, none otherwise (config.json stores the
+    # resolved value)
     denoise_steps: int | None = None  # the policy's DDIM steps; None: all its training steps of DDPM, as trained
     policy_every: int = 1  # T_l: steps between policy calls (the last trajectory is tracked in between)
     policy_samples: tuple[int, int] = (8, 16)  # K in point-goal and image-goal mode (NavPolicy's defaults)
@@ -110,6 +119,8 @@ class EvalConfig:
             # The foundation policy drives the whole episode itself: no placement applies to it.
             resolved = "none" if self.variant == "policy-only" else AUTO_GOAL_PLACEMENT[self.task]
             object.__setattr__(self, "goal_placement", resolved)
+        if self.goal_check == "auto":
+            object.__setattr__(self, "goal_check", auto_goal_check(self.task, self.goal_placement))
         if self.variant == "policy-only" and self.goal_placement != "none":
             raise ConfigError(f"--goal-placement {self.goal_placement} has no effect on the policy-only variant, "
                               "which never places the goal; leave it at auto (or none)")
@@ -184,6 +195,7 @@ class EvalConfig:
         known = {k: v for k, v in data.items() if k in cls.__dataclass_fields__}
         known.setdefault("renderer", "pybullet")  # folders written before the rasterizer rendered with TinyRenderer
         known.setdefault("tour_robot", "builtin")  # and before --tour-robot, with the built-in robot's tour
+        known.setdefault("goal_check", "none")  # and before --goal-check, without the goal-view check
         k = known.get("policy_samples", 16)  # and before --policy-samples, with 16 in both modes
         known["policy_samples"] = (k, k) if isinstance(k, int) else tuple(k)
         return cls(**{**known, "scene_seeds": tuple(known.get("scene_seeds", ()))})

@@ -29,12 +29,17 @@ class ModelConfig:
     variant: str = "full"
     segmenter: str = "auto"  # auto: the ground-truth segmenter for memories of the built-in world (it reads the
     # instance buffer each step sends), none otherwise; or none | gt | gt-perfect | owlv2:DIR,sam:DIR
+    goal_check: str = "auto"  # the learned goal-view check: auto (mgnav eval's choice per task and placement),
+    # none, shipped, or a `mgnav train goal-check` run folder / weights file
 
     def __post_init__(self) -> None:
         from mgnav.agent import VARIANTS
 
         if self.variant not in VARIANTS:
             raise ConfigError(f"--variant: unknown variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
+        if self.goal_check not in ("auto", "none", "shipped") and not Path(self.goal_check).exists():
+            raise ConfigError(f"--goal-check {self.goal_check!r} is neither auto, none, shipped nor an existing run "
+                              f"folder or weights file")
 
 
 @dataclass
@@ -53,7 +58,8 @@ def builtin_scene_seed(metadata: dict[str, str]) -> int | None:
 
 
 class AgentFactory:
-    def __init__(self, config: ModelConfig = ModelConfig(), encoder=None, policy=None, depth_model=None) -> None:
+    def __init__(self, config: ModelConfig = ModelConfig(), encoder=None, policy=None, depth_model=None,
+                 goal_check=None) -> None:
         from mgnav.perception import ObjectEmbedder, load_encoder
 
         self.config = config
@@ -61,6 +67,7 @@ class AgentFactory:
         self.object_embedder = ObjectEmbedder(self.encoder)
         self._policy = policy
         self._depth = depth_model
+        self._goal_check = goal_check
         self._shipped_depth: dict = {}
         self._memories: dict[Path, LoadedMemory] = {}
         self._lock = threading.Lock()
@@ -90,6 +97,22 @@ class AgentFactory:
             if path not in self._shipped_depth:
                 self._shipped_depth[path] = load_depth(path)
             return self._shipped_depth[path]
+
+    def goal_check(self, task: str, placement: str):
+        """The goal-view check of a session (None: none), loaded once."""
+        from mgnav.eval.config import auto_goal_check
+
+        which = self.config.goal_check
+        if which == "auto":
+            which = auto_goal_check(task, placement)
+        if which == "none":
+            return None
+        with self._lock:
+            if self._goal_check is None:
+                from mgnav.perception.goal_check import load_goal_check
+
+                self._goal_check = load_goal_check(None if which == "shipped" else which)
+            return self._goal_check
 
     # ---- memories ------------------------------------------------------------------------------------------
     def load_memory(self, folder: str | Path, name: str | None = None) -> LoadedMemory:
@@ -165,7 +188,7 @@ class AgentFactory:
         depth = self.depth_model(embodiment) if placement in NEEDS_DEPTH else None
         agent = MGNavAgent(memory, self.encoder, session_policy(self.policy), segmenter=loaded.segmenter,
                            object_embedder=self.object_embedder, localizer=loaded.localizer, config=config,
-                           depth_model=depth, embodiment=embodiment)
+                           depth_model=depth, embodiment=embodiment, goal_check=self.goal_check(task, placement))
         return agent, placement
 
 

@@ -21,6 +21,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--variant", default="full", help="agent variant (full, no-adapter, keyframe-only, ...)")
     p.add_argument("--segmenter", default="auto",
                    help="auto (ground truth for built-in memories, else none) | none | gt | gt-perfect | owlv2:DIR,sam:DIR")
+    p.add_argument("--goal-check", default="auto", metavar="auto|none|shipped|PATH",
+                   help="the learned goal-view check of arrivals and stops: auto (shipped for ImageNav sessions that "
+                        "place the goal, else none; as mgnav eval), none, shipped, or a `mgnav train goal-check` run")
     p.add_argument("--embodiment", default="mgnav", metavar="NAME|FILE",
                    help="the robot's camera: a preset of mgnav.embodiment (mgnav, habitat-imagenav, ...) or a JSON "
                         "file; sets the frame sizes, fields of view, depth range and units expected, and the agent "
@@ -43,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
                          max_sessions=args.max_sessions, idle_timeout=args.idle_timeout,
                          max_body_bytes=args.max_body_bytes, max_steps=args.max_steps, workers=args.workers,
                          models=ModelConfig(encoder=args.encoder, policy=args.policy, variant=args.variant,
-                                            segmenter=args.segmenter),
+                                            segmenter=args.segmenter, goal_check=args.goal_check),
                          embodiment=args.embodiment)
     if not config.loopback and config.token is None:
         print(f"mgnav serve: warning: binding {config.host} without --token: anyone who reaches it can drive "
