@@ -568,27 +568,23 @@ def test_an_arrival_the_goal_check_rejects_places_the_goal_again_away_from_there
     world, memory, encoder, segmenter, episodes, _ = scene
     env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
     ep = episodes[0]
-    # near twice: a hop to the goal camera estimated where the agent stands; the look on arrival says no
-    check = ScriptedCheck([0.9, 0.9, 0.05])
-    agent = MGNavAgent(memory, encoder, NeverStops(), segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
-                       config=AgentConfig.from_flat(variant="full", last_leg="none", image_goal_hops=99,
-                                                    check_stops=True, check_arrival_below=0.2),
-                       goal_check=check)
-    obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
-    agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
-    action, steps = _drive(agent, env, obs, 12)
+
+    def run(arrival_below):
+        # near twice: a hop to the goal camera estimated where the agent stands; the look on arrival says no
+        agent = MGNavAgent(memory, encoder, NeverStops(), segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
+                           config=AgentConfig.from_flat(variant="full", last_leg="none", image_goal_hops=99,
+                                                        check_stops=True, check_arrival_below=arrival_below),
+                           goal_check=ScriptedCheck([0.9, 0.9, 0.05]))
+        obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
+        agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+        return agent, _drive(agent, env, obs, 12)[0]
+
+    agent, action = run(0.2)
     s = agent.state
     assert action != STOP and len(s.approaches) == 1  # it drove on, and never hopped back to the rejected place
     assert len(s.arrival_checks) == 1 and s.arrival_checks[0][2] == 0.05 and len(s.rejected) == 1
     goal = memory.graph.positions[s.goal_node][[0, 2]]
     assert math.dist(goal, s.rejected[0]) > 2.0 and s.goal_node in agent.episode.goal_loc.candidates
     # unchecked, the same arrival stops at once
-    check = ScriptedCheck([0.9, 0.9, 0.05])
-    agent = MGNavAgent(memory, encoder, NeverStops(), segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
-                       config=AgentConfig.from_flat(variant="full", last_leg="none", image_goal_hops=99,
-                                                    check_stops=True, check_arrival_below=0.0),
-                       goal_check=check)
-    obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
-    agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
-    action, _ = _drive(agent, env, obs, 12)
+    agent, action = run(0.0)
     assert action == STOP and agent.state.stopped_by == "arrived" and not agent.state.arrival_checks
