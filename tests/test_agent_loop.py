@@ -588,17 +588,3 @@ def test_an_arrival_the_goal_check_rejects_places_the_goal_again_away_from_there
     # unchecked, the same arrival stops at once
     agent, action = run(0.0)
     assert action == STOP and agent.state.stopped_by == "arrived" and not agent.state.arrival_checks
-
-
-def test_standing_still_in_image_goal_mode_the_agent_looks_around_once_there():
-    from mgnav.agent.look_around import LookAround
-
-    look = LookAround(after=3, threshold=0.9, circle_turns=4)
-    assert [look.update((0.0, 0.0), 0.1), look.update((0.1, 0.0), 0.1)] == [None, None]  # not long enough yet
-    assert look.update((0.0, 0.1), 0.2) == "turn"  # three decisions within 0.6 m: a circle of 4 turns
-    assert [look.update((0.0, 0.1), p) for p in (0.3, 0.95, 0.2)] == ["turn", "turn", "turn"]
-    assert look.update((0.0, 0.1), 0.1) == "stop"  # one view of the circle reached 0.9
-    look = LookAround(after=2, threshold=0.9, circle_turns=2)
-    assert [look.update((0.0, 0.0), 0.1) for _ in range(4)] == [None, "turn", "turn", None]  # nothing seen
-    assert [look.update((0.2, 0.0), 0.1) for _ in range(3)] == [None, None, None]  # no second look there
-    assert [look.update((3.0, 0.0), 0.1) for _ in range(2)] == [None, "turn"]  # but elsewhere

@@ -148,8 +148,8 @@ class ViewWatchConfig:
 
 @dataclass(frozen=True)
 class StopCheckConfig:
-    """The learned goal-view check (`MGNavAgent(goal_check=...)`; without one nothing here applies): it looks at
-    every decision's view in image-goal mode (not during a hop to a recognised goal), and at every arrival."""
+    """The learned goal-view check in image-goal mode (`MGNavAgent(goal_check=...)`; without one nothing here
+    applies): it looks at every decision's view, not during a hop to a recognised goal."""
 
     # Defaults: the best of the README's 200 ImageNav episodes. A check stopping the agent cost 3.0 +- 1.9 SR
     # (it calls 8 % of views elsewhere near, and an episode shows it dozens); checking arrivals gained 5.0.
@@ -160,9 +160,6 @@ class StopCheckConfig:
     arrival_below: float = 0.3  # arrived at a placed goal or a hop's end, the agent turns to the goal camera's
     # heading and the check looks: below this probability the goal is not there, and it is placed again away
     # from that place (0: the agent stops on arrival unchecked; right arrivals score ~0.99, wrong ones ~0.01)
-    look_after: int = 0  # image-goal decisions standing still (mgnav.agent.look_around) after which the agent
-    # turns a full circle once there, the check looking at every view (0: never)
-    look_threshold: float = 0.9  # a view of that circle at or above this probability ends the episode
     reject_radius: float = 2.0  # metres around a rejected place where the goal is neither placed nor hopped to again
     max_rejections: int = 2  # places rejected per episode; the next arrival stops unchecked
 
@@ -172,9 +169,7 @@ class StopCheckConfig:
         if int(self.max_rejections) < 0 or not float(self.reject_radius) >= 0.0:
             raise ConfigError(f"goal check max_rejections ({self.max_rejections!r}) and reject_radius "
                               f"({self.reject_radius!r}) must not be negative")
-        if int(self.look_after) < 0:
-            raise ConfigError(f"goal check look_after must be a number of decisions >= 0, got {self.look_after!r}")
-        for name in ("threshold", "veto_below", "arrival_below", "look_threshold"):
+        for name in ("threshold", "veto_below", "arrival_below"):
             if not 0.0 <= float(getattr(self, name)) < 1.0:
                 raise ConfigError(f"goal check {name} must be a probability in [0, 1), got {getattr(self, name)!r}")
 
@@ -266,8 +261,7 @@ FLAT_NAMES: dict[str, tuple[str, ...]] = {
                                                  "approach_range", "standoff", "patience", "patience_similarity")},
     **{f"view_{n}": (f"view.{n}",) for n in ("min_score", "every", "confirm_radius")},
     **{f"check_{n}": (f"check.{n}",) for n in ("stops", "patience", "threshold", "veto_below",
-                                                "arrival_below", "look_after", "look_threshold",
-                                                "reject_radius", "max_rejections")},
+                                                "arrival_below", "reject_radius", "max_rejections")},
 }
 _LAST_LEG_SWITCHES = ("map_goal_placement", "goal_object", "goal_view")
 _SECTIONS = {"loop": LoopConfig, "pose": PoseConfig, "progress": ProgressConfig, "last_leg": LastLegConfig,

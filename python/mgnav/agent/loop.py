@@ -149,11 +149,6 @@ class MGNavAgent:
 
             k = c.last_leg.check
             ep.check = GoalCheckStop(self.goal_check, goal_image, k.patience, k.threshold or None)
-            if k.look_after:
-                from mgnav.agent.look_around import LookAround
-
-                circle = math.ceil(self.embodiment.turns_for(360.0) / self.turn_repeat)
-                ep.look = LookAround(k.look_after, k.look_threshold, circle)
         cls, objects = self._describe(goal_image, goal_instances)
         ep.leg.start(goal_image, goal_instances)
         loc = self._localize(cls, objects)
@@ -206,11 +201,6 @@ class MGNavAgent:
             return self._stop("watch")
         if self._goal_checked(rgb):
             return self._stop("check")  # (no map pose to hop from)
-        look = self._looked_around()
-        if look == "stop":
-            return self._stop("check")
-        if look == "turn":
-            return self._decided(TURN_LEFT)
         if bumped:  # turn away, then one step clear of it whatever the plan says: the plan led into the wall
             # Always the same way until a step moves: turning back and forth facing a wall never gets out.
             ep.escape_turn = ep.escape_turn or _turn_to_open_side(depth)
@@ -240,14 +230,6 @@ class MGNavAgent:
         if s.map_pose is None:
             return True
         return not self.hop_to(self._checked_goal(ep.check.last), ep.check.last.probability)
-
-    def _looked_around(self) -> str | None:
-        """The look-around's answer for this decision (`mgnav.agent.look_around`): image-goal mode, not during a
-        hop, the check having just looked at this view."""
-        ep, s = self.episode, self.episode.state
-        if ep.look is None or s.mode != "image-goal" or ep.approaching or s.map_pose is None or ep.check.last is None:
-            return None
-        return ep.look.update(s.map_pose[:2], ep.check.last.probability)
 
     def hop_to(self, goal: tuple[float, float, float], match: float) -> bool:
         """Sends the agent straight to a recognised goal (a map pose) in point-goal mode, past the graph; the hop

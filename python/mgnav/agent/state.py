@@ -78,7 +78,6 @@ class Episode:
     progress: Progress | None = None
     leg: LastLeg | None = None
     check: Any = None  # mgnav.perception.goal_check.GoalCheckStop, with a goal-view check
-    look: Any = None  # mgnav.agent.look_around.LookAround, with a goal-view check that looks around
     goal_loc: Any = None  # the graph's localization of the goal image (mgnav.smg.Localization)
 
     def recent_views(self) -> tuple[list, list]:
