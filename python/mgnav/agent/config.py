@@ -148,8 +148,8 @@ class ViewWatchConfig:
 
 @dataclass(frozen=True)
 class StopCheckConfig:
-    """The learned goal-view check in image-goal mode (`MGNavAgent(goal_check=...)`; without one nothing here
-    applies): it looks at every decision's view, not during a hop to a recognised goal."""
+    """The learned goal-view check (`MGNavAgent(goal_check=...)`; without one nothing here applies): it looks at
+    every decision's view in image-goal mode (not during a hop to a recognised goal), and at every arrival."""
 
     # Defaults: the best of the README's 200 ImageNav episodes. A check stopping the agent cost 3.0 +- 1.9 SR
     # (it calls 8 % of views elsewhere near, and an episode shows it dozens); checking arrivals gained 5.0.
