@@ -145,18 +145,17 @@ def skipped_record(config: EvalConfig, scene: PreparedScene, episode, reason: st
     """The record of an episode the evaluated body cannot run: a failure (success, SPL and SoftSPL 0), its
     reason in `skipped`, the same keys as a run episode's so tables and comparisons read it. It never moved:
     its distances are the episode's own start distance (the built-in robot's; this body has none)."""
+    from mgnav.agent import AgentState
+
     d0 = float(episode.geodesic_distance)
     record = {
         "scene_id": episode.scene_id, "episode_id": episode.episode_id, "task": config.task,
         "variant": config.variant, "success": 0.0, "spl": 0.0, "soft_spl": 0.0, "distance_to_goal": d0,
-        "start_distance": d0, "path_length": 0.0, "steps": 0, "collisions": 0, "called_stop": False, "stopped_by": None,
-        "goal_node": None, "goal_node_error": None, "goal_score": 0.0, "goal_placed": False, "goal_inliers": 0.0,
-        "local_goals": [], "goal_object": False, "approaches": [], "view_alignments": [], "arrival_checks": [],
-        "rejected": [], "relocalizations": 0, "replans": 0,
-        "blocked_edges": [], "detours": [], "node_path": [], "memory": scene.memory_key, "obstacles": [],
-        "goal_points": [[round(float(p[0]), 3), round(float(p[2]), 3)] for p in episode.success_points()],
-        "time_s": {}, "trajectory": [[round(float(episode.start_position[0]), 3), round(float(episode.start_position[2]), 3)]],
-        "estimated_trajectory": [], "skipped": reason,
+        "start_distance": d0, "path_length": 0.0, "steps": 0, "collisions": 0, "called_stop": False,
+        **_belief(scene, episode, AgentState()), "node_path": [], "memory": scene.memory_key, "obstacles": [],
+        "goal_points": _goal_points(episode), "time_s": {},
+        "trajectory": [[round(float(episode.start_position[0]), 3), round(float(episode.start_position[2]), 3)]],
+        "skipped": reason,
     }
     if moved:
         record["start_moved_m"] = round(moved, 3)
@@ -165,7 +164,6 @@ def skipped_record(config: EvalConfig, scene: PreparedScene, episode, reason: st
 
 def _record(config: EvalConfig, scene: PreparedScene, episode, info: dict, agent, first_plan: list[int],
             obstacles: list, world_s: float, positions: list) -> dict[str, Any]:
-    state = agent.state
     return {
         "scene_id": episode.scene_id,
         "episode_id": episode.episode_id,
@@ -180,30 +178,45 @@ def _record(config: EvalConfig, scene: PreparedScene, episode, info: dict, agent
         "steps": int(info["steps"]),
         "collisions": int(info["collisions"]),
         "called_stop": bool(info["called_stop"]),
+        **_belief(scene, episode, agent.state),
+        "node_path": first_plan,
+        "memory": scene.memory_key,
+        "obstacles": obstacles,
+        "goal_points": _goal_points(episode),
+        "time_s": {**{k: round(v, 4) for k, v in agent.timings.items()}, "world": round(world_s, 4)},
+        "trajectory": positions,
+    }
+
+
+def _belief(scene: PreparedScene, episode, state) -> dict[str, Any]:
+    """What the agent believed and did (its `AgentState`) as a record holds it; an empty state for an episode
+    that never ran."""
+    def rows(values) -> list[list[float]]:
+        return [[round(float(v), 3) for v in row] for row in values]
+
+    return {
         "stopped_by": state.stopped_by,
         "goal_node": state.goal_node,
         "goal_node_error": _goal_node_error(scene, episode, state.goal_node),
         "goal_score": round(state.goal_score, 4),
         "goal_placed": state.goal_placed,
         "goal_inliers": round(state.goal_inliers, 4),
-        "local_goals": [[round(float(v), 3) for v in g] for g in state.local_goals],
+        "local_goals": rows(state.local_goals),
         "goal_object": state.goal_object,
-        "approaches": [[round(float(v), 3) for v in g] for g in state.approaches],
-        "view_alignments": [[round(float(v), 3) for v in g] for g in state.view_alignments],
-        "arrival_checks": [[round(float(v), 3) for v in g] for g in state.arrival_checks],
-        "rejected": [[round(float(v), 3) for v in g] for g in state.rejected],
+        "approaches": rows(state.approaches),
+        "view_alignments": rows(state.view_alignments),
+        "arrival_checks": rows(state.arrival_checks),
+        "rejected": rows(state.rejected),
         "relocalizations": state.relocalizations,
         "replans": state.replans,
         "blocked_edges": [list(e) for e in state.blocked],
-        "detours": [[round(float(v), 3) for v in d] for d in state.detours],
-        "node_path": first_plan,
-        "memory": scene.memory_key,
-        "obstacles": obstacles,
-        "goal_points": [[round(float(p[0]), 3), round(float(p[2]), 3)] for p in episode.success_points()],
-        "time_s": {**{k: round(v, 4) for k, v in agent.timings.items()}, "world": round(world_s, 4)},
-        "trajectory": positions,
-        "estimated_trajectory": [[round(float(x), 3), round(float(z), 3)] for x, z in state.trajectory],
+        "detours": rows(state.detours),
+        "estimated_trajectory": rows(state.trajectory),
     }
+
+
+def _goal_points(episode) -> list[list[float]]:
+    return [[round(float(p[0]), 3), round(float(p[2]), 3)] for p in episode.success_points()]
 
 
 def _goal_node_error(scene: PreparedScene, episode, node: int | None) -> float | None:
