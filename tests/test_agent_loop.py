@@ -569,11 +569,11 @@ def test_an_arrival_the_goal_check_rejects_places_the_goal_again_away_from_there
     env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
     ep = episodes[0]
 
-    def run(arrival_below):
+    def run(arrival_below, **cfg):
         # near twice: a hop to the goal camera estimated where the agent stands; the look on arrival says no
         agent = MGNavAgent(memory, encoder, NeverStops(), segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
                            config=AgentConfig.from_flat(variant="full", last_leg="none", image_goal_hops=99,
-                                                        check_stops=True, check_arrival_below=arrival_below),
+                                                        check_stops=True, check_arrival_below=arrival_below, **cfg),
                            goal_check=ScriptedCheck([0.9, 0.9, 0.05]))
         obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
         agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
@@ -588,3 +588,6 @@ def test_an_arrival_the_goal_check_rejects_places_the_goal_again_away_from_there
     # unchecked, the same arrival stops at once
     agent, action = run(0.0)
     assert action == STOP and agent.state.stopped_by == "arrived" and not agent.state.arrival_checks
+    # a goal image the graph could not place has no other candidates: the rejected arrival stops
+    agent, action = run(0.2, goal_min_score=0.999)
+    assert agent.episode.goal_loc is None and action == STOP and len(agent.state.rejected) == 1

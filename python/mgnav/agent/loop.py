@@ -282,16 +282,18 @@ class MGNavAgent:
         s.rejected.append((float(s.goal_pose[0]), float(s.goal_pose[1])))
         s.goal_pose, ep.approaching = None, False
         ep.progress.forget()
-        loc = ep.goal_loc
-        keep = [i for i, n in enumerate(loc.candidates) if self._away_from_rejected(self.graph.positions[n][[0, 2]])]
+        loc = ep.goal_loc  # (None: the graph could not place the goal image at all)
+        keep = [] if loc is None else \
+            [i for i, n in enumerate(loc.candidates) if self._away_from_rejected(self.graph.positions[n][[0, 2]])]
         if not keep:
             return False
-        s.goal_node = int(loc.candidates[keep[0]])
-        ep.leg.place(dataclasses.replace(loc, node=s.goal_node, score=float(loc.candidate_scores[keep[0]]),
+        best = int(loc.candidates[keep[0]])
+        s.goal_node = best
+        ep.leg.place(dataclasses.replace(loc, node=best, score=float(loc.candidate_scores[keep[0]]),
                                          **{f: getattr(loc, f)[keep] for f in ("candidates", "candidate_scores",
                                                                                "keyframe_scores", "object_scores")}))
         if s.goal_pose is not None and not self._away_from_rejected(s.goal_pose):
-            s.goal_pose, s.goal_node = None, int(loc.candidates[keep[0]])  # placed back near a rejected place
+            s.goal_pose, s.goal_node = None, best  # placed back near a rejected place
         self.replan()
         return True
 
