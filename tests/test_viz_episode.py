@@ -1,4 +1,5 @@
-"""The episode picture marks where each hop to a recognised goal was first aimed and where each detour started."""
+"""The episode picture marks where each hop to a recognised goal was first aimed, where each detour started and
+where the goal-view check rejected an arrival."""
 
 import numpy as np
 import pytest
@@ -10,12 +11,12 @@ TRAJECTORY = [[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]]
 GOALS = [[2.0, 2.0]]
 
 
-def _record(approaches, detours=()):
+def _record(approaches, detours=(), rejected=()):
     return {"scene_id": "mgnav_01000", "episode_id": "0", "success": 0.0, "spl": 0.0, "trajectory": TRAJECTORY,
-            "goal_points": GOALS, "approaches": approaches, "detours": list(detours)}
+            "goal_points": GOALS, "approaches": approaches, "detours": list(detours), "rejected": list(rejected)}
 
 
-@pytest.mark.parametrize("key", ["approaches", "detours"])
+@pytest.mark.parametrize("key", ["approaches", "detours", "rejected"])
 def test_a_hop_or_detour_is_drawn_where_it_was_aimed_or_started(key):
     at = [0.5, 1.5]  # inside the framed area, so both pictures share their frame
     without, with_mark = episode_image(_record([])), episode_image(_record(**{"approaches": [], key: [[*at, 0.9]]}))

@@ -19,6 +19,7 @@ GOAL = (230, 40, 40)
 OBSTACLE = (90, 90, 90)
 HOP = (20, 20, 20)
 DETOUR = (0, 170, 200)
+REJECTED = (150, 0, 200)
 
 
 @dataclass
@@ -63,6 +64,10 @@ class Canvas:
     def circles(self, xz, radius_m: float, color) -> None:
         for p in self.px(xz):
             cv2.circle(self.image, tuple(int(v) for v in p), max(1, int(radius_m * self.scale)), color, 1, cv2.LINE_AA)
+
+    def crosses(self, xz, color, size: int = 8) -> None:
+        for p in self.px(xz):
+            cv2.drawMarker(self.image, tuple(int(v) for v in p), color, cv2.MARKER_TILTED_CROSS, size * 2, 2, cv2.LINE_AA)
 
     def star(self, xz, color, size: int = 8) -> None:
         for p in self.px(xz):

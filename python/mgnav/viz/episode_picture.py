@@ -1,13 +1,14 @@
 """Top-down picture of one episode: the scene, the SMG (nodes, edges, blocked edges), the first node plan,
 inserted obstacles, the true and the believed trajectory, where the agent first aimed each hop to a recognised
-goal (object or view), where it started each detour, start and goal."""
+goal (object or view), where it started each detour, the places the goal-view check rejected on arrival, start
+and goal."""
 
 from __future__ import annotations
 
 import cv2
 import numpy as np
 
-from mgnav.viz.canvas import BLOCKED, DETOUR, GOAL, HOP, OBSTACLE, PLAN, START, TRAJECTORY, Canvas, save_png
+from mgnav.viz.canvas import BLOCKED, DETOUR, GOAL, HOP, OBSTACLE, PLAN, REJECTED, START, TRAJECTORY, Canvas, save_png
 from mgnav.viz.graph_picture import draw_graph, graph_canvas
 
 
@@ -15,8 +16,9 @@ def episode_image(record: dict, memory=None, scene=None) -> np.ndarray:
     traj = np.asarray(record["trajectory"], dtype=np.float64)
     goals = np.asarray(record.get("goal_points") or [], dtype=np.float64).reshape(-1, 2)
     hops = np.asarray([h[:2] for h in record.get("approaches") or []], dtype=np.float64).reshape(-1, 2)
+    rejected = np.asarray([r[:2] for r in record.get("rejected") or []], dtype=np.float64).reshape(-1, 2)
     canvas = graph_canvas(memory, scene) if (memory is not None or scene is not None) else \
-        Canvas.around(np.concatenate([traj, goals, hops]))
+        Canvas.around(np.concatenate([traj, goals, hops, rejected]))
     for x0, z0, x1, z1 in record.get("obstacles", []):
         a, b = canvas.px([[x0, z0], [x1, z1]])
         cv2.rectangle(canvas.image, tuple(int(v) for v in a), tuple(int(v) for v in b), OBSTACLE, -1)
@@ -34,6 +36,7 @@ def episode_image(record: dict, memory=None, scene=None) -> np.ndarray:
     canvas.dots(hops, HOP, 6, filled=False)
     canvas.dots(np.asarray([d[:2] for d in record.get("detours") or []], dtype=np.float64).reshape(-1, 2), DETOUR, 5,
                 filled=False)
+    canvas.crosses(rejected, REJECTED, 6)
     if len(goals) > 3:  # InstanceImageNav: every view point of the goal object counts
         canvas.dots(goals, GOAL, 2)
     elif len(goals):
@@ -44,7 +47,7 @@ def episode_image(record: dict, memory=None, scene=None) -> np.ndarray:
     canvas.legend([
         ("trajectory", TRAJECTORY), ("believed trajectory", (150, 150, 150)), ("node plan", PLAN),
         ("blocked edge", BLOCKED), ("start", START), ("goal (view points)", GOAL), ("hop aimed at", HOP),
-        ("detour started", DETOUR), ("inserted obstacle", OBSTACLE),
+        ("detour started", DETOUR), ("rejected on arrival", REJECTED), ("inserted obstacle", OBSTACLE),
     ])
     return canvas.image
 
