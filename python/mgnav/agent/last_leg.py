@@ -144,8 +144,7 @@ class MapPlacement(LocalMatch):
         if found is None:
             return
         s.goal_inliers = float(found[1])
-        checked = agent.goal_check is not None and agent.config.last_leg.check.arrival_below > 0
-        if found[1] < (c.checked_min_inliers if checked else c.min_inliers):
+        if found[1] < (c.checked_min_inliers if agent.checks_arrivals else c.min_inliers):
             return
         s.goal_pose, s.goal_placed = found[0], True
         offsets = agent.graph.positions[:, [0, 2]] - np.asarray(found[0][:2])

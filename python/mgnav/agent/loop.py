@@ -247,13 +247,18 @@ class MGNavAgent:
         s.path = []
         return True
 
+    @property
+    def checks_arrivals(self) -> bool:
+        """Whether the goal-view check looks at arrivals (`StopCheckConfig.arrival_below`)."""
+        return self.goal_check is not None and self.config.last_leg.check.arrival_below > 0
+
     def _arrive(self, rgb: np.ndarray) -> int | None:
         """At a placed goal or a hop's end: STOP, or with `check.arrival_below` first a turn to the goal camera's
         heading and a look by the goal-view check. A view it puts below that is not the goal's (a look-alike
         place: the map placement and the view alignment accept some): the goal is placed again away from here
         (`_reject_goal`), and None says to drive on."""
         ep, s, k = self.episode, self.episode.state, self.config.last_leg.check
-        if ep.check is None or not k.arrival_below or len(s.rejected) >= k.max_rejections:
+        if not self.checks_arrivals or len(s.rejected) >= k.max_rejections:
             return self._stop("arrived")
         off = frames.wrap_angle(s.goal_pose[2] - s.map_pose[2])
         if abs(off) > math.radians(self.tracking.turn_threshold_deg):

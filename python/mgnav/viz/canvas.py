@@ -65,13 +65,10 @@ class Canvas:
         for p in self.px(xz):
             cv2.circle(self.image, tuple(int(v) for v in p), max(1, int(radius_m * self.scale)), color, 1, cv2.LINE_AA)
 
-    def crosses(self, xz, color, size: int = 8) -> None:
+    def markers(self, xz, color, size: int = 8, shape: int = cv2.MARKER_STAR) -> None:
+        """One OpenCV marker (`cv2.MARKER_*`, default a star) at each point."""
         for p in self.px(xz):
-            cv2.drawMarker(self.image, tuple(int(v) for v in p), color, cv2.MARKER_TILTED_CROSS, size * 2, 2, cv2.LINE_AA)
-
-    def star(self, xz, color, size: int = 8) -> None:
-        for p in self.px(xz):
-            cv2.drawMarker(self.image, tuple(int(v) for v in p), color, cv2.MARKER_STAR, size * 2, 2, cv2.LINE_AA)
+            cv2.drawMarker(self.image, tuple(int(v) for v in p), color, shape, size * 2, 2, cv2.LINE_AA)
 
     def label(self, text: str, xy: tuple[int, int], color=(0, 0, 0), scale: float = 0.4) -> None:
         cv2.putText(self.image, text, xy, cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)

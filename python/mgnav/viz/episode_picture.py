@@ -36,11 +36,11 @@ def episode_image(record: dict, memory=None, scene=None) -> np.ndarray:
     canvas.dots(hops, HOP, 6, filled=False)
     canvas.dots(np.asarray([d[:2] for d in record.get("detours") or []], dtype=np.float64).reshape(-1, 2), DETOUR, 5,
                 filled=False)
-    canvas.crosses(rejected, REJECTED, 6)
+    canvas.markers(rejected, REJECTED, 6, cv2.MARKER_TILTED_CROSS)
     if len(goals) > 3:  # InstanceImageNav: every view point of the goal object counts
         canvas.dots(goals, GOAL, 2)
     elif len(goals):
-        canvas.star(goals, GOAL, 9)
+        canvas.markers(goals, GOAL, 9)
     verdict = "success" if record.get("success") else "failure"
     canvas.label(f"{record['scene_id']} episode {record['episode_id']}: {verdict}, SPL {100 * record.get('spl', 0):.0f}",
                  (6, 12))
