@@ -135,7 +135,7 @@ def test_checkpoint_round_trip_and_config_mismatch(tmp_path):
     with pytest.raises(CheckpointError, match="horizon"):
         load_network(path, expect=dataclasses.replace(TINY, horizon=7))
     (tmp_path / "bad.safetensors").write_bytes(b"not a checkpoint")
-    with pytest.raises(CheckpointError, match="not a readable"):
+    with pytest.raises(CheckpointError, match="cannot read policy checkpoint"):
         load_network(tmp_path / "bad.safetensors")
     with pytest.raises(CheckpointError, match="without an adapter"):
         no_adapter = save_checkpoint(NavDPNetwork(dataclasses.replace(TINY, adapter=False)), tmp_path / "n.safetensors")

@@ -9,12 +9,12 @@ import os
 from pathlib import Path
 
 import torch
-from safetensors import safe_open
 from safetensors.torch import save_file
 
 from mgnav.errors import CheckpointError
 from mgnav.io_utils import atomic_write
 from mgnav.perception.vit import COMPACT_SPEC, VitEncoder, VitSpec, build_vit
+from mgnav.perception.weights_file import read_safetensors
 
 SHIPPED_WEIGHTS = Path(__file__).resolve().parent.parent / "assets" / "encoder" / "compact.safetensors"
 
@@ -31,12 +31,8 @@ def read_vit(path: str | os.PathLike) -> tuple[torch.nn.Module, VitSpec, dict]:
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"compact encoder weights {str(path)!r} do not exist (train them with `mgnav train encoder`)")
-    try:
-        with safe_open(str(path), framework="pt") as f:
-            meta = dict(f.metadata() or {})
-            tensors = {k: f.get_tensor(k).float() for k in f.keys()}
-    except Exception as exc:
-        raise CheckpointError(f"cannot read {str(path)!r} as safetensors: {exc}") from exc
+    meta, tensors = read_safetensors(path, "compact encoder")
+    tensors = {k: v.float() for k, v in tensors.items()}
     if "mgnav_spec" not in meta:
         raise CheckpointError(f"{str(path)!r} has no 'mgnav_spec' metadata; it was not written by save_vit")
     spec = VitSpec.from_dict(json.loads(meta.pop("mgnav_spec")))

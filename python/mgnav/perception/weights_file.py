@@ -1,6 +1,7 @@
 """The safetensors files of the perception networks (the goal-depth network, the goal-view check): the weights
 (fp16 by default), and in the metadata the file's format and the network's config, so a file rebuilds its own
-network. One reader and one writer, so every such file refuses the same bad input the same way."""
+network. One reader and one writer, so every such file refuses the same bad input the same way (the policy's and
+the compact encoder's files are read by `read_safetensors` too)."""
 
 from __future__ import annotations
 
@@ -32,25 +33,30 @@ def save_weights(model: nn.Module, path: str | os.PathLike, fmt: str, half: bool
     return path
 
 
+def read_safetensors(path: Path, what: str) -> tuple[dict[str, str], dict[str, Any]]:
+    """(metadata, tensors) of the safetensors file at `path`; a CheckpointError naming `what` (e.g. "policy")
+    for a file that cannot be read as one (truncated, or not safetensors at all)."""
+    from safetensors import safe_open
+
+    try:
+        with safe_open(str(path), framework="pt") as fh:
+            return dict(fh.metadata() or {}), {k: fh.get_tensor(k) for k in fh.keys()}
+    except Exception as exc:  # safetensors raises its own error types for truncated or foreign files
+        raise CheckpointError(f"cannot read {what} checkpoint {str(path)!r}: {exc}") from exc
+
+
 def load_weights(path: Path, fmt: str, what: str, build: Callable[[dict[str, Any]], nn.Module],
                  folder_names: tuple[str, ...], hint: str = "") -> nn.Module:
     """The network of the file at `path` (a folder: the first of `folder_names` it holds, else the last), built
     by `build(config dict)` and loaded, in eval mode. A CheckpointError naming `what` (e.g. "depth") for a
     missing, unreadable or foreign file, or weights that do not fit the file's own config; `hint` follows the
     not-found message."""
-    from safetensors import safe_open
-
     p = Path(path)
     if p.is_dir():
         p = next((p / n for n in folder_names if (p / n).is_file()), p / folder_names[-1])
     if not p.is_file():
         raise CheckpointError(f"{what} checkpoint not found at {str(p)!r}{hint}")
-    try:
-        with safe_open(str(p), framework="pt") as fh:
-            meta = fh.metadata() or {}
-            state = {k: fh.get_tensor(k) for k in fh.keys()}
-    except Exception as exc:  # truncated or foreign file
-        raise CheckpointError(f"cannot read {what} checkpoint {str(p)!r}: {exc}") from exc
+    meta, state = read_safetensors(p, what)
     if meta.get("format") != fmt:
         raise CheckpointError(f"{str(p)!r} is not an MG-Nav {what} checkpoint (format {meta.get('format')!r}, "
                               f"expected {fmt!r})")
@@ -62,4 +68,4 @@ def load_weights(path: Path, fmt: str, what: str, build: Callable[[dict[str, Any
     return model.eval()
 
 
-__all__ = ["load_weights", "save_weights"]
+__all__ = ["load_weights", "read_safetensors", "save_weights"]

@@ -347,19 +347,14 @@ def file_digest(path: str | Path) -> str:
 
 
 def read_checkpoint(path: str | Path) -> tuple[PolicyConfig, dict[str, torch.Tensor], dict[str, str]]:
-    from safetensors import safe_open
+    from mgnav.perception.weights_file import read_safetensors
 
     path = Path(path)
     if path.is_dir():  # a `mgnav train policy` run folder
         path = path / "model.safetensors"
     if not path.is_file():
         raise CheckpointError(f"no policy checkpoint at {path}; train one with `mgnav train policy`")
-    try:
-        with safe_open(str(path), framework="pt") as fh:
-            metadata = fh.metadata() or {}
-            tensors = {k: fh.get_tensor(k) for k in fh.keys()}
-    except Exception as exc:  # safetensors raises its own error types for truncated or foreign files
-        raise CheckpointError(f"{path} is not a readable safetensors checkpoint: {exc}") from exc
+    metadata, tensors = read_safetensors(path, "policy")
     if metadata.get("format") != CHECKPOINT_FORMAT:
         raise CheckpointError(f"{path} is not an MG-Nav policy checkpoint (format {metadata.get('format')!r})")
     if metadata.get("version") != CHECKPOINT_VERSION:
