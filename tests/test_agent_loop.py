@@ -524,16 +524,15 @@ class ScriptedCheck:
 
     config = _Config(threshold=0.5)
 
-    def __init__(self, probs, goals=()):
-        self.probs, self.goals, self.asked = list(probs), list(goals), 0  # goals: (forward, left) per answer
+    def __init__(self, probs):
+        self.probs, self.asked = list(probs), 0
 
     def check(self, rgb, goal_rgb):
         from mgnav.perception.goal_check import GoalCheckResult
 
-        i = self.asked
+        p = self.probs[min(self.asked, len(self.probs) - 1)]
         self.asked += 1
-        return GoalCheckResult(self.probs[min(i, len(self.probs) - 1)],
-                               self.goals[i] if i < len(self.goals) else (0.0, 0.0), 0.0)
+        return GoalCheckResult(p, (0.0, 0.0), 0.0)
 
 
 def test_the_goal_check_stops_the_agent_in_image_goal_mode_and_vetoes_the_policys_stops(scene):
@@ -592,33 +591,3 @@ def test_an_arrival_the_goal_check_rejects_places_the_goal_again_away_from_there
     # a goal image the graph could not place has no other candidates: the rejected arrival stops
     agent, action = run(0.2, goal_min_score=0.999)
     assert agent.episode.goal_loc is None and action == STOP and len(agent.state.rejected) == 1
-
-
-def test_an_arrival_beside_the_goal_hops_once_to_the_goal_camera_the_check_estimates(scene):
-    world, memory, encoder, segmenter, episodes, _ = scene
-    env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
-    ep = episodes[0]
-
-    def run(probs, goals, refine_within):
-        # near twice: a hop to the goal camera estimated where the agent stands; then the looks on arrival
-        agent = MGNavAgent(memory, encoder, NeverStops(), segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
-                           config=AgentConfig.from_flat(variant="full", last_leg="none", image_goal_hops=99,
-                                                        check_stops=True, check_arrival_below=0.3,
-                                                        check_refine_within=refine_within),
-                           goal_check=ScriptedCheck(probs, goals))
-        obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
-        agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
-        return agent, _drive(agent, env, obs, 40)[0]
-
-    beside = [(0.0, 0.0), (0.0, 0.0), (0.7, 0.0)]  # the first look on arrival: the goal 0.7 m ahead
-    agent, action = run([0.9, 0.9, 0.5, 0.95], beside, 2.0)
-    s = agent.state
-    assert action == STOP and s.stopped_by == "arrived" and len(s.arrival_checks) == 2 and not s.rejected
-    first, second = s.arrival_checks
-    assert math.dist(first[3:5], second[:2]) <= 0.3 + 0.15  # it looked again where the first look put the goal
-    # not refining, the same first look (0.5, above arrival_below) stops there
-    agent, action = run([0.9, 0.9, 0.5, 0.95], beside, 0.0)
-    assert action == STOP and len(agent.state.arrival_checks) == 1
-    # refined and still wrong: both places are rejected, as one rejection
-    agent, action = run([0.9, 0.9, 0.5, 0.05], beside, 2.0)
-    assert action != STOP and len(agent.state.rejected) == 2 and agent.episode.rejections == 1

@@ -55,7 +55,7 @@ def test_a_saved_check_loads_with_its_config_and_a_foreign_file_is_refused(tmp_p
 
 
 def test_pairs_of_a_scene_are_fixed_by_its_seed_and_labelled_by_distance_and_heading():
-    plan = PairPlan(goals_per_scene=2, near=2, approach=2, turned=1, elsewhere=2, ring=2, size=32)
+    plan = PairPlan(goals_per_scene=2, near=2, approach=2, turned=1, elsewhere=2, size=32)
     a, b = scene_pairs(1, plan), scene_pairs(1, plan)
     assert all(np.array_equal(a[k], b[k]) for k in a)
     assert a["goal"].shape == (2, 32, 32, 3) and len(a["view"]) == len(a["kind"]) == 2 * plan.per_goal
@@ -65,10 +65,6 @@ def test_pairs_of_a_scene_are_fixed_by_its_seed_and_labelled_by_distance_and_hea
     # a near view facing the goal's way is a positive; a turned one never is
     assert np.all(target[near & (np.degrees(np.abs(a["turn"])) <= 45)] == 1)
     assert np.all(target[a["kind"] == KINDS.index("turned")] == 0)
-    # a view beside or past the goal, facing its way, is at least the ring's inner radius away and never a positive
-    ring = a["kind"] == KINDS.index("ring")
-    assert ring.sum() == 2 * plan.ring and np.all(a["distance"][ring] >= 1.0 - 1e-6)
-    assert np.all(np.degrees(np.abs(a["turn"][ring])) <= 45 + 1e-3) and np.all(target[ring] == 0)
     assert np.all(weight[target == 1] == 1)
     fake = {"distance": np.array([0.5, 1.1, 2.0, 0.5, np.inf]), "turn": np.radians([10.0, 0.0, 0.0, 120.0, 0.0])}
     t, w = labels(fake)

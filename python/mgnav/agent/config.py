@@ -160,19 +160,12 @@ class StopCheckConfig:
     arrival_below: float = 0.3  # arrived at a placed goal or a hop's end, the agent turns to the goal camera's
     # heading and the check looks: below this probability the goal is not there, and it is placed again away
     # from that place (0: the agent stops on arrival unchecked; right arrivals score ~0.99, wrong ones ~0.01)
-    refine_within: float = 0.0  # metres: an arrival where the check puts the goal camera farther than
-    # `refine_beyond` but within this hops there once, and checks again there (a placement or an aligned view
-    # 1-2 m beside the goal; 0: never)
-    refine_beyond: float = 0.6
     reject_radius: float = 2.0  # metres around a rejected place where the goal is neither placed nor hopped to again
     max_rejections: int = 2  # places rejected per episode; the next arrival stops unchecked
 
     def __post_init__(self) -> None:
         if int(self.patience) < 1:
             raise ConfigError(f"goal check patience must be a positive number of decisions, got {self.patience!r}")
-        if not (float(self.refine_beyond) >= 0.0 and float(self.refine_within) >= 0.0):
-            raise ConfigError(f"goal check refine_beyond ({self.refine_beyond!r}) and refine_within "
-                              f"({self.refine_within!r}) must be distances in metres, not negative")
         if int(self.max_rejections) < 0 or not float(self.reject_radius) >= 0.0:
             raise ConfigError(f"goal check max_rejections ({self.max_rejections!r}) and reject_radius "
                               f"({self.reject_radius!r}) must not be negative")
@@ -268,8 +261,7 @@ FLAT_NAMES: dict[str, tuple[str, ...]] = {
                                                  "approach_range", "standoff", "patience", "patience_similarity")},
     **{f"view_{n}": (f"view.{n}",) for n in ("min_score", "every", "confirm_radius")},
     **{f"check_{n}": (f"check.{n}",) for n in ("stops", "patience", "threshold", "veto_below",
-                                                "arrival_below", "refine_within", "refine_beyond",
-                                                "reject_radius", "max_rejections")},
+                                                "arrival_below", "reject_radius", "max_rejections")},
 }
 _LAST_LEG_SWITCHES = ("map_goal_placement", "goal_object", "goal_view")
 _SECTIONS = {"loop": LoopConfig, "pose": PoseConfig, "progress": ProgressConfig, "last_leg": LastLegConfig,

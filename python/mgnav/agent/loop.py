@@ -258,7 +258,7 @@ class MGNavAgent:
         place: the map placement and the view alignment accept some): the goal is placed again away from here
         (`_reject_goal`), and None says to drive on."""
         ep, s, k = self.episode, self.episode.state, self.config.last_leg.check
-        if not self.checks_arrivals or ep.rejections >= k.max_rejections:
+        if not self.checks_arrivals or len(s.rejected) >= k.max_rejections:
             return self._stop("arrived")
         off = frames.wrap_angle(s.goal_pose[2] - s.map_pose[2])
         if abs(off) > math.radians(self.tracking.turn_threshold_deg):
@@ -267,13 +267,10 @@ class MGNavAgent:
             seen = self.goal_check.check(rgb, ep.goal_rgb)
         goal = self._checked_goal(seen)
         s.arrival_checks.append((*s.map_pose[:2], seen.probability, *goal[:2]))
-        if ep.refined_from is None and k.refine_beyond <= math.dist(goal[:2], s.map_pose[:2]) <= k.refine_within:
-            ep.refined_from = (float(s.goal_pose[0]), float(s.goal_pose[1]))  # a place beside the goal: one hop
-            s.goal_pose, s.path = goal, []  # to the camera it estimates, checked again there
-            ep.progress.forget()
-            return None
         if seen.probability < k.arrival_below and self._reject_goal():
             return None
+        # (a hop to the camera it estimates gains nothing: at the arrivals it accepts 1-1.7 m short of the goal,
+        # it puts the goal where the agent stands; 200 ImageNav episodes, 89ccd24)
         return self._stop("arrived")
 
     def _checked_goal(self, seen) -> tuple[float, float, float]:
@@ -288,10 +285,7 @@ class MGNavAgent:
         one is left to drive to."""
         ep, s = self.episode, self.episode.state
         s.rejected.append((float(s.goal_pose[0]), float(s.goal_pose[1])))
-        ep.rejections += 1
-        if ep.refined_from is not None:  # the place looked at before the hop beside it is not the goal either
-            s.rejected.append(ep.refined_from)
-        s.goal_pose, ep.approaching, ep.refined_from = None, False, None
+        s.goal_pose, ep.approaching = None, False
         ep.progress.forget()
         loc = ep.goal_loc  # (None: the graph could not place the goal image at all)
         keep = [] if loc is None else \

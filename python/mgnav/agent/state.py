@@ -74,10 +74,6 @@ class Episode:
     seen: tuple[int, int | None, Any] | None = None  # (step, category asked or None: all, objects of that view)
     last_cls: np.ndarray | None = None  # CLS embedding of the last described view
     approaching: bool = False  # driving a hop to a recognised goal, past the graph
-    rejections: int = 0  # places the check rejected (`state.rejected` also holds the places looked at before a
-    # refining hop)
-    refined_from: tuple[float, float] | None = None  # where the check looked before its hop to the goal camera it
-    # estimated (one per placed goal; rejected with it)
     pose: PoseTracker | None = None
     progress: Progress | None = None
     leg: LastLeg | None = None

@@ -19,7 +19,7 @@ import numpy as np
 from mgnav.lab.training import render_missing_shards
 
 SEEDS_PER_SHARD = 20
-KINDS = ("near", "approach", "turned", "elsewhere", "ring")
+KINDS = ("near", "approach", "turned", "elsewhere")
 
 
 @dataclass(frozen=True)
@@ -29,19 +29,14 @@ class PairPlan:
     approach: int = 3
     turned: int = 1
     elsewhere: int = 3
-    ring: int = 3
     near_radius: float = 0.8  # metres around the goal the "near" and "turned" views stand in
     near_turn_deg: float = 45.0  # ...and how far the "near" ones turn from the goal's heading
     approach_max: float = 3.0  # metres back along the approach path
-    ring_radii: tuple[float, float] = (1.0, 2.2)  # metres around the goal the "ring" views stand in
     size: int = 64  # stored side of every image (area resize of the 128 px render)
 
     @property
     def per_goal(self) -> int:
-        return self.near + self.approach + self.turned + self.elsewhere + self.ring
-
-    def count(self, kind: str) -> int:
-        return getattr(self, kind)
+        return self.near + self.approach + self.turned + self.elsewhere
 
 
 def _resize(image: np.ndarray, size: int) -> np.ndarray:
@@ -90,8 +85,8 @@ def scene_pairs(seed: int, plan: PairPlan) -> dict[str, np.ndarray]:
             g = len(goals)
             goals.append(_resize(world.render(float(goal[0]), float(goal[1]), goal_yaw)[0], plan.size))
             poses = []
-            for kind in KINDS:
-                for _ in range(plan.count(kind)):
+            for kind, count in zip(KINDS, (plan.near, plan.approach, plan.turned, plan.elsewhere)):
+                for _ in range(count):
                     for _try in range(50):
                         if kind in ("near", "turned"):
                             r, a = plan.near_radius * math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
@@ -99,11 +94,6 @@ def scene_pairs(seed: int, plan: PairPlan) -> dict[str, np.ndarray]:
                             turn = (math.radians(rng.uniform(-plan.near_turn_deg, plan.near_turn_deg)) if kind == "near"
                                     else math.radians(rng.uniform(90, 180)) * rng.choice([-1.0, 1.0]))
                             yaw = _wrap(goal_yaw + turn)
-                        elif kind == "ring":
-                            lo, hi = plan.ring_radii
-                            r, a = rng.uniform(lo, hi), rng.uniform(-math.pi, math.pi)
-                            p = goal + r * np.array([math.cos(a), math.sin(a)])
-                            yaw = _wrap(goal_yaw + math.radians(rng.uniform(-plan.near_turn_deg, plan.near_turn_deg)))
                         elif kind == "approach":
                             p, _ = _point_back(path, float(rng.uniform(0.5, plan.approach_max)))
                             yaw = _wrap(_yaw_toward(goal - p) + math.radians(rng.uniform(-30, 30)))

@@ -252,8 +252,7 @@ Trained by this project on its own simulator; no pretrained weights were used.
   {report['wall_s_data_this_invocation'] / 60:.1f} min of rendering pairs in the last invocation.
 - Data: {report['train_pairs']} pairs of training scenes {report['train_seeds']}: per scene {args.goals_per_scene} goal views
   (the end of a 1-3 m expert path, its last segment's heading give or take 30 degrees) and per goal views near it
-  facing its way, on the approach 0.5-3 m back, near it turned away, elsewhere, and 1-2.2 m around it facing its
-  way (`mgnav.lab.goal_check_data`);
+  facing its way, on the approach 0.5-3 m back, near it turned away, and elsewhere (`mgnav.lab.goal_check_data`);
   128 px renders of the built-in camera, stored at {config.image_size} px.
 - Target: 1 within 1 m (geodesic) facing within 45 degrees of the goal's heading, 0 beyond 1.3 m or turned past
   90 degrees, the rest left out; plus the goal camera's pose (smooth L1) for views within 3 m facing within 90.
