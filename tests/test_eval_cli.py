@@ -6,6 +6,7 @@ import json
 import pytest
 
 from mgnav.cli import main
+from mgnav.errors import ConfigError
 
 
 def _eval(root, cache, *extra):
@@ -93,6 +94,13 @@ def test_bad_arguments_are_one_line_errors(tmp_path, capsys):
     assert "--denoise-steps must be 1 or more, got 0" in capsys.readouterr().err
     assert main(["eval", "--policy-every", "0", "--out", str(tmp_path)]) == 2
     assert "--policy-every must be within [1, 100] steps, got 0" in capsys.readouterr().err
+    missing = str(tmp_path / "no-check")
+    assert main(["eval", "--goal-check", missing, "--out", str(tmp_path)]) == 2
+    assert f"--goal-check {missing!r} is neither auto, none, shipped" in capsys.readouterr().err
+    from mgnav.serve.agents import ModelConfig  # mgnav serve refuses it the same way
+
+    with pytest.raises(ConfigError, match="is neither auto, none, shipped"):
+        ModelConfig(goal_check=missing)
 
 
 def test_policy_speed_settings_are_part_of_the_run_only_when_set():

@@ -8,7 +8,16 @@ import json
 from mgnav.agent import VARIANTS
 from mgnav.embodiment import DEFAULT, PRESETS
 from mgnav.sim.raster import DEFAULT_RENDERER, RENDERERS
-from mgnav.eval.config import AUTO_GOAL_PLACEMENT, BACKENDS, GOAL_PLACEMENT, LOCALIZATION, SIMULATORS, TASKS, TOUR_ROBOTS
+from mgnav.eval.config import (
+    AUTO_GOAL_PLACEMENT,
+    BACKENDS,
+    GOAL_PLACEMENT,
+    LOCALIZATION,
+    SIMULATORS,
+    TASKS,
+    TOUR_ROBOTS,
+    check_goal_check,
+)
 
 HELP = "evaluate MG-Nav (SR, SPL, SoftSPL) on built-in ImageNav / InstanceImageNav episodes, resumably"
 
@@ -132,9 +141,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--policy {args.policy!r} is neither 'shipped' nor an existing checkpoint file")
     if args.depth_model != "shipped" and not Path(args.depth_model).exists():
         raise ConfigError(f"--depth-model {args.depth_model!r} is neither 'shipped' nor an existing run folder or weights file")
-    if args.goal_check not in ("auto", "none", "shipped") and not Path(args.goal_check).exists():
-        raise ConfigError(f"--goal-check {args.goal_check!r} is neither auto, none, shipped nor an existing run folder or "
-                          f"weights file")
+    check_goal_check(args.goal_check)
     if args.simulator == "habitat":  # before the results folder is made: one line naming what is missing
         from mgnav.habitat.evaluation import check_habitat_run
 

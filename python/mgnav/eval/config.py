@@ -4,6 +4,7 @@ changes results goes into `config.json` of the results folder, so folders of dif
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 from mgnav.agent import NEEDS_DEPTH, VARIANTS, AgentConfig
 from mgnav.embodiment import DEFAULT, PRESETS, Embodiment
@@ -34,6 +35,13 @@ def auto_goal_check(task: str, goal_placement: str) -> str:
     ImageNav's views of rooms and checks the arrivals of a placed goal), none for InstanceImageNav (a close view
     of one object) and for the paper's image-goal last leg."""
     return "shipped" if task == "imagenav" and goal_placement != "none" else "none"
+
+
+def check_goal_check(spec: str) -> None:
+    """A ConfigError unless `spec` names a goal-view check `--goal-check` takes (`mgnav eval`, `mgnav serve`)."""
+    if spec not in ("auto", "none", "shipped") and not Path(spec).exists():
+        raise ConfigError(f"--goal-check {spec!r} is neither auto, none, shipped nor an existing run folder or "
+                          f"weights file")
 
 
 @dataclass(frozen=True)

@@ -34,12 +34,11 @@ class ModelConfig:
 
     def __post_init__(self) -> None:
         from mgnav.agent import VARIANTS
+        from mgnav.eval.config import check_goal_check
 
         if self.variant not in VARIANTS:
             raise ConfigError(f"--variant: unknown variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
-        if self.goal_check not in ("auto", "none", "shipped") and not Path(self.goal_check).exists():
-            raise ConfigError(f"--goal-check {self.goal_check!r} is neither auto, none, shipped nor an existing run "
-                              f"folder or weights file")
+        check_goal_check(self.goal_check)
 
 
 @dataclass
