@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -125,6 +126,52 @@ def test_training_reduces_loss_and_resumes(tmp_path):
     assert again["steps"] == 40 and len(again["log"]) == 4  # continued from step 30, not restarted
     with pytest.raises(ConfigError, match="another policy configuration"):
         train(data, PolicyConfig(image_size=16, obs_size=(32, 32), patch_size=4, adapter=False), TrainConfig(steps=1), tmp_path, progress=False)
+
+
+def test_a_run_started_from_a_checkpoint_starts_at_its_weights_and_refuses_another_configuration(tmp_path):
+    from mgnav.policy.navpolicy import save_checkpoint
+
+    data = generate_scene_samples(SquareRoom(), 0, ExpertDataConfig(horizon=6, image_size=16, samples_per_scene=8, critic_candidates=3))
+    cfg = PolicyConfig(image_size=16, obs_size=(32, 32), token_dim=32, heads=2, depth=1, backbone_dim=16,
+                       patch_size=4, former_heads=2, former_layers=1, former_ff=32, queries_per_frame=4,
+                       horizon=6, adapter=False)
+    torch.manual_seed(7)
+    start = NavDPNetwork(cfg)
+    save_checkpoint(start, tmp_path / "start.safetensors")
+    net, _ = train(data, cfg, TrainConfig(steps=0, seed=0), tmp_path / "a", progress=False, init=tmp_path / "start.safetensors")
+    fresh, _ = train(data, cfg, TrainConfig(steps=0, seed=0), tmp_path / "b", progress=False)
+    weights = [k for k, v in start.state_dict().items() if v.dim() == 2 and v.abs().sum() > 0]
+    for k in weights:
+        assert torch.allclose(net.state_dict()[k], start.state_dict()[k], atol=2e-3), k  # (checkpoints are fp16)
+    assert not any(torch.allclose(fresh.state_dict()[k], start.state_dict()[k], atol=2e-3) for k in weights)
+    other = PolicyConfig(image_size=16, obs_size=(32, 32), patch_size=4, adapter=False)
+    with pytest.raises(ConfigError, match="another configuration"):
+        train(data, other, TrainConfig(steps=1), tmp_path / "c", progress=False, init=tmp_path / "start.safetensors")
+
+
+def test_another_robots_expert_views_are_its_camera_as_the_policy_gets_it_and_are_kept_apart(tmp_path):
+    from mgnav.embodiment import DEFAULT, PRESETS
+    from mgnav.lab.sim_expert import WorldExpert
+    from mgnav.lab.train_policy import expert_camera
+
+    cfg = PolicyConfig()
+    assert expert_camera(DEFAULT.name, cfg) == ""  # the built-in robot's data is what it always was
+    camera = expert_camera("habitat-hm3d-iin", cfg)
+    view = json.loads(camera)
+    hm3d = PRESETS["habitat-hm3d-iin"]
+    assert (view["rgb_width"], view["rgb_height"]) == cfg.obs_size[::-1]  # its portrait frame cut square
+    assert view["rgb_hfov"] == hm3d.rgb_hfov and view["sensor_height"] == hm3d.sensor_height
+    world = WorldExpert.from_seed(3, embodiment=hm3d.replace(rgb_width=64, rgb_height=64, depth_width=64,
+                                                             depth_height=64))
+    try:
+        rgb, depth = world.render(*world.random_free_point(np.random.default_rng(0)), 0.0)
+        assert rgb.shape == (64, 64, 3) and depth.min() >= hm3d.min_depth and depth.max() <= hm3d.max_depth
+    finally:
+        world.close()
+    write_shard(shard_path(tmp_path, 0), generate_scene_samples(SquareRoom(), 0, CFG), CFG)
+    with pytest.raises(ConfigError, match="another expert-data configuration"):
+        load_shards(tmp_path, range(0, 1), ExpertDataConfig(horizon=6, image_size=16, samples_per_scene=12,
+                                                            critic_candidates=3, camera=camera))
 
 
 def test_displacements_invert_cumsum():

@@ -50,6 +50,7 @@ class ExpertDataConfig:
     stop_heading_deg: float = 45.0
     critic_candidates: int = 5
     critic_margin_m: float = 0.15
+    camera: str = ""  # the embodiment the views are rendered as, as JSON ("": the built-in robot)
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.image_goal_fraction <= 1.0:
@@ -228,8 +229,13 @@ def shard_path(folder: Path, seed: int) -> Path:
     return Path(folder) / f"shard_{seed:04d}.npz"
 
 
+def _config_key(config: ExpertDataConfig) -> str:
+    # (the built-in camera is left out, so shards made before cameras were recorded still load)
+    return repr(sorted((k, v) for k, v in asdict(config).items() if (k, v) != ("camera", "")))
+
+
 def write_shard(path: Path, data: dict[str, np.ndarray], config: ExpertDataConfig) -> None:
-    meta = np.array(repr(sorted(asdict(config).items())))
+    meta = np.array(_config_key(config))
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:
@@ -240,7 +246,7 @@ def write_shard(path: Path, data: dict[str, np.ndarray], config: ExpertDataConfi
 
 def load_shards(folder: Path, seeds: Iterable[int], config: ExpertDataConfig) -> dict[str, np.ndarray]:
     """Concatenates the shards of `seeds`; a shard made with another data configuration is refused."""
-    expected = repr(sorted(asdict(config).items()))
+    expected = _config_key(config)
     parts: dict[str, list[np.ndarray]] = {}
     for seed in seeds:
         path = shard_path(folder, seed)

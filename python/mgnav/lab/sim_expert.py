@@ -19,6 +19,7 @@ from typing import Protocol
 import numpy as np
 
 from mgnav._core import NavGrid
+from mgnav.embodiment import Embodiment
 from mgnav.errors import NoPathError, SceneError
 from mgnav.sim.world import AgentState, World
 
@@ -96,10 +97,11 @@ class WorldExpert:
             raise SceneError(f"scene {world.scene.scene_id} has no free space for the expert")
 
     @classmethod
-    def from_seed(cls, seed: int, margin: float = EXPERT_MARGIN) -> WorldExpert:
+    def from_seed(cls, seed: int, margin: float = EXPERT_MARGIN, embodiment: Embodiment | None = None) -> WorldExpert:
+        """Scene `seed`'s world, rendering and moving as `embodiment` (default the built-in robot)."""
         from mgnav.sim.generate import generate_scene
 
-        return cls(World(generate_scene(seed)), margin, owns_world=True)
+        return cls(World(generate_scene(seed), embodiment=embodiment), margin, owns_world=True)
 
     @property
     def agent_radius(self) -> float:
@@ -128,7 +130,8 @@ class WorldExpert:
 
     def render(self, x: float, z: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
         out = self.world.render(np.array([x, 0.0, z]), yaw)
-        return out["rgb"], out["depth"]
+        # as the agent reads a sensor with a minimum range (nearer returns arrive at that minimum)
+        return out["rgb"], np.maximum(out["depth"], self.world.embodiment.min_depth)
 
     # --- what policy-eval measures and moves with: the World's own ---
 

@@ -17,6 +17,7 @@ import json
 import math
 import time
 from dataclasses import asdict, dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +25,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from mgnav.embodiment import DEFAULT, Embodiment
 from mgnav.errors import ConfigError
 from mgnav.io_utils import atomic_write
 from mgnav.lab.policy_data import IMAGE, POINT, ExpertDataConfig, generate_scene_samples, load_shards, shard_path, write_shard
@@ -68,6 +70,8 @@ def parse_range(text: str) -> list[int]:
 
 
 def generate_data(folder: Path, seeds: list[int] | range, config: ExpertDataConfig, make_world: Any = None) -> None:
+    """One shard per scene seed in `folder` (those there are kept); `make_world(seed)` gives an `ExpertWorld`
+    (default: the simulator's, rendering as `config.camera`)."""
     from tqdm import tqdm
 
     todo = [s for s in seeds if not shard_path(folder, s).is_file()]
@@ -76,7 +80,8 @@ def generate_data(folder: Path, seeds: list[int] | range, config: ExpertDataConf
     if make_world is None:
         from mgnav.lab.sim_expert import WorldExpert
 
-        make_world = WorldExpert.from_seed
+        camera = Embodiment.from_dict(json.loads(config.camera)) if config.camera else None
+        make_world = partial(WorldExpert.from_seed, embodiment=camera)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # the resizes are tiny: extra threads only spin on a shared box
     try:
@@ -237,8 +242,10 @@ def train(
     work: Path,
     progress: bool = True,
     device: Any = "cpu",
+    init: Path | None = None,
 ) -> tuple[NavDPNetwork, dict[str, Any]]:
-    """Trains in `work`, continuing the training state there when there is one."""
+    """Trains in `work`, continuing the training state there when there is one; a new run starts from the
+    weights of the policy checkpoint `init` when given (fine-tuning) rather than from random ones."""
     from tqdm import tqdm
 
     from mgnav.policy.diffusion import DiffusionSampler
@@ -260,6 +267,13 @@ def train(
         rng.bit_generator.state = state["np_rng"]
         gen.set_state(state["torch_gen"])
         print(f"resuming from step {step}")
+    elif init is not None:
+        from mgnav.policy.navpolicy import load_network
+
+        start = load_network(init)
+        if start.config.to_dict() != policy_config.to_dict():
+            raise ConfigError(f"--init {init} is a policy of another configuration; expected {policy_config}")
+        net.load_state_dict(start.state_dict())
     net.to(device)
     sampler = DiffusionSampler(policy_config.diffusion_steps)
     batches = Batches(data, rng)
@@ -399,6 +413,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="held-out training scenes for the stop threshold (default %(default)s)")
     parser.add_argument("--calibrate-only", action="store_true",
                         help="only calibrate the stop threshold of the model in --out")
+    parser.add_argument("--embodiment", default=DEFAULT.name, metavar="NAME|FILE",
+                        help="the robot whose camera and body the expert views are rendered with, as the agent hands "
+                             "its frames to the policy (cut to the policy's field of view, at its input size): a "
+                             "preset or a JSON file (default: the built-in robot, %(default)s)")
+    parser.add_argument("--init", type=Path, default=None, metavar="CHECKPOINT",
+                        help="start a new run from these policy weights (fine-tuning; e.g. the shipped policy for "
+                             "another robot's camera) instead of random ones")
 
 
 def _attach_geometry_or_skip(data: dict[str, np.ndarray], policy_config: PolicyConfig, args: argparse.Namespace,
@@ -431,6 +452,16 @@ def _attach_geometry_or_skip(data: dict[str, np.ndarray], policy_config: PolicyC
     return f"{weights.name}:{digest}"
 
 
+def expert_camera(embodiment: str, policy_config: PolicyConfig) -> str:
+    """`ExpertDataConfig.camera` for a robot: its view as the agent delivers it to this policy (its frames cut to
+    the policy's field of view, at the policy's input size), as JSON; "" for the built-in robot."""
+    from mgnav.agent.frames import FramePrep
+
+    robot = Embodiment.resolve(embodiment)
+    view = FramePrep(robot, policy_config.obs_size, DEFAULT.rgb_hfov).view
+    return "" if view == DEFAULT else json.dumps(view.to_dict(), sort_keys=True)
+
+
 def run(args: argparse.Namespace) -> int:
     seeds = parse_train_seeds(args.scene_seeds)
     device = resolve_device(args.device)
@@ -441,7 +472,7 @@ def run(args: argparse.Namespace) -> int:
     policy_config = PolicyConfig(adapter=not args.no_adapter)
     data_config = ExpertDataConfig(
         horizon=policy_config.horizon, step_m=policy_config.step_scale, image_size=policy_config.image_size,
-        samples_per_scene=args.samples_per_scene,
+        samples_per_scene=args.samples_per_scene, camera=expert_camera(args.embodiment, policy_config),
     )
     if args.calibrate_only:
         print(json.dumps(calibrate(args, run_dir, policy_config, data_config)))
@@ -460,8 +491,10 @@ def run(args: argparse.Namespace) -> int:
         geometry_id = _attach_geometry_or_skip(data, policy_config, args, run_dir.data)
     train_config = TrainConfig(steps=args.steps, batch=args.batch_size, lr=args.lr, adapter_dropout=args.adapter_dropout,
                                seed=args.seed, minutes=args.minutes, save_every=args.checkpoint_every)
-    net, summary = train(data, policy_config, train_config, run_dir.path, device=device)
+    net, summary = train(data, policy_config, train_config, run_dir.path, device=device, init=args.init)
     summary["geometry"] = geometry_id
+    summary["embodiment"] = Embodiment.resolve(args.embodiment).name
+    summary["init"] = None if args.init is None else f"{args.init.name}:{file_digest(args.init)}"
     summary.update({"scenes": args.scene_seeds, "samples_per_scene": args.samples_per_scene,
                     "data_wall_s": round(data_wall, 1), "image_goal_samples": int((data["mode"] == IMAGE).sum()),
                     "point_goal_samples": int((data["mode"] == POINT).sum()),
@@ -480,11 +513,15 @@ def run(args: argparse.Namespace) -> int:
 def _card(args: argparse.Namespace, summary: dict[str, Any]) -> str:
     last = summary["log"][-1] if summary["log"] else {}
     losses_text = ", ".join(f"{k} {v}" for k, v in last.items() if k not in ("step", "wall_s")) or "none logged"
+    start = "no pretrained weights were used" if summary["init"] is None else \
+        f"fine-tuned from this project's policy {summary['init']}"
     return f"""# Local diffusion policy (NavDP-style, with critic, stop head and geometry adapter)
 
-Trained by this project on its own simulator's expert (`mgnav train policy`); no pretrained weights were used.
+Trained by this project on its own simulator's expert (`mgnav train policy`); {start}.
 
 - Command: `{command_of(args, "policy")}`
+- Camera and body: {summary['embodiment']}'s, its frames as the agent hands them to the policy (cut to the
+  policy's 90-degree field of view where wider, at the policy's input size).
 - Seed: {args.seed}; {summary['steps']} steps of batch {args.batch_size}; {summary['wall_s'] / 60:.1f} min of
   training wall time, {summary['data_wall_s'] / 60:.1f} min of expert data in the last invocation.
 - Data: {summary['samples']} expert samples of training scenes {args.scene_seeds} ({summary['point_goal_samples']}
