@@ -109,39 +109,6 @@ def test_reaches_goal_node_then_switches_to_image_goal_and_stops(scene):
     assert set(agent.timings) >= {"encoder", "retrieval", "policy"}
 
 
-class WanderingPolicy(StraightPolicy):
-    """Image-goal: walks on ahead and never stops (a search that has not found the goal yet)."""
-
-    def imagegoal(self, rgb, depth, goal_rgb):
-        self.calls["imagegoal"] += 1
-        w = np.linspace(0, 1, 8)[1:, None] * np.array([[2.0, 0.3]])
-        return PolicyStep(w, w[None], np.zeros(1), False)
-
-
-def test_the_image_goal_leash_keeps_a_search_near_the_goal_node_from_being_sent_back_to_its_centre(scene):
-    world, memory, *_, episodes, _ = scene
-    ep = max(episodes, key=lambda e: e.geodesic_distance)
-    sent_back = {}
-    for leash in (0.0, 3.0):
-        env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
-        agent = _agent(scene, WanderingPolicy(), image_goal_leash=leash, last_leg="none")
-        obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
-        agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
-        rows = []  # (mode, metres from the goal node's centre) after each step
-        for _ in range(200):
-            action = agent.act(obs)
-            s = agent.state
-            centre = memory.graph.positions[s.goal_node][[0, 2]]
-            rows.append((s.mode, math.dist(s.map_pose[:2], centre)))
-            obs, _, term, trunc, _ = env.step(action)
-            if term or trunc:
-                break
-        sent_back[leash] = sum(a[0] == "image-goal" and b[0] == "point-goal" and a[1] < 2.5
-                               for a, b in zip(rows, rows[1:]))
-    assert sent_back[0.0] >= 1, "without a leash, re-localization on a neighbour sends the search back"
-    assert sent_back[3.0] == 0
-
-
 def test_a_policy_called_every_other_step_tracks_its_last_plan_in_between(scene):
     """t_local = 2: half the policy calls, the same goal reached; in between, the last trajectory is followed
     as seen from where the robot stands (a turn made since is accounted for, not repeated forever)."""

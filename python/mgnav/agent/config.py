@@ -27,8 +27,6 @@ class LoopConfig:
     hysteresis: float = 0.03  # score margin a new node needs to replace the current one (no flicker)
     goal_min_score: float = 0.2  # below this the goal is not placed on the graph (policy-only fallback)
     image_goal_hops: int = 0  # switch to image-goal mode this many hops before the goal node
-    image_goal_leash: float = 0.0  # metres: in image-goal mode, a re-localization to another node within this
-    # distance of the goal node does not send the agent back to the goal node's centre (0: every one does)
     recent_views: int = 30  # the agent's last views kept (depth, odometry): their scans are the local map that
     # detours plan on and that a policy stop's goal is matched against
     decision_turn: float = 0.0  # degrees the agent decides each turn in (0: the built-in robot's turn angle, at
@@ -244,8 +242,7 @@ class AgentConfig:
 # The flat name of every setting -> where it lives ("section.field"; map/local/object/view/check are in last_leg).
 FLAT_NAMES: dict[str, tuple[str, ...]] = {
     **{n: (f"loop.{n}",) for n in ("variant", "t_global", "t_local", "confidence_threshold", "hysteresis",
-                                   "goal_min_score", "image_goal_hops", "image_goal_leash",
-                                   "decision_turn")},
+                                   "goal_min_score", "image_goal_hops", "decision_turn")},
     "local_goal_views": ("loop.recent_views",),
     **{n: (f"pose.{n}",) for n in ("initial_spin", "track_min_inliers", "max_correction", "pose_blend",
                                    "track_every", "drift_m", "drift_deg", "respin_after",

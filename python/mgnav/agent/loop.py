@@ -356,17 +356,8 @@ class MGNavAgent:
         ep.pose.update(depth, node, odom, cls)
         changed = node != s.current_node
         s.current_node = node
-        if s.goal_node is not None and not ep.approaching and (changed or not s.path) and not self._leashed():
+        if s.goal_node is not None and not ep.approaching and (changed or not s.path):
             self.replan()  # (a hop to a recognised goal goes straight there, past the graph)
-
-    def _leashed(self) -> bool:
-        """In image-goal mode within `image_goal_leash` of the goal node: the image-goal policy searches on
-        rather than being sent back to the node's centre each time re-localization names a neighbour."""
-        s, leash = self.episode.state, self.config.loop.image_goal_leash
-        if not leash or s.mode != "image-goal" or s.map_pose is None:
-            return False
-        centre = self.graph.positions[s.goal_node]
-        return math.dist(s.map_pose[:2], (float(centre[0]), float(centre[2]))) <= leash
 
     def replan(self) -> None:
         """A* from the current node to the goal node; the mode follows from what is left of the path."""
