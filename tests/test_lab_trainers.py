@@ -160,6 +160,12 @@ def test_resume_needs_a_run_folder(tmp_path, monkeypatch, capsys):
     assert "holds no train_state.pt" in capsys.readouterr().err
     assert main(["train", "geometry", "--scene-seeds", "995-1005"]) == 2
     assert "training scenes are seeds 0-999" in capsys.readouterr().err
+    # a policy run's robot and starting weights are checked before any data is made
+    assert main(["train", "policy", *TINY["policy"], "--out", "p", "--embodiment", "a-robot"]) == 2
+    assert "unknown embodiment 'a-robot'" in capsys.readouterr().err
+    assert main(["train", "policy", *TINY["policy"], "--out", "p", "--init", "none.safetensors"]) == 2
+    assert "no policy checkpoint at none.safetensors" in capsys.readouterr().err
+    assert not (tmp_path / "p" / "data").exists()
 
 
 def test_depth_views_can_come_from_many_camera_heights():

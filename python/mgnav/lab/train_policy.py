@@ -268,12 +268,7 @@ def train(
         gen.set_state(state["torch_gen"])
         print(f"resuming from step {step}")
     elif init is not None:
-        from mgnav.policy.navpolicy import load_network
-
-        start = load_network(init)
-        if start.config.to_dict() != policy_config.to_dict():
-            raise ConfigError(f"--init {init} is a policy of another configuration; expected {policy_config}")
-        net.load_state_dict(start.state_dict())
+        net.load_state_dict(initial_network(init, policy_config).state_dict())
     net.to(device)
     sampler = DiffusionSampler(policy_config.diffusion_steps)
     batches = Batches(data, rng)
@@ -452,6 +447,16 @@ def _attach_geometry_or_skip(data: dict[str, np.ndarray], policy_config: PolicyC
     return f"{weights.name}:{digest}"
 
 
+def initial_network(path: Path, policy_config: PolicyConfig) -> NavDPNetwork:
+    """The policy checkpoint a run starts from (`--init`), refused when it is of another configuration."""
+    from mgnav.policy.navpolicy import load_network
+
+    start = load_network(path)
+    if start.config.to_dict() != policy_config.to_dict():
+        raise ConfigError(f"--init {path} is a policy of another configuration; expected {policy_config}")
+    return start
+
+
 def expert_camera(embodiment: str, policy_config: PolicyConfig) -> str:
     """`ExpertDataConfig.camera` for a robot: its view as the agent delivers it to this policy (its frames cut to
     the policy's field of view, at the policy's input size), as JSON; "" for the built-in robot."""
@@ -480,6 +485,8 @@ def run(args: argparse.Namespace) -> int:
             names = {WEIGHTS: "policy.safetensors", "metrics.json": "policy.json", "card.md": "CARD.md"}
             run_dir.export_to_assets({k: v for k, v in names.items() if (run_dir.path / k).is_file()})
         return 0
+    if args.init is not None:
+        initial_network(args.init, policy_config)  # a bad --init fails now, not after the data
     t0 = time.perf_counter()
     generate_data(run_dir.data, seeds, data_config)
     data_wall = time.perf_counter() - t0
