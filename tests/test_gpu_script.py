@@ -30,13 +30,14 @@ def _run(model: str, tmp_path: Path, **env) -> tuple[subprocess.CompletedProcess
     return done, calls
 
 
-@pytest.mark.parametrize("model", ["encoder", "goal-check"])
+@pytest.mark.parametrize("model", ["encoder", "goal-check", "policy"])
 def test_the_gpu_script_runs_a_train_command_the_cli_takes(tmp_path, model):
     done, calls = _run(model, tmp_path)
     assert done.returncode == 0, done.stderr
     (argv,) = calls
     args = build_parser().parse_args(argv)  # exits (SystemExit) on an option the trainer does not take
-    assert argv[:2] == ["train", model] and args.device == "cuda" and args.max_minutes == 8.0
+    budget = args.minutes if model == "policy" else args.max_minutes  # (the policy's budget also sets its decay)
+    assert argv[:2] == ["train", model] and args.device == "cuda" and budget == 8.0
     assert Path(args.out) == tmp_path / "out" / model and not args.resume
     # a run folder with a training state is resumed, on the CPU when told
     (tmp_path / "out" / model).mkdir(parents=True)

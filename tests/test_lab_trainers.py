@@ -165,6 +165,8 @@ def test_resume_needs_a_run_folder(tmp_path, monkeypatch, capsys):
     assert "unknown embodiment 'a-robot'" in capsys.readouterr().err
     assert main(["train", "policy", *TINY["policy"], "--out", "p", "--init", "none.safetensors"]) == 2
     assert "no policy checkpoint at none.safetensors" in capsys.readouterr().err
+    assert main(["train", "policy", *TINY["policy"], "--out", "p", "--data-workers", "0"]) == 2
+    assert "--data-workers 0: expected a number of processes" in capsys.readouterr().err
     assert not (tmp_path / "p" / "data").exists()
 
 

@@ -112,6 +112,14 @@ def test_shards_resume_and_refuse_another_config(tmp_path):
         load_shards(tmp_path, range(0, 1), ExpertDataConfig(horizon=6, image_size=16, samples_per_scene=13))
 
 
+def test_shards_made_by_several_processes_are_the_shards_one_makes(tmp_path):
+    cfg = ExpertDataConfig(samples_per_scene=3)
+    generate_data(tmp_path / "one", [5, 6], cfg)
+    generate_data(tmp_path / "two", [5, 6], cfg, workers=2)
+    one, two = load_shards(tmp_path / "one", [5, 6], cfg), load_shards(tmp_path / "two", [5, 6], cfg)
+    assert one.keys() == two.keys() and all(np.array_equal(one[k], two[k]) for k in one)
+
+
 def test_training_reduces_loss_and_resumes(tmp_path):
     data = generate_scene_samples(SquareRoom(), 0, ExpertDataConfig(horizon=6, image_size=16, samples_per_scene=24, critic_candidates=3))
     cfg = PolicyConfig(image_size=16, obs_size=(32, 32), token_dim=32, heads=2, depth=1, backbone_dim=16,

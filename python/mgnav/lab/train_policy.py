@@ -69,9 +69,13 @@ def parse_range(text: str) -> list[int]:
 # --- data -------------------------------------------------------------------------------------------------------
 
 
-def generate_data(folder: Path, seeds: list[int] | range, config: ExpertDataConfig, make_world: Any = None) -> None:
+def generate_data(folder: Path, seeds: list[int] | range, config: ExpertDataConfig, make_world: Any = None,
+                  workers: int = 1) -> None:
     """One shard per scene seed in `folder` (those there are kept); `make_world(seed)` gives an `ExpertWorld`
-    (default: the simulator's, rendering as `config.camera`)."""
+    (default: the simulator's, rendering as `config.camera`). `workers` > 1 makes shards in that many processes
+    (each scene's samples depend on its seed alone, so the shards are the same)."""
+    import multiprocessing as mp
+
     from tqdm import tqdm
 
     todo = [s for s in seeds if not shard_path(folder, s).is_file()]
@@ -82,20 +86,35 @@ def generate_data(folder: Path, seeds: list[int] | range, config: ExpertDataConf
 
         camera = Embodiment.from_dict(json.loads(config.camera)) if config.camera else None
         make_world = partial(WorldExpert.from_seed, embodiment=camera)
+    jobs = [(folder, seed, config, make_world) for seed in todo]
+    bar = tqdm(total=len(jobs), desc="expert data (scenes)", unit="scene")
     threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # the resizes are tiny: extra threads only spin on a shared box
     try:
-        for seed in tqdm(todo, desc="expert data (scenes)", unit="scene"):
-            world = make_world(seed)
-            try:
-                data = generate_scene_samples(world, seed, config)
-            finally:
-                close = getattr(world, "close", None)
-                if close is not None:
-                    close()
-            write_shard(shard_path(folder, seed), data, config)
+        if workers > 1:
+            with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+                for _ in pool.imap_unordered(_scene_shard, jobs):
+                    bar.update()
+        else:
+            for job in jobs:
+                _scene_shard(job)
+                bar.update()
     finally:
         torch.set_num_threads(threads)
+        bar.close()
+
+
+def _scene_shard(job: tuple[Path, int, ExpertDataConfig, Any]) -> int:
+    folder, seed, config, make_world = job
+    torch.set_num_threads(1)  # the resizes are tiny: extra threads only spin on a shared box
+    world = make_world(seed)
+    try:
+        data = generate_scene_samples(world, seed, config)
+    finally:
+        close = getattr(world, "close", None)
+        if close is not None:
+            close()
+    write_shard(shard_path(folder, seed), data, config)
+    return seed
 
 
 class Batches:
@@ -369,7 +388,7 @@ def calibrate(args: argparse.Namespace, run_dir: RunFolder, policy_config: Polic
         raise ConfigError(f"--calibration-seeds {args.calibration_seeds} overlap --scene-seeds {args.scene_seeds}: "
                           "the stop threshold is calibrated on scenes held out of training")
     folder = run_dir.data.parent / (run_dir.data.name + "_calibration")
-    generate_data(folder, seeds, data_config)
+    generate_data(folder, seeds, data_config, workers=args.data_workers)
     data = load_shards(folder, seeds, data_config)
     net = load_network(run_dir.weights)
     result: dict[str, Any] = {"scenes": args.calibration_seeds}
@@ -408,6 +427,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="held-out training scenes for the stop threshold (default %(default)s)")
     parser.add_argument("--calibrate-only", action="store_true",
                         help="only calibrate the stop threshold of the model in --out")
+    parser.add_argument("--data-workers", type=int, default=1, metavar="N",
+                        help="processes that make the expert data, one scene each at a time (default 1)")
     parser.add_argument("--embodiment", default=DEFAULT.name, metavar="NAME|FILE",
                         help="the robot whose camera and body the expert views are rendered with, as the agent hands "
                              "its frames to the policy (cut to the policy's field of view, at its input size): a "
@@ -470,6 +491,8 @@ def expert_camera(embodiment: str, policy_config: PolicyConfig) -> str:
 def run(args: argparse.Namespace) -> int:
     seeds = parse_train_seeds(args.scene_seeds)
     device = resolve_device(args.device)
+    if args.data_workers < 1:
+        raise ConfigError(f"--data-workers {args.data_workers}: expected a number of processes, at least 1")
     if args.calibrate_only and args.out is None:
         raise ConfigError("--calibrate-only needs --out RUN_DIR: the run whose model to calibrate")
     torch.set_num_threads(max(1, args.threads))
@@ -488,7 +511,7 @@ def run(args: argparse.Namespace) -> int:
     if args.init is not None:
         initial_network(args.init, policy_config)  # a bad --init fails now, not after the data
     t0 = time.perf_counter()
-    generate_data(run_dir.data, seeds, data_config)
+    generate_data(run_dir.data, seeds, data_config, workers=args.data_workers)
     data_wall = time.perf_counter() - t0
     if args.data_only:
         return 0
