@@ -564,6 +564,29 @@ def test_the_goal_check_stops_the_agent_in_image_goal_mode_and_vetoes_the_policy
     assert action == STOP and agent.state.stopped_by == "policy"
 
 
+def test_the_goal_check_stops_an_object_watch_whose_goal_image_shows_no_object_and_stays_out_of_the_others(scene):
+    world, memory, encoder, segmenter, _, _ = scene
+    env = NavEnv(task="instance-imagenav", scene_seeds=(1000,), resolution=64)
+    ep = generate_episodes("instance-imagenav", [world], 1, seed=0, progress=False)[0]
+
+    def run(goal_instances):
+        check = ScriptedCheck([0.9])
+        agent = MGNavAgent(memory, encoder, NeverStops(), segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
+                           config=AgentConfig.from_flat(variant="full", last_leg="object", image_goal_hops=99,
+                                                        check_arrival_below=0.0), goal_check=check)
+        obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
+        agent.reset(obs["instance_imagegoal"], goal_instances=goal_instances(obs["goal_instance"]), start_pose=_start_pose(ep))
+        return agent, check, _drive(agent, env, obs, 12)
+
+    # the segmenter finds nothing in the goal image: the check (near at once) stops the agent, by a hop
+    agent, check, (action, _) = run(lambda ids: np.full_like(ids, -1))
+    assert not agent.state.goal_object and check.asked >= 2
+    assert action == STOP and agent.state.stopped_by == "arrived" and len(agent.state.approaches) == 1
+    # a goal object found: the watch ends the leg, and the check is never asked (nor are its arrivals checked)
+    agent, check, _ = run(lambda ids: ids)
+    assert agent.state.goal_object and check.asked == 0 and not agent.checks_arrivals
+
+
 def test_an_arrival_the_goal_check_rejects_places_the_goal_again_away_from_there(scene):
     world, memory, encoder, segmenter, episodes, _ = scene
     env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)

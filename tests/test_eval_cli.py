@@ -113,12 +113,14 @@ def test_policy_speed_settings_are_part_of_the_run_only_when_set():
     assert fewer.agent_config().loop.t_local == 2
 
 
-def test_the_goal_check_is_imagenavs_by_default_and_older_folders_ran_without():
+def test_the_goal_check_is_on_by_default_where_a_last_leg_uses_it_and_older_folders_ran_without():
     from mgnav.eval.config import EvalConfig
 
     assert EvalConfig(task="imagenav").goal_check == "shipped"
     assert EvalConfig(task="imagenav", goal_placement="none").goal_check == "none"  # the paper's last leg
-    assert EvalConfig(task="instance-imagenav").goal_check == "none"
+    assert EvalConfig(task="instance-imagenav").goal_check == "shipped"  # the goal-object watch's fallback
+    assert EvalConfig(task="instance-imagenav", goal_placement="depth").goal_check == "none"
+    assert EvalConfig.from_json({"task": "instance-imagenav"}).goal_check == "none"  # written before the fallback
     assert EvalConfig(task="imagenav", goal_check="none").goal_check == "none"
     assert EvalConfig(task="imagenav").to_json()["goal_check"] == "shipped"  # the resolved value, so a resume agrees
     assert EvalConfig.from_json({"task": "imagenav"}).goal_check == "none"  # written before the check

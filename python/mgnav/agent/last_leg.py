@@ -14,6 +14,7 @@ behind the `LastLeg` protocol, made per episode by `MGNavAgent.reset` from the r
   that object in its own views (same category, object-embedding cosine) and reads its distance from the depth
   sensor. Near enough, it stops; seen confidently farther away, it hops to just short of it. With
   `patience` set, a watch that recognises nothing for that many steps hops to its best sighting and stops there.
+  A goal image in which no object is found leaves the stop to the learned goal-view check, when the agent has one.
 - `view` (ImageNav, whose goal image is a view of the room from the goal camera): `depth`, and near the goal, and
   at every stop the policy calls, the goal image lifted to 3-D by its predicted depth is aligned against the
   current RGB-D view (`mgnav.view_align`); a confirmed alignment is a hop to where the goal image was taken.
@@ -54,6 +55,14 @@ class LastLeg(Protocol):
         """The image-goal policy called stop. True when the leg set a point goal to drive to instead (the agent
         then drives it, or stops if already there); False: the stop stands."""
 
+    # Optional (`check_role`, default CHECKS): what the agent's learned goal-view check does in this episode,
+    # asked once at reset after `start`.
+
+
+# The goal-view check's part in an episode (`LastLeg.check_role`): none; checking arrivals and vetoing policy
+# stops as `StopCheckConfig` says; or also stopping the agent, for a leg with nothing of its own to stop by.
+CHECK_NONE, CHECKS, CHECK_STOPS = "none", "checks", "stops"
+
 
 LastLegFactory = Callable[["MGNavAgent", Episode], LastLeg]
 LAST_LEGS: dict[str, LastLegFactory] = {}
@@ -86,6 +95,10 @@ class NoLastLeg:
 
     def at_stop(self, rgb, depth) -> bool:
         return False
+
+    @property
+    def check_role(self) -> str:
+        return CHECKS
 
 
 class LocalMatch(NoLastLeg):
@@ -178,6 +191,12 @@ class ObjectWatch(NoLastLeg, _Approach):
 
         self.goal = GoalObject.from_goal_image(*self.agent.view_objects(goal_rgb, goal_instances))
         self.episode.state.goal_object = self.goal is not None
+
+    @property
+    def check_role(self) -> str:
+        """The goal object is what ends the leg; when the goal image shows none the segmenter finds (one goal
+        image in seven with the default segmenter), the goal-view check is all there is to stop by."""
+        return CHECK_NONE if self.goal is not None else CHECK_STOPS
 
     def watch(self, rgb, depth, instance_ids) -> bool:
         """True when the goal object is near enough to stop; a confident sighting farther away becomes (or

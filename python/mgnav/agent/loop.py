@@ -19,7 +19,7 @@ import numpy as np
 from mgnav import frames
 from mgnav.agent.config import RETRIEVAL_MODE, AgentConfig
 from mgnav.agent.frames import FramePrep, model_input_hfov, model_input_size
-from mgnav.agent.last_leg import LAST_LEGS, NoLastLeg
+from mgnav.agent.last_leg import CHECK_NONE, CHECK_STOPS, CHECKS, LAST_LEGS, NoLastLeg
 from mgnav.agent.pose import PoseTracker, odometry_pose
 from mgnav.agent.progress import Progress
 from mgnav.agent.state import AgentState, Episode
@@ -144,13 +144,15 @@ class MGNavAgent:
             ep.state.mode = "image-goal"
             return
         ep.leg = LAST_LEGS[c.last_leg.name](self, ep)
-        if self.goal_check is not None:
+        cls, objects = self._describe(goal_image, goal_instances)
+        ep.leg.start(goal_image, goal_instances)
+        role = getattr(ep.leg, "check_role", CHECKS)
+        if self.goal_check is not None and role != CHECK_NONE:
             from mgnav.perception.goal_check import GoalCheckStop
 
             k = c.last_leg.check
             ep.check = GoalCheckStop(self.goal_check, goal_image, k.patience, k.threshold or None)
-        cls, objects = self._describe(goal_image, goal_instances)
-        ep.leg.start(goal_image, goal_instances)
+            ep.check_stops = k.stops or role == CHECK_STOPS
         loc = self._localize(cls, objects)
         ep.state.goal_score = float(loc.score)
         if loc.score < c.loop.goal_min_score:
@@ -225,7 +227,7 @@ class MGNavAgent:
             return False
         with ep.timed("goal check"):
             near = ep.check.update(rgb)
-        if not (near and self.config.last_leg.check.stops):
+        if not (near and ep.check_stops):
             return False
         if s.map_pose is None:
             return True
@@ -249,8 +251,8 @@ class MGNavAgent:
 
     @property
     def checks_arrivals(self) -> bool:
-        """Whether the goal-view check looks at arrivals (`StopCheckConfig.arrival_below`)."""
-        return self.goal_check is not None and self.config.last_leg.check.arrival_below > 0
+        """Whether the goal-view check looks at this episode's arrivals (`StopCheckConfig.arrival_below`)."""
+        return self.episode.check is not None and self.config.last_leg.check.arrival_below > 0
 
     def _arrive(self, rgb: np.ndarray) -> int | None:
         """At a placed goal or a hop's end: STOP, or with `check.arrival_below` first a turn to the goal camera's

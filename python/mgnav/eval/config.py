@@ -32,9 +32,12 @@ AUTO_GOAL_PLACEMENT = {"imagenav": "view", "instance-imagenav": "object"}
 
 def auto_goal_check(task: str, goal_placement: str) -> str:
     """What `--goal-check auto` means: the shipped check where ImageNav places its goal (it was trained on
-    ImageNav's views of rooms and checks the arrivals of a placed goal), none for InstanceImageNav (a close view
-    of one object) and for the paper's image-goal last leg."""
-    return "shipped" if task == "imagenav" and goal_placement != "none" else "none"
+    ImageNav's views of rooms and checks the arrivals of a placed goal) and for InstanceImageNav's goal-object
+    watch (which hands it the stop in the episodes whose goal image shows no object the segmenter finds); none
+    for the paper's image-goal last leg and InstanceImageNav's other placements."""
+    if task == "imagenav":
+        return "shipped" if goal_placement != "none" else "none"
+    return "shipped" if goal_placement == "object" else "none"
 
 
 def check_goal_check(spec: str) -> None:
