@@ -146,13 +146,11 @@ class MGNavAgent:
         ep.leg = LAST_LEGS[c.last_leg.name](self, ep)
         cls, objects = self._describe(goal_image, goal_instances)
         ep.leg.start(goal_image, goal_instances)
-        role = getattr(ep.leg, "check_role", CHECKS)
-        if self.goal_check is not None and role != CHECK_NONE:
+        if self.goal_check is not None and self._check_role() != CHECK_NONE:
             from mgnav.perception.goal_check import GoalCheckStop
 
             k = c.last_leg.check
             ep.check = GoalCheckStop(self.goal_check, goal_image, k.patience, k.threshold or None)
-            ep.check_stops = k.stops or role == CHECK_STOPS
         loc = self._localize(cls, objects)
         ep.state.goal_score = float(loc.score)
         if loc.score < c.loop.goal_min_score:
@@ -227,11 +225,15 @@ class MGNavAgent:
             return False
         with ep.timed("goal check"):
             near = ep.check.update(rgb)
-        if not (near and ep.check_stops):
+        if not (near and (self.config.last_leg.check.stops or self._check_role() == CHECK_STOPS)):
             return False
         if s.map_pose is None:
             return True
         return not self.hop_to(self._checked_goal(ep.check.last), ep.check.last.probability)
+
+    def _check_role(self) -> str:
+        """The goal-view check's part in this episode: its last leg's `check_role` (CHECKS for a leg without one)."""
+        return getattr(self.episode.leg, "check_role", CHECKS)
 
     def hop_to(self, goal: tuple[float, float, float], match: float) -> bool:
         """Sends the agent straight to a recognised goal (a map pose) in point-goal mode, past the graph; the hop

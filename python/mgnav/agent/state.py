@@ -78,7 +78,6 @@ class Episode:
     progress: Progress | None = None
     leg: LastLeg | None = None
     check: Any = None  # mgnav.perception.goal_check.GoalCheckStop, with a goal-view check
-    check_stops: bool = False  # the check stops the agent (`StopCheckConfig.stops`, or the leg's `check_role`)
     goal_loc: Any = None  # the graph's localization of the goal image (mgnav.smg.Localization)
 
     def recent_views(self) -> tuple[list, list]:
