@@ -5,7 +5,7 @@ import pytest
 
 from mgnav import frames
 from mgnav.errors import InvalidInputError
-from mgnav.scan_match import ScanLocalizer, build_scan_map, floor_scan, odometry_origin
+from mgnav.scan_match import ScanConfig, ScanLocalizer, build_scan_map, floor_scan, odometry_origin, spin_odometry
 from mgnav.sim import World, generate_scene
 
 
@@ -41,6 +41,29 @@ def test_global_localization_from_a_spin_recovers_the_pose(world):
         (x, z, yaw), inliers = loc.global_pose(views)
         good += math.dist((x, z), pos[[0, 2]]) < 0.15 and abs(frames.wrap_angle(yaw - yaw0)) < math.radians(5)
     assert good >= 3
+
+
+def test_a_noisy_spins_headings_are_measured_from_its_views(world):
+    # A LoCoBot-like spin: each 30-degree turn off by a few degrees, as the odometry does not know.
+    rng = np.random.default_rng(8)
+    worst_odometry, worst_measured = [], []
+    for trial in range(3):
+        pos, yaw0 = world.sample_navigable(rng), rng.uniform(-math.pi, math.pi)
+        true = yaw0 + np.concatenate([[0.0], np.cumsum(np.radians(32.0 + rng.normal(0, 3.7, 11)))])
+        views = [(world.render(pos, y)["depth"], (0.0, 0.0, frames.wrap_angle(k * math.pi / 6)))
+                 for k, y in enumerate(true)]
+        fixed = spin_odometry(views, ScanConfig())  # the built-in robot's camera, as the world's
+        assert fixed[0] == views[0] and [f[1][:2] for f in fixed] == [v[1][:2] for v in views]
+        off = [[abs(frames.wrap_angle(v[1][2] - (y - yaw0))) for v, y in zip(vs, true)] for vs in (views, fixed)]
+        worst_odometry.append(max(off[0]))
+        worst_measured.append(max(off[1]))
+    assert min(worst_odometry) > math.radians(8)
+    assert max(worst_measured) < math.radians(4)
+
+
+def test_a_spin_that_sees_nothing_keeps_its_odometry():
+    views = [(np.zeros((32, 32), np.float32), (0.0, 0.0, frames.wrap_angle(k * math.pi / 6))) for k in range(12)]
+    assert spin_odometry(views) == views
 
 
 def test_tracking_refines_a_perturbed_belief(world):

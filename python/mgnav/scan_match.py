@@ -101,6 +101,88 @@ def build_scan_map(depths, poses, config: ScanConfig = ScanConfig()) -> np.ndarr
     return pts[np.sort(keep)].astype(np.float32)
 
 
+def turn_between(scan_a: np.ndarray, scan_b: np.ndarray, guess: float, config: ScanConfig = ScanConfig(),
+                 iterations: int = 20, match_m: float = 0.3, min_matches: int = 30, shift_m: float = 0.03) -> float | None:
+    """Radians that view b is turned left of view a, both robot-frame scans taken turning in place: point-to-line
+    ICP of b onto a from `guess` (walls pin a rotation down in a few steps, where point-to-point pairs slide along
+    them), over b's points that fall in a's field of view. The base may shift by a few centimetres in a turn
+    (`shift_m`, one std, a prior that keeps a shift along a blank wall at zero). None when too few match."""
+    if len(scan_a) < min_matches or len(scan_b) < min_matches:
+        return None
+    tree, half = cKDTree(scan_a), math.radians(config.hfov_deg) / 2
+    # each point's normal: the least spread direction of its neighbours
+    _, nb = tree.query(scan_a, k=min(8, len(scan_a)))
+    local = scan_a[nb] - scan_a[nb].mean(1, keepdims=True)
+    normals = np.linalg.eigh(np.einsum("nki,nkj->nij", local, local))[1][:, :, 0]
+    turn, shift = guess, np.zeros(2)
+    for _ in range(iterations):
+        c, s = math.cos(turn), math.sin(turn)
+        b = scan_b @ np.array([[c, s], [-s, c]]) + shift  # into a's frame
+        b = b[np.abs(np.arctan2(b[:, 1], b[:, 0])) <= half]
+        if len(b) < min_matches:
+            return None
+        dist, idx = tree.query(b, distance_upper_bound=match_m)
+        ok = np.isfinite(dist)
+        if ok.sum() < min_matches:
+            return None
+        p, n = b[ok], normals[idx[ok]]
+        r = np.sum(n * (p - scan_a[idx[ok]]), 1)  # distance to the line through the matched point
+        jac = np.stack([n[:, 1] * (p[:, 0] - shift[0]) - n[:, 0] * (p[:, 1] - shift[1]), n[:, 0], n[:, 1]], 1)
+        prior = len(p) * (config.inlier_m / 4 / shift_m) ** 2  # a point's ~2 cm against the shift's prior
+        lhs = jac.T @ jac + np.diag([0.0, prior, prior])
+        step = -np.linalg.solve(lhs, jac.T @ r + np.array([0.0, prior * shift[0], prior * shift[1]]))
+        turn, shift = turn + float(step[0]), shift + step[1:]
+        if abs(step[0]) < 1e-5 and np.abs(step[1:]).max() < 1e-4:
+            break
+    return turn
+
+
+def spin_odometry(views, config: ScanConfig = ScanConfig(), turn_std_deg: float = 4.0) -> list:
+    """The (depth, odometry) views of a turn in place with their headings measured from each other's scans.
+
+    A noisy base's turns are off by a few degrees each (LoCoBot: 1.2 +- 3.7 per 30 degrees), and over a spin
+    that adds up to a panorama bent by 10-20 degrees, which the map matches far from the truth or not at all.
+    Each view is aligned with the one before it (`turn_between`, from the odometry's turn), and the last with
+    the first, from what the measured turns leave of a full turn. The headings are the least-squares fit of
+    those turns, each odometry turn a prior of `turn_std_deg`; a measured turn further than three of those
+    from its guess is not trusted (a blank view, a wrong alignment). The first view keeps its odometry, so the
+    results stay in its frame."""
+    n = len(views)
+    if n < 2:
+        return list(views)
+    dense = dataclasses.replace(config, points=max(config.points, 1200))  # a turn is measured on two views
+    scans = [floor_scan(d, dense, seed=i) for i, (d, _) in enumerate(views)]
+    odo = np.array([math.remainder(views[i][1][2] - views[i - 1][1][2], 2 * math.pi) for i in range(1, n)])
+    tolerance = 3 * math.radians(turn_std_deg)
+
+    def measured(a: int, b: int, guess: float) -> float | None:
+        if abs(guess) > math.radians(config.hfov_deg) * 0.75:  # too little overlap to align
+            return None
+        turn = turn_between(scans[a], scans[b], guess, dense)
+        return turn if turn is not None and abs(turn - guess) <= tolerance else None
+
+    rows, turns = [], []  # each row: which of the n - 1 turns a measured turn spans
+    for i in range(1, n):
+        turn = measured(i - 1, i, float(odo[i - 1]))
+        if turn is not None:
+            rows.append(np.eye(n - 1)[i - 1])
+            turns.append(turn)
+    chain = odo.copy()
+    chain[[int(np.argmax(r)) for r in rows]] = turns
+    closing = measured(n - 1, 0, 2 * math.pi - float(chain.sum()))  # the rest of a full turn
+    if closing is not None:
+        rows.append(-np.ones(n - 1))
+        turns.append(closing - 2 * math.pi)
+    if not rows:
+        return list(views)
+    prior = np.eye(n - 1) * (0.5 / turn_std_deg)  # a measured turn is good to ~0.5 degrees
+    fit = np.linalg.lstsq(np.concatenate([np.array(rows), prior]), np.concatenate([turns, prior @ odo]),
+                          rcond=None)[0]
+    heading = views[0][1][2] + np.concatenate([[0.0], np.cumsum(fit)])
+    return [views[0]] + [(d, (o[0], o[1], math.remainder(float(h), 2 * math.pi)))
+                         for (d, o), h in zip(views[1:], heading[1:])]
+
+
 MIN_MAP_POINTS = 50  # fewer points than this (e.g. a tour without depth) cannot localize anything
 
 

@@ -75,11 +75,22 @@ class PoseTracker:
         self.spin.append((rgb, depth, odom))
         if len(self.spin) < self.spin_views:
             return True
-        views, self.spin = self.spin[::self.match_every], None
+        from mgnav.scan_match import ScanConfig, odometry_origin, spin_odometry
+
+        views, self.spin = [(d, o) for _, d, o in self.spin], None
+        # On odometry that drifts, its turns are off too: the views' own scans measure them (a localizer of
+        # one's own keeps the odometry's).
+        scans = getattr(self.localizer, "config", None)
+        remeasure = self.config.drift_deg > 0 and isinstance(scans, ScanConfig)
         with self.episode.timed("pose"):
-            found = self.localizer.global_pose([(d, o) for _, d, o in views])
+            if remeasure:
+                views = spin_odometry(views, scans)
+            found = self.localizer.global_pose(views[::self.match_every])
         if found is not None and found[1] >= self.config.panorama_min_inliers:
-            self.episode.state.map_from_odom, self.measured, self.unmatched = found[0], True, 0
+            origin = found[0]
+            if remeasure:  # the origin of the measured headings, moved to the odometry's own
+                origin = odometry_origin(frames.compose(origin, views[-1][1]), odom)
+            self.episode.state.map_from_odom, self.measured, self.unmatched = origin, True, 0
         return False
 
     def update(self, depth, node: int, odom, cls: np.ndarray) -> None:
