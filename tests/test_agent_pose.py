@@ -11,6 +11,7 @@ import pytest
 from mgnav import frames
 from mgnav.agent.config import AgentConfig, PoseConfig
 from mgnav.agent.pose import PoseTracker
+from mgnav.scan_match import odometry_origin
 from mgnav.agent.state import Episode
 from mgnav.errors import ConfigError
 
@@ -126,3 +127,44 @@ def test_a_confident_match_far_from_exact_odometry_switches_drift_tracking_on():
     off, _ = _tracker(PoseConfig(detect_drift=False), (x + 0.4, z, yaw))
     off.update(None, 0, odom, None)
     assert off.config == PoseConfig(detect_drift=False)
+
+
+@pytest.fixture(scope="module")
+def room():
+    import numpy as np
+
+    from mgnav.scan_match import ScanLocalizer, build_scan_map
+    from mgnav.sim import World, generate_scene
+
+    world = World(generate_scene(1002), resolution=96)
+    rng = np.random.default_rng(3)
+    poses = [(world.sample_navigable(rng), rng.uniform(-math.pi, math.pi)) for _ in range(60)]
+    scan_map = build_scan_map([world.render(p, y)["depth"] for p, y in poses], [(p[0], p[2], y) for p, y in poses])
+    yield world, ScanLocalizer(scan_map, np.array([[p[0], p[2]] for p, _ in poses]))
+    world.close()
+
+
+@pytest.mark.parametrize("drifting", [False, True])
+def test_a_spin_far_from_the_odometrys_origin_finds_the_pose(room, drifting):
+    # A respin: the odometry's origin (the episode start) lies metres away, and the belief is 1.5 m off.
+    import numpy as np
+
+    world, localizer = room
+    rng = np.random.default_rng(4)
+    config = PoseConfig(track_every=1, drift_m=0.08, drift_deg=4.5) if drifting else PoseConfig()
+    found = 0
+    for _ in range(3):
+        pos, yaw = world.sample_navigable(rng), rng.uniform(-math.pi, math.pi)
+        odom0 = (4.0, -3.0, 1.0)  # the odometry pose where the spin starts
+        truth_origin = odometry_origin((pos[0], pos[2], yaw), odom0)
+        episode = Episode()
+        episode.state.map_from_odom = (truth_origin[0] + 1.5, truth_origin[1], truth_origin[2])
+        tracker = PoseTracker(config, episode, None, localizer)
+        tracker.measured, tracker.spin = True, []
+        for k in range(12):
+            odom = (odom0[0], odom0[1], frames.wrap_angle(odom0[2] + k * math.pi / 6))
+            spinning = tracker.spinning(None, world.render(pos, yaw + k * math.pi / 6)["depth"], odom)
+        assert not spinning
+        here = frames.compose(episode.state.map_from_odom, odom)
+        found += math.dist(here[:2], (pos[0], pos[2])) < 0.15
+    assert found >= 2

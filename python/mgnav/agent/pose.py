@@ -85,10 +85,15 @@ class PoseTracker:
         with self.episode.timed("pose"):
             if remeasure:
                 views = spin_odometry(views, scans)
+            # A panorama is matched about the place it was taken: the views of a spin far from the odometry's
+            # origin would otherwise turn about that origin, where 10-degree heading seeds lie metres apart.
+            first = views[0][1]
+            if any(first):
+                views = [(d, frames.relative(first, o)) for d, o in views]
             found = self.localizer.global_pose(views[::self.match_every])
         if found is not None and found[1] >= self.config.panorama_min_inliers:
-            origin = found[0]
-            if remeasure:  # the origin of the measured headings, moved to the odometry's own
+            origin = found[0]  # the map pose of the panorama's frame
+            if remeasure or any(first):  # the last view's map pose, and the odometry's origin from it
                 origin = odometry_origin(frames.compose(origin, views[-1][1]), odom)
             self.episode.state.map_from_odom, self.measured, self.unmatched = origin, True, 0
         return False
