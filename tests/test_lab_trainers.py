@@ -213,3 +213,36 @@ def test_an_encoder_fine_tuned_from_the_shipped_weights_starts_where_they_are(tm
     tuned = load_run_model("encoder", tmp_path / "ft").module.state_dict()
     # one step at a vanishing learning rate: the run starts from the shipped weights, not from scratch
     assert max(float((shipped[k].float() - tuned[k].float()).abs().max()) for k in shipped) < 1e-2
+
+
+def test_a_depth_network_fine_tuned_under_the_hard_light_starts_from_the_given_weights(tmp_path, capsys):
+    from mgnav.perception.depth import shipped_depth_path
+
+    shipped = shipped_depth_path()
+    assert main(["train", "depth", *TINY["depth"], "--init", str(shipped), "--lighting", "strong", "--lr", "1e-9",
+                 "--out", str(tmp_path / "ft")]) == 0, capsys.readouterr().err
+    before = load_run_model("depth", shipped).state_dict()
+    after = load_run_model("depth", tmp_path / "ft").state_dict()
+    # (batch-norm running statistics move with the one step; the weights stay where they were)
+    assert max(float((before[k].float() - after[k].float()).abs().max()) for k in before if "running" not in k
+               and "num_batches" not in k) < 1e-2
+    card = (tmp_path / "ft" / "card.md").read_text()
+    assert "fine-tuned from `depth.safetensors:" in card and "--lighting strong" in card
+    assert "Under the hard world's episode light" in card
+    # the height-conditioned network is another configuration: refused before any view is rendered
+    heights = shipped_depth_path(1.25)
+    assert main(["train", "depth", *TINY["depth"], "--init", str(heights), "--out", str(tmp_path / "bad")]) == 2
+    assert "--init" in capsys.readouterr().err and not (tmp_path / "bad" / "data").exists()
+
+
+def test_the_strong_lighting_changes_three_views_in_four_within_the_hard_worlds_range():
+    import torch
+
+    from mgnav.lab.train_depth import relight
+
+    x = torch.full((400, 3, 8, 8), 0.5)
+    lit = relight(x, np.random.default_rng(0))
+    changed = (lit != x).flatten(1).any(1)
+    assert 0.65 < float(changed.float().mean()) < 0.85
+    means = lit[changed].mean(dim=(2, 3))
+    assert float(means.min()) > 0.5 * 0.6 * 0.7 ** 1.25 and float(means.max()) < 1.0

@@ -41,9 +41,11 @@ from mgnav.lab.training import (
     save_checkpoint,
     warmup_cosine_lr,
 )
+from mgnav.perception.compact import file_digest
 from mgnav.perception.depth import DepthConfig, MonoDepth, save_depth, shipped_name, to_input
 
 HELP = "train the monocular depth network that places goal images on the scan map"
+LIGHTING = ("mild", "strong")
 SEEDS_PER_SHARD = 10
 BUILT_IN_HEIGHTS = (DEFAULT.sensor_height,) * 2  # the recipe the first shipped network was trained with
 # the camera heights of the robot presets: the card gives the held-out error at each
@@ -69,6 +71,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=int, default=s.batch_size)
     parser.add_argument("--lr", type=float, default=s.lr)
     parser.add_argument("--checkpoint-every", type=int, default=200, help="steps between training states")
+    parser.add_argument("--lighting", choices=LIGHTING, default="mild",
+                        help="photometric augmentation: mild (brightness and contrast, the shipped network's) or "
+                             "strong (also the hard world's range of light: exposure 0.6-1.4, gamma 0.8-1.25, a "
+                             "colour cast) on three views in four (default %(default)s)")
+    parser.add_argument("--init", type=Path, default=None, metavar="WEIGHTS",
+                        help="fine-tune from these depth weights (e.g. python/mgnav/assets/depth/depth.safetensors; "
+                             "the same network configuration) instead of training from scratch")
     parser.add_argument("--camera-heights", default=f"{DEFAULT.sensor_height:g}", metavar="H|LO-HI",
                         help="camera height of the views (m): one height, or a range each view draws from uniformly "
                              "(default: the built-in robot's, %(default)s)")
@@ -136,7 +145,8 @@ def ensure_views(folder: Path, seeds: list[int], count: int, config: DepthConfig
 # Training
 
 
-def _batch(data: dict[str, np.ndarray], index: np.ndarray, config: DepthConfig, rng: np.random.Generator | None):
+def _batch(data: dict[str, np.ndarray], index: np.ndarray, config: DepthConfig, rng: np.random.Generator | None,
+           lighting: str = "mild"):
     rgb, depth = data["rgb"][index], data["depth"][index].astype(np.float32)
     if rng is not None:  # mirroring a view mirrors the scene: depth mirrors with it
         flip = rng.random(len(index)) < 0.5
@@ -146,8 +156,43 @@ def _batch(data: dict[str, np.ndarray], index: np.ndarray, config: DepthConfig, 
         gain = torch.from_numpy(rng.uniform(0.8, 1.2, (len(index), 1, 1, 1)).astype(np.float32))
         bias = torch.from_numpy(rng.uniform(-0.08, 0.08, (len(index), 1, 1, 1)).astype(np.float32))
         x = (x * gain + bias).clamp_(0.0, 1.0)
+        if lighting == "strong":
+            x = relight(x, rng)
     target = torch.from_numpy(np.ascontiguousarray(depth)).clamp(config.min_depth, config.max_depth).log()[:, None]
     return x, torch.from_numpy(data["height"][index].astype(np.float32)), target
+
+
+def relight(x: torch.Tensor, rng: np.random.Generator, share: float = 0.75) -> torch.Tensor:
+    """`share` of a float batch in [0, 1] under the hard world's range of light (`mgnav.sim.photometric`): an
+    exposure gain log-uniform in [0.6, 1.4], a colour cast of 8 % per channel, then a gamma in [0.8, 1.25]. The
+    depth network first read such light as distance (goal views placed 13 % nearer on average, docs/hard_world.md)."""
+    n = len(x)
+    on = torch.from_numpy(rng.random((n, 1, 1, 1)) < share)
+    exposure = np.exp(rng.uniform(math.log(0.6), math.log(1.4), (n, 1, 1, 1)))
+    cast = np.clip(1.0 + rng.normal(0.0, 0.08, (n, 3, 1, 1)), 0.5, 1.5)
+    gamma = torch.from_numpy(rng.uniform(0.8, 1.25, (n, 1, 1, 1)).astype(np.float32))
+    lit = (x * torch.from_numpy((exposure * cast).astype(np.float32))).clamp(0.0, 1.0) ** gamma
+    return torch.where(on, lit, x)
+
+
+def initial_model(path: Path, config: DepthConfig) -> MonoDepth:
+    """The network `--init` names, refused when its configuration is not the one this run trains."""
+    from mgnav.perception.depth import load_depth
+
+    model = load_depth(path)  # (a missing or unreadable file is its clear error)
+    if model.config != config:
+        raise ConfigError(f"--init {path}: a depth network of configuration {asdict(model.config)}, this run trains "
+                          f"{asdict(config)} (--camera-heights decides whether the height is an input)")
+    return model
+
+
+def under_hard_light(data: dict[str, np.ndarray], seed: int) -> dict[str, np.ndarray]:
+    """The same views, each under its own draw of the hard world's episode light (`--world hard`; the views
+    carry no instance buffer, so no object is repainted)."""
+    from mgnav.sim.profile import WorldProfile
+
+    light, rng = WorldProfile.resolve("hard").lighting, np.random.default_rng([seed, 7919])
+    return {**data, "rgb": np.stack([light.draw(rng, 0).apply(im, None) for im in data["rgb"]])}
 
 
 @torch.no_grad()
@@ -177,6 +222,7 @@ def run(args: argparse.Namespace) -> int:
     s = TrainSettings(steps=args.steps, batch_size=args.batch_size, lr=args.lr, views_per_scene=args.views_per_scene, seed=args.seed)
     heights = parse_heights(args.camera_heights)
     config = DepthConfig(height_input=heights[0] != heights[1])  # views of many heights: the height is an input
+    init = None if args.init is None else initial_model(args.init, config)  # a bad --init fails before the views
     train = ensure_views(run_dir.data, train_seeds, s.views_per_scene, config, "train views", heights)
     held_out = ensure_views(run_dir.data, eval_seeds, s.views_per_scene, config, "eval views", heights)
     views_s = time.perf_counter() - started
@@ -187,8 +233,15 @@ def run(args: argparse.Namespace) -> int:
     signature = {"config": asdict(config), "settings": settings, "train_seeds": args.scene_seeds}
     if heights != BUILT_IN_HEIGHTS:
         signature["camera_heights"] = list(heights)
+    if args.lighting != "mild":
+        signature["lighting"] = args.lighting
+    if args.init is not None:
+        signature["init"] = f"{args.init.name}:{file_digest(args.init)}"
     torch.manual_seed(s.seed)
-    model = MonoDepth(config).to(device)
+    model = MonoDepth(config)
+    if init is not None:
+        model.load_state_dict(init.state_dict())
+    model = model.to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=s.lr, weight_decay=s.weight_decay)
     rng = np.random.default_rng(s.seed)
     step, elapsed_before = resume(run_dir.state, signature, model, opt, rng, args.resume)
@@ -202,7 +255,8 @@ def run(args: argparse.Namespace) -> int:
         while step < s.steps:
             for group in opt.param_groups:
                 group["lr"] = warmup_cosine_lr(step, s.lr, s.warmup, s.steps, floor=0.05)
-            x, height, target = _batch(train, rng.integers(0, len(train["rgb"]), s.batch_size), config, rng)
+            x, height, target = _batch(train, rng.integers(0, len(train["rgb"]), s.batch_size), config, rng,
+                                       args.lighting)
             loss = F.l1_loss(model(x.to(device), height.to(device)), target.to(device))
             opt.zero_grad(set_to_none=True)
             loss.backward()
@@ -218,6 +272,7 @@ def run(args: argparse.Namespace) -> int:
     model = model.cpu()
     mean_depth = train["depth"].astype(np.float32).mean(axis=0)
     metrics = evaluate(model, held_out, mean_depth)
+    hard_light = evaluate(model, under_hard_light(held_out, s.seed), mean_depth)["model"]
     by_height = {}
     for h in PRESET_HEIGHTS:
         views = ensure_views(run_dir.data, eval_seeds, s.views_per_scene, config, f"eval views at {h:g} m", (h, h))
@@ -225,7 +280,9 @@ def run(args: argparse.Namespace) -> int:
     report = {"steps": s.steps, "wall_s_total": round(elapsed(), 1), "wall_s_views_this_invocation": round(views_s, 1),
               "train_views": int(len(train["rgb"])), "eval_views": int(len(held_out["rgb"])),
               "train_seeds": args.scene_seeds, "eval_seeds": args.eval_seeds, "settings": asdict(s),
-              "camera_heights": list(heights), **metrics, "by_camera_height": by_height}
+              "camera_heights": list(heights), "lighting": args.lighting,
+              "init": None if args.init is None else signature["init"], **metrics,
+              "under_hard_light": hard_light, "by_camera_height": by_height}
     save_depth(model, run_dir.path, extra={"steps": str(s.steps)}, name=WEIGHTS)
     run_dir.write_results(report, _card(args, report, config, run_dir.weights),
                           {"format": "mgnav-depth", "config": asdict(config), "steps": s.steps})
@@ -250,7 +307,7 @@ def _card(args: argparse.Namespace, report: dict, config: DepthConfig, weights: 
     command = command_of(args, "depth")
     return f"""# Monocular depth network (goal placement)
 
-Trained by this project on its own simulator; no pretrained weights were used.
+Trained by this project on its own simulator; no pretrained weights were used{_init_text(report)}.
 
 - Command: `{command}`
 - Seed: {args.seed}; {report['steps']} steps of batch {args.batch_size}; wall time {report['wall_s_total'] / 60:.1f} min
@@ -259,7 +316,7 @@ Trained by this project on its own simulator; no pretrained weights were used.
   by an earlier invocation are not counted).
 - Data: {report['train_views']} views of training scenes {report['train_seeds']} (free floor positions, random
   headings, the agent's camera: 128 px, hfov 90, {_heights_text(report['camera_heights'])}); evaluation on
-  {report['eval_views']} views of held-out scenes {report['eval_seeds']}, drawn the same way. Loss: L1 on log-depth; left-right mirroring, brightness / contrast jitter.
+  {report['eval_views']} views of held-out scenes {report['eval_seeds']}, drawn the same way. Loss: L1 on log-depth; left-right mirroring, brightness / contrast jitter{_lighting_text(report)}.
 - Architecture: U-Net, strided 3x3 convolutions with batch norm to 1/32 (channels {list(config.widths)}),
   bilinear upsampling with skip connections back to 1/2; input {config.image_size} px, output
   {config.output_size} px log-depth.
@@ -274,12 +331,24 @@ The baseline predicts the training-mean depth image.
 |---|---|---|
 {rows}
 
+Under the hard world's episode light (`--world hard`: exposure, gamma and a colour cast drawn per view; the
+goal image's light): abs_rel {report['under_hard_light']['abs_rel']:.3f}, delta1 {report['under_hard_light']['delta1']:.3f}.
+
 By camera height (held-out views of the same scenes, every view at that height: the robot presets' heights):
 
 | camera height | abs_rel (model / mean baseline) | delta1 (model / mean baseline) |
 |---|---|---|
 {height_rows}
 """
+
+
+def _init_text(report: dict) -> str:
+    return f" (fine-tuned from `{report['init']}`, itself trained here)" if report.get("init") else ""
+
+
+def _lighting_text(report: dict) -> str:
+    return ("; and on three views in four the hard world's range of light (exposure 0.6-1.4, gamma 0.8-1.25, an 8 % "
+            "colour cast: `--lighting strong`)") if report.get("lighting") == "strong" else ""
 
 
 def _heights_text(heights) -> str:
