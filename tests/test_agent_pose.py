@@ -11,9 +11,9 @@ import pytest
 from mgnav import frames
 from mgnav.agent.config import AgentConfig, PoseConfig
 from mgnav.agent.pose import PoseTracker
-from mgnav.scan_match import odometry_origin
 from mgnav.agent.state import Episode
 from mgnav.errors import ConfigError
+from mgnav.scan_match import odometry_origin
 
 
 class _Matcher:
