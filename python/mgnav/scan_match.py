@@ -161,15 +161,12 @@ def spin_odometry(views, config: ScanConfig = ScanConfig(), turn_std_deg: float 
         turn = turn_between(scans[a], scans[b], guess, dense)
         return turn if turn is not None and abs(turn - guess) <= tolerance else None
 
-    rows, turns = [], []  # each row: which of the n - 1 turns a measured turn spans
-    for i in range(1, n):
-        turn = measured(i - 1, i, float(odo[i - 1]))
-        if turn is not None:
-            rows.append(np.eye(n - 1)[i - 1])
-            turns.append(turn)
-    chain = odo.copy()
-    chain[[int(np.argmax(r)) for r in rows]] = turns
-    closing = measured(n - 1, 0, 2 * math.pi - float(chain.sum()))  # the rest of a full turn
+    steps = [measured(i - 1, i, float(odo[i - 1])) for i in range(1, n)]  # None: not measured
+    # each row: which of the n - 1 turns a measured turn spans
+    rows = [np.eye(n - 1)[i] for i, turn in enumerate(steps) if turn is not None]
+    turns = [turn for turn in steps if turn is not None]
+    chain = sum(o if turn is None else turn for turn, o in zip(steps, odo))
+    closing = measured(n - 1, 0, 2 * math.pi - float(chain))  # the rest of a full turn
     if closing is not None:
         rows.append(-np.ones(n - 1))
         turns.append(closing - 2 * math.pi)

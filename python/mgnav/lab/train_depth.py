@@ -162,15 +162,19 @@ def _batch(data: dict[str, np.ndarray], index: np.ndarray, config: DepthConfig, 
     return x, torch.from_numpy(data["height"][index].astype(np.float32)), target
 
 
-def relight(x: torch.Tensor, rng: np.random.Generator, share: float = 0.75) -> torch.Tensor:
-    """`share` of a float batch in [0, 1] under the hard world's range of light (`mgnav.sim.photometric`): an
-    exposure gain log-uniform in [0.6, 1.4], a colour cast of 8 % per channel, then a gamma in [0.8, 1.25]. The
-    depth network first read such light as distance (goal views placed 13 % nearer on average, docs/hard_world.md)."""
-    n = len(x)
+def relight(x: torch.Tensor, rng: np.random.Generator, share: float = 0.75, cast_std: float = 0.08) -> torch.Tensor:
+    """`share` of a float batch in [0, 1] under the hard world's range of light (its profile's exposure gain,
+    log-uniform, and gamma ranges, `mgnav.sim.photometric`), with a colour cast of `cast_std` per channel: wider
+    than the profile's 6 %, to stand in for the walls' repaint, which views without an instance buffer cannot
+    get. The depth network first read such light as distance (goal views placed 13 % nearer on average,
+    docs/hard_world.md)."""
+    from mgnav.sim.profile import WorldProfile
+
+    light, n = WorldProfile.resolve("hard").lighting, len(x)
     on = torch.from_numpy(rng.random((n, 1, 1, 1)) < share)
-    exposure = np.exp(rng.uniform(math.log(0.6), math.log(1.4), (n, 1, 1, 1)))
-    cast = np.clip(1.0 + rng.normal(0.0, 0.08, (n, 3, 1, 1)), 0.5, 1.5)
-    gamma = torch.from_numpy(rng.uniform(0.8, 1.25, (n, 1, 1, 1)).astype(np.float32))
+    exposure = np.exp(rng.uniform(math.log(light.gain[0]), math.log(light.gain[1]), (n, 1, 1, 1)))
+    cast = np.clip(1.0 + rng.normal(0.0, cast_std, (n, 3, 1, 1)), 0.5, 1.5)
+    gamma = torch.from_numpy(rng.uniform(*light.gamma, (n, 1, 1, 1)).astype(np.float32))
     lit = (x * torch.from_numpy((exposure * cast).astype(np.float32))).clamp(0.0, 1.0) ** gamma
     return torch.where(on, lit, x)
 
