@@ -25,6 +25,9 @@ class LoopConfig:
     t_local: int = 1  # T_l: steps between policy calls (the chosen trajectory is reused in between)
     confidence_threshold: float = 0.35  # retrieval score below which the loop re-localizes early
     hysteresis: float = 0.03  # score margin a new node needs to replace the current one (no flicker)
+    node_radius: float = 2.0  # metres: with a scan-matched map pose, the node is chosen among the retrieval
+    # candidates this close to it (the nearest node when none is; 0: retrieval alone). Retrieval alone puts the
+    # node over 2 m from the robot at a quarter of global updates, and a plan from there leads through walls
     goal_min_score: float = 0.2  # below this the goal is not placed on the graph (policy-only fallback)
     image_goal_hops: int = 0  # switch to image-goal mode this many hops before the goal node
     recent_views: int = 30  # the agent's last views kept (depth, odometry): their scans are the local map that
@@ -37,6 +40,8 @@ class LoopConfig:
     def __post_init__(self) -> None:
         if self.variant not in VARIANTS:
             raise ConfigError(f"unknown variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
+        if not 0.0 <= float(self.node_radius) < 1e6:
+            raise ConfigError(f"node_radius {self.node_radius!r}: expected metres >= 0 (0: retrieval alone)")
         if not 0.0 <= float(self.decision_turn) < 360.0:
             raise ConfigError(f"decision_turn {self.decision_turn!r}: expected degrees in [0, 360) (0: the built-in "
                               f"robot's turn angle)")
@@ -242,7 +247,7 @@ class AgentConfig:
 # The flat name of every setting -> where it lives ("section.field"; map/local/object/view/check are in last_leg).
 FLAT_NAMES: dict[str, tuple[str, ...]] = {
     **{n: (f"loop.{n}",) for n in ("variant", "t_global", "t_local", "confidence_threshold", "hysteresis",
-                                   "goal_min_score", "image_goal_hops", "decision_turn")},
+                                   "node_radius", "goal_min_score", "image_goal_hops", "decision_turn")},
     "local_goal_views": ("loop.recent_views",),
     **{n: (f"pose.{n}",) for n in ("initial_spin", "track_min_inliers", "max_correction", "pose_blend",
                                    "track_every", "drift_m", "drift_deg", "respin_after",
