@@ -614,3 +614,38 @@ def test_an_arrival_the_goal_check_rejects_places_the_goal_again_away_from_there
     # a goal image the graph could not place has no other candidates: the rejected arrival stops
     agent, action = run(0.2, goal_min_score=0.999)
     assert agent.episode.goal_loc is None and action == STOP and len(agent.state.rejected) == 1
+
+
+@pytest.mark.parametrize("radius, near", [(2.0, True), (0.0, False)])
+def test_with_a_known_pose_the_node_is_the_retrieved_one_near_it(scene, monkeypatch, radius, near):
+    from mgnav.smg import Localization
+
+    world, memory, *_, episodes, _ = scene
+    env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
+    ep = episodes[0]
+    obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
+    agent = _agent(scene, StraightPolicy(), node_radius=radius)
+    p = memory.graph.positions[:, [0, 2]]
+    d = np.linalg.norm(p - np.asarray(ep.start_position)[[0, 2]], axis=1)
+    far, close, nearest = int(np.argmax(d)), int(np.argsort(d)[1]), int(np.argmin(d))
+    assert d[far] > 2.0 and d[close] < 2.0
+
+    def retrieved(*nodes):
+        c = np.array(nodes, np.int64)
+        s = np.linspace(0.9, 0.5, len(c)).astype(np.float32)
+        monkeypatch.setattr(agent.graph, "localize", lambda *a, **k: Localization(int(c[0]), float(s[0]), c, s, s, s))
+
+    retrieved(far, close)  # retrieval's best is across the scene, its second is where the robot stands
+    agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+    agent.act(obs)
+    assert agent.state.current_node == (close if near else far)
+    agent.scheduler.reset()
+    retrieved(far)  # nothing near: the node nearest the pose
+    agent.episode.state.current_node = None
+    agent.act(obs)
+    assert agent.state.current_node == (nearest if near else far)
+
+
+def test_node_radius_is_checked():
+    with pytest.raises(ConfigError, match="node_radius"):
+        LoopConfig(node_radius=-1.0)

@@ -355,7 +355,7 @@ class MGNavAgent:
         loc = self._localize(cls, objects)
         s = ep.state
         s.relocalizations += 1
-        node = self.scheduler.select(*self._near_belief(loc))
+        node = self.scheduler.select(*self._near_belief(loc, odom))
         self.scheduler.report_confidence(float(loc.score))
         ep.pose.update(depth, node, odom, cls)
         changed = node != s.current_node
@@ -363,20 +363,19 @@ class MGNavAgent:
         if s.goal_node is not None and not ep.approaching and (changed or not s.path):
             self.replan()  # (a hop to a recognised goal goes straight there, past the graph)
 
-    def _near_belief(self, loc) -> tuple[np.ndarray, np.ndarray]:
+    def _near_belief(self, loc, odom) -> tuple[np.ndarray, np.ndarray]:
         """The retrieval candidates (and scores) that agree with a scan-matched map pose: those within
         `node_radius` of it, or the node nearest to it when none is. Without a measured pose, all of them."""
-        s, radius = self.episode.state, self.config.loop.node_radius
-        pose = self.episode.pose
-        if radius <= 0 or s.map_pose is None or not (pose.measured or pose.oracle):
+        s, radius, pose = self.episode.state, self.config.loop.node_radius, self.episode.pose
+        if radius <= 0 or s.map_from_odom is None or not (pose.measured or pose.oracle):
             return loc.candidates, loc.candidate_scores
+        x, z, _ = frames.compose(s.map_from_odom, odom)
         p = self.graph.positions
-        dist = np.hypot(p[loc.candidates, 0] - s.map_pose[0], p[loc.candidates, 2] - s.map_pose[1])
-        near = dist <= radius
+        dist = np.hypot(p[:, 0] - x, p[:, 2] - z)
+        near = dist[loc.candidates] <= radius
         if near.any():
             return loc.candidates[near], loc.candidate_scores[near]
-        d = np.hypot(p[:, 0] - s.map_pose[0], p[:, 2] - s.map_pose[1])
-        return np.array([int(np.argmin(d))]), np.array([0.0], np.float32)
+        return np.array([int(np.argmin(dist))]), np.array([0.0], np.float32)
 
     def replan(self) -> None:
         """A* from the current node to the goal node; the mode follows from what is left of the path."""
