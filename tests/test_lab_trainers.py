@@ -238,11 +238,35 @@ def test_a_depth_network_fine_tuned_under_the_hard_light_starts_from_the_given_w
 def test_the_strong_lighting_changes_three_views_in_four_within_the_hard_worlds_range():
     import torch
 
-    from mgnav.lab.train_depth import relight
+    from mgnav.lab.training import relight
 
     x = torch.full((400, 3, 8, 8), 0.5)
-    lit = relight(x, np.random.default_rng(0))
+    lit, lit_too = relight(np.random.default_rng(0), x, x.clone() * 0.5)
     changed = (lit != x).flatten(1).any(1)
     assert 0.65 < float(changed.float().mean()) < 0.85
     means = lit[changed].mean(dim=(2, 3))
     assert float(means.min()) > 0.5 * 0.6 * 0.7 ** 1.25 and float(means.max()) < 1.0
+    # a pair shares its draw: the same samples change, each by its own image's light
+    assert torch.equal(changed, (lit_too != x * 0.5).flatten(1).any(1))
+    (alone,) = relight(np.random.default_rng(0), x)
+    assert torch.equal(alone, lit)
+
+
+def test_a_goal_check_fine_tuned_under_the_hard_light_starts_from_the_given_weights(tmp_path, capsys):
+    from mgnav.perception.goal_check import SHIPPED_DIR, WEIGHTS_NAME
+
+    shipped = SHIPPED_DIR / WEIGHTS_NAME
+    assert main(["train", "goal-check", *TINY["goal-check"], "--init", str(shipped), "--lighting", "strong",
+                 "--lr", "1e-9", "--out", str(tmp_path / "ft")]) == 0, capsys.readouterr().err
+    before = load_run_model("goal-check", shipped).state_dict()
+    after = load_run_model("goal-check", tmp_path / "ft").state_dict()
+    assert max(float((before[k].float() - after[k].float()).abs().max()) for k in before if "running" not in k
+               and "num_batches" not in k) < 1e-2
+    card = (tmp_path / "ft" / "card.md").read_text()
+    assert f"fine-tuned from `{WEIGHTS_NAME}:" in card and "--lighting strong" in card
+    # weights of another network are refused before any pair is rendered
+    from mgnav.perception.depth import shipped_depth_path
+
+    assert main(["train", "goal-check", *TINY["goal-check"], "--init", str(shipped_depth_path()),
+                 "--out", str(tmp_path / "bad")]) == 2
+    assert "goal-check" in capsys.readouterr().err and not (tmp_path / "bad" / "data").exists()

@@ -28,6 +28,7 @@ from tqdm import tqdm
 from mgnav.embodiment import DEFAULT, PRESETS
 from mgnav.errors import ConfigError
 from mgnav.lab.training import (
+    LIGHTING,
     WEIGHTS,
     RunFolder,
     add_train_arguments,
@@ -35,6 +36,7 @@ from mgnav.lab.training import (
     command_of,
     parse_held_out_seeds,
     parse_train_seeds,
+    relight,
     render_missing_shards,
     resolve_device,
     resume,
@@ -45,7 +47,6 @@ from mgnav.perception.compact import file_digest
 from mgnav.perception.depth import DepthConfig, MonoDepth, save_depth, shipped_name, to_input
 
 HELP = "train the monocular depth network that places goal images on the scan map"
-LIGHTING = ("mild", "strong")
 SEEDS_PER_SHARD = 10
 BUILT_IN_HEIGHTS = (DEFAULT.sensor_height,) * 2  # the recipe the first shipped network was trained with
 # the camera heights of the robot presets: the card gives the held-out error at each
@@ -157,26 +158,9 @@ def _batch(data: dict[str, np.ndarray], index: np.ndarray, config: DepthConfig, 
         bias = torch.from_numpy(rng.uniform(-0.08, 0.08, (len(index), 1, 1, 1)).astype(np.float32))
         x = (x * gain + bias).clamp_(0.0, 1.0)
         if lighting == "strong":
-            x = relight(x, rng)
+            (x,) = relight(rng, x)
     target = torch.from_numpy(np.ascontiguousarray(depth)).clamp(config.min_depth, config.max_depth).log()[:, None]
     return x, torch.from_numpy(data["height"][index].astype(np.float32)), target
-
-
-def relight(x: torch.Tensor, rng: np.random.Generator, share: float = 0.75, cast_std: float = 0.08) -> torch.Tensor:
-    """`share` of a float batch in [0, 1] under the hard world's range of light (its profile's exposure gain,
-    log-uniform, and gamma ranges, `mgnav.sim.photometric`), with a colour cast of `cast_std` per channel: wider
-    than the profile's 6 %, to stand in for the walls' repaint, which views without an instance buffer cannot
-    get. The depth network first read such light as distance (goal views placed 13 % nearer on average,
-    docs/hard_world.md)."""
-    from mgnav.sim.profile import WorldProfile
-
-    light, n = WorldProfile.resolve("hard").lighting, len(x)
-    on = torch.from_numpy(rng.random((n, 1, 1, 1)) < share)
-    exposure = np.exp(rng.uniform(math.log(light.gain[0]), math.log(light.gain[1]), (n, 1, 1, 1)))
-    cast = np.clip(1.0 + rng.normal(0.0, cast_std, (n, 3, 1, 1)), 0.5, 1.5)
-    gamma = torch.from_numpy(rng.uniform(*light.gamma, (n, 1, 1, 1)).astype(np.float32))
-    lit = (x * torch.from_numpy((exposure * cast).astype(np.float32))).clamp(0.0, 1.0) ** gamma
-    return torch.where(on, lit, x)
 
 
 def initial_model(path: Path, config: DepthConfig) -> MonoDepth:

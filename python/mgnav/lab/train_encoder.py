@@ -24,6 +24,7 @@ from tqdm import tqdm
 from mgnav.errors import CheckpointError, ConfigError
 from mgnav.lab.place_data import PairConfig, PlaceFrames, PositiveRule, load_place_frames
 from mgnav.lab.training import (
+    LIGHTING,
     WEIGHTS,
     RunFolder,
     add_train_arguments,
@@ -110,9 +111,6 @@ def sample_batch(frames: PlaceFrames, by_scene: dict[int, np.ndarray], cfg: Trai
         for a in rng.choice(first, size=min(cfg.batch_places, len(first)), replace=False):
             idx += [a, a + 1]
     return np.array(idx)
-
-
-LIGHTING = ("mild", "strong")
 
 
 def augment(x: torch.Tensor, g: torch.Generator, lighting: str = "mild") -> torch.Tensor:

@@ -3,10 +3,12 @@
 Pairs of training scenes (`--scene-seeds`) are rendered once and cached in shards (`mgnav.lab.goal_check_data`).
 The loss is binary cross-entropy on "taken within 1 m, facing about the same way" (`goal_check_data.labels`)
 plus a smooth-L1 regression of the goal camera's pose for views within 3 m that face within 90 degrees of it.
-Both images are mirrored together (the pose with them) and jittered in brightness and contrast apart. At the
+Both images are mirrored together (the pose with them) and jittered in brightness and contrast apart;
+`--lighting strong` also puts three pairs in four under one draw of the hard world's light. At the
 end the threshold is calibrated on pairs of held-out training scenes (`--val-seeds`, the lowest with the
 target precision) and every figure is measured on pairs of evaluation scenes (`--eval-seeds`). The run folder is
-`mgnav.lab.training`'s; `--resume` continues it, and only `--export-to-assets` replaces the shipped network.
+`mgnav.lab.training`'s; `--resume` continues it, `--init` fine-tunes given weights, and only `--export-to-assets` replaces the
+shipped network.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from tqdm import tqdm
 from mgnav.errors import ConfigError
 from mgnav.lab.goal_check_data import KINDS, PairPlan, ensure_pairs, labels
 from mgnav.lab.training import (
+    LIGHTING,
     WEIGHTS,
     RunFolder,
     add_train_arguments,
@@ -34,13 +37,15 @@ from mgnav.lab.training import (
     command_of,
     parse_held_out_seeds,
     parse_train_seeds,
+    relight,
     resolve_device,
     resume,
     save_checkpoint,
     warmup_cosine_lr,
 )
+from mgnav.perception.compact import file_digest
 from mgnav.perception.depth import to_input
-from mgnav.perception.goal_check import WEIGHTS_NAME, GoalCheck, GoalCheckConfig, save_goal_check
+from mgnav.perception.goal_check import WEIGHTS_NAME, GoalCheck, GoalCheckConfig, load_goal_check, save_goal_check
 
 HELP = "train the goal-view check: was the goal image taken near here, and where is its camera"
 POSE_RANGE_M = 3.0  # views within this geodesic distance (and facing within 90 degrees) learn the goal's pose
@@ -71,9 +76,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-minutes", type=float, default=None,
                         help="stop training after this many minutes (the cosine schedule runs over --steps)")
     parser.add_argument("--checkpoint-every", type=int, default=250, help="steps between training states")
+    parser.add_argument("--lighting", choices=LIGHTING, default="mild",
+                        help="photometric augmentation: mild (each image's brightness and contrast, the shipped "
+                             "network's first run) or strong (also three pairs in four under one draw of the hard "
+                             "world's light: exposure 0.6-1.4, gamma 0.8-1.25, a colour cast; default %(default)s)")
+    parser.add_argument("--init", type=Path, default=None, metavar="WEIGHTS",
+                        help="fine-tune from these goal-check weights (e.g. python/mgnav/assets/goal-check/"
+                             "goal_check.safetensors; the same network configuration) instead of from scratch")
 
 
-def _batch(data: dict[str, np.ndarray], index: np.ndarray, size: int, rng: np.random.Generator | None):
+def _batch(data: dict[str, np.ndarray], index: np.ndarray, size: int, rng: np.random.Generator | None,
+           lighting: str = "mild"):
     view, goal = data["view"][index], data["goal"][data["goal_index"][index]]
     target, weight = (torch.from_numpy(a) for a in labels({k: data[k][index] for k in ("distance", "turn")}))
     fl = data["goal_fl"][index].copy()
@@ -88,6 +101,8 @@ def _batch(data: dict[str, np.ndarray], index: np.ndarray, size: int, rng: np.ra
             gain = torch.from_numpy(rng.uniform(0.75, 1.25, (len(index), 1, 1, 1)).astype(np.float32))
             bias = torch.from_numpy(rng.uniform(-0.08, 0.08, (len(index), 1, 1, 1)).astype(np.float32))
             t.mul_(gain).add_(bias).clamp_(0.0, 1.0)
+        if lighting == "strong":  # an episode's light falls on its goal image and on the agent's views alike
+            x, g = relight(rng, x, g)
     pose = torch.from_numpy(np.concatenate([fl, np.sin(turn)[:, None], np.cos(turn)[:, None]], axis=1).astype(np.float32))
     d = data["distance"][index]
     posed = torch.from_numpy((np.isfinite(d) & (d < POSE_RANGE_M) & (np.abs(turn) < np.pi / 2)).astype(np.float32))
@@ -168,13 +183,14 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--val-seeds {args.val_seeds} overlap --scene-seeds {args.scene_seeds}: the threshold is "
                           "calibrated on scenes the network never saw")
     check_positive(args, "steps", "batch_size", "goals_per_scene", "checkpoint_every")
+    plan = PairPlan(goals_per_scene=args.goals_per_scene)
+    config = GoalCheckConfig(image_size=plan.size)
+    init = None if args.init is None else initial_model(args.init, config)  # a bad --init fails before the pairs
     if not 0.0 < args.precision < 1.0:
         raise ConfigError(f"--precision {args.precision}: expected a fraction in (0, 1)")
     device = resolve_device(args.device)
     run_dir = RunFolder.open(args, "goal-check")
     s = TrainSettings(steps=args.steps, batch_size=args.batch_size, lr=args.lr, seed=args.seed)
-    plan = PairPlan(goals_per_scene=args.goals_per_scene)
-    config = GoalCheckConfig(image_size=plan.size)
     train = ensure_pairs(run_dir.data, train_seeds, plan, "train pairs")
     val = ensure_pairs(run_dir.data, val_seeds, plan, "val pairs")
     held_out = ensure_pairs(run_dir.data, eval_seeds, plan, "eval pairs")
@@ -184,8 +200,15 @@ def run(args: argparse.Namespace) -> int:
 
     settings = {k: v for k, v in asdict(s).items() if k != "steps"}
     signature = {"config": asdict(config), "plan": asdict(plan), "settings": settings, "train_seeds": args.scene_seeds}
+    if args.lighting != "mild":
+        signature["lighting"] = args.lighting
+    if args.init is not None:
+        signature["init"] = f"{args.init.name}:{file_digest(args.init)}"
     torch.manual_seed(s.seed)
-    model = GoalCheck(config).to(device)
+    model = GoalCheck(config)
+    if init is not None:
+        model.load_state_dict(init.state_dict())
+    model = model.to(device)
     opt = torch.optim.AdamW(model.parameters(), lr=s.lr, weight_decay=s.weight_decay)
     rng = np.random.default_rng(s.seed)
     step, elapsed_before = resume(run_dir.state, signature, model, opt, rng, args.resume)
@@ -200,7 +223,8 @@ def run(args: argparse.Namespace) -> int:
         while step < s.steps and (budget is None or elapsed() < budget):
             for group in opt.param_groups:
                 group["lr"] = warmup_cosine_lr(step, s.lr, s.warmup, s.steps, floor=0.05)
-            batch = _batch(train, rng.integers(0, len(train["view"]), s.batch_size), config.image_size, rng)
+            batch = _batch(train, rng.integers(0, len(train["view"]), s.batch_size), config.image_size, rng,
+                           args.lighting)
             x, g, *targets = (t.to(device) for t in batch)
             bce, reg = loss_of(model(x, g), *targets)
             loss = bce + POSE_WEIGHT * reg
@@ -224,8 +248,11 @@ def run(args: argparse.Namespace) -> int:
     report = {"steps": step, "wall_s_total": round(elapsed(), 1), "wall_s_data_this_invocation": round(data_s, 1),
               "train_pairs": int(len(train["view"])), "train_seeds": args.scene_seeds, "val_seeds": args.val_seeds,
               "eval_seeds": args.eval_seeds, "settings": asdict(s), "plan": asdict(plan),
-              "precision_target": args.precision, "validation": figures(predict(model, val), val, threshold),
+              "precision_target": args.precision, "lighting": args.lighting,
+              "init": None if args.init is None else signature["init"], "validation": figures(predict(model, val), val, threshold),
               "evaluation": figures(predict(model, held_out), held_out, threshold)}
+    lit = under_hard_light(held_out, s.seed)
+    report["evaluation_hard_light"] = figures(predict(model, lit), lit, threshold)
     save_goal_check(model, run_dir.path, name=WEIGHTS, extra={"steps": str(step)})
     run_dir.write_results(report, _card(args, report, config), {"format": "mgnav-goal-check",
                                                                  "config": asdict(model.config), "steps": step})
@@ -238,13 +265,34 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def under_hard_light(data: dict[str, np.ndarray], seed: int) -> dict[str, np.ndarray]:
+    """The same pairs, each goal image and its views under one draw of the hard world's episode light
+    (`--world hard`; no instance buffer, so no object is repainted)."""
+    from mgnav.sim.profile import WorldProfile
+
+    light, rng = WorldProfile.resolve("hard").lighting, np.random.default_rng([seed, 7919])
+    draws = [light.draw(rng, 0) for _ in range(len(data["goal"]))]
+    return {**data, "goal": np.stack([d.apply(im, None) for d, im in zip(draws, data["goal"])]),
+            "view": np.stack([draws[g].apply(im, None) for g, im in zip(data["goal_index"], data["view"])])}
+
+
+def initial_model(path: Path, config: GoalCheckConfig) -> GoalCheck:
+    """The network `--init` names, refused when its configuration (all but the calibrated threshold, which this
+    run sets anew) is not the one this run trains."""
+    model = load_goal_check(path)  # (a missing or unreadable file is its clear error)
+    if dataclasses.replace(model.config, threshold=config.threshold) != config:
+        raise ConfigError(f"--init {path}: a goal-view check of configuration {asdict(model.config)}, this run trains "
+                          f"{asdict(config)}")
+    return model
+
+
 def _card(args: argparse.Namespace, report: dict, config: GoalCheckConfig) -> str:
-    v, e = report["validation"], report["evaluation"]
+    v, e, h = report["validation"], report["evaluation"], report["evaluation_hard_light"]
     bands = "\n".join(f"| {k} | {b['views']} | {b['called_pct']} |" for k, b in e["called_pct_facing_goal_by_distance"].items())
     kinds = ", ".join(f"{k} {p} %" for k, p in e["called_pct_by_kind"].items())
     return f"""# Goal-view check (`load_goal_check()`)
 
-Trained by this project on its own simulator; no pretrained weights were used.
+Trained by this project on its own simulator; no pretrained weights were used{_init_text(report)}.
 
 - Command: `{command_of(args, "goal-check")}`
 - Seed: {args.seed}; {report['steps']} steps of batch {args.batch_size}; wall time {report['wall_s_total'] / 60:.1f} min over
@@ -253,7 +301,8 @@ Trained by this project on its own simulator; no pretrained weights were used.
 - Data: {report['train_pairs']} pairs of training scenes {report['train_seeds']}: per scene {args.goals_per_scene} goal views
   (the end of a 1-3 m expert path, its last segment's heading give or take 30 degrees) and per goal views near it
   facing its way, on the approach 0.5-3 m back, near it turned away, and elsewhere (`mgnav.lab.goal_check_data`);
-  128 px renders of the built-in camera, stored at {config.image_size} px.
+  128 px renders of the built-in camera, stored at {config.image_size} px. Both images mirrored together and
+  jittered in brightness and contrast apart{_lighting_text(report)}.
 - Target: 1 within 1 m (geodesic) facing within 45 degrees of the goal's heading, 0 beyond 1.3 m or turned past
   90 degrees, the rest left out; plus the goal camera's pose (smooth L1) for views within 3 m facing within 90.
 - Architecture: one trunk of four 3x3 convolutions (channels {list(config.widths)}) for both images, the two 8 x 8
@@ -266,6 +315,7 @@ Trained by this project on its own simulator; no pretrained weights were used.
 |---|---|---|---|---|---|
 | validation, scenes {report['val_seeds']} | {v['auc']} | {v['precision']} | {v['recall']} | {v['positive_pose_error_m_median']} m | {v['positive_turn_error_deg_median']} deg |
 | evaluation, scenes {report['eval_seeds']} | {e['auc']} | {e['precision']} | {e['recall']} | {e['positive_pose_error_m_median']} m | {e['positive_turn_error_deg_median']} deg |
+| the same under the hard world's light (one draw per goal and its views) | {h['auc']} | {h['precision']} | {h['recall']} | {h['positive_pose_error_m_median']} m | {h['positive_turn_error_deg_median']} deg |
 
 Evaluation views facing within 45 degrees of the goal's heading, called near by distance:
 
@@ -275,6 +325,15 @@ Evaluation views facing within 45 degrees of the goal's heading, called near by 
 
 Called near by kind of view (evaluation): {kinds}.
 """
+
+
+def _init_text(report: dict) -> str:
+    return f" (fine-tuned from `{report['init']}`, itself trained here)" if report.get("init") else ""
+
+
+def _lighting_text(report: dict) -> str:
+    return ("; three pairs in four under one draw of the hard world's light (exposure, gamma, colour cast: "
+            "`--lighting strong`)") if report.get("lighting") == "strong" else ""
 
 
 __all__ = ["HELP", "add_arguments", "run", "calibrate", "figures", "TrainSettings"]

@@ -43,6 +43,7 @@ METRICS = "metrics.json"
 TRAIN_STATE = "train_state.pt"
 PACKAGE_DIR = Path(__file__).resolve().parent.parent
 EXPORT_ENV = "MGNAV_EXPORT_ASSETS_DIR"
+LIGHTING = ("mild", "strong")  # a trainer's `--lighting`: its own jitter, or also the hard world's range of light
 
 
 def add_train_arguments(parser: argparse.ArgumentParser, model: str, *, scene_seeds: str, steps: int,
@@ -277,3 +278,24 @@ def resume(path: Path, signature: dict, model, optimizer, rng, resuming: bool) -
     step = int(state["step"])
     print(f"resuming from step {step}")
     return step, float(state["elapsed_s"])
+
+
+def relight(rng, *batches, share: float = 0.75, cast_std: float = 0.08) -> tuple:
+    """`share` of the samples of float batches in [0, 1] under the hard world's range of light (its profile's
+    exposure gain, log-uniform, and gamma ranges, `mgnav.sim.photometric`), with a colour cast of `cast_std` per
+    channel: wider than the profile's 6 %, to stand in for the walls' repaint, which views without an instance
+    buffer cannot get. Sample i of every batch gets the same draw, as a goal image and the views of its episode
+    share one light. Networks trained without it read that light as something else: the depth network as
+    distance (goal views placed 13 % nearer), the goal-view check as a match (docs/hard_world.md)."""
+    import numpy as np
+    import torch
+
+    from mgnav.sim.profile import WorldProfile
+
+    light, n = WorldProfile.resolve("hard").lighting, len(batches[0])
+    on = torch.from_numpy(rng.random((n, 1, 1, 1)) < share)
+    exposure = np.exp(rng.uniform(math.log(light.gain[0]), math.log(light.gain[1]), (n, 1, 1, 1)))
+    cast = np.clip(1.0 + rng.normal(0.0, cast_std, (n, 3, 1, 1)), 0.5, 1.5)
+    gamma = torch.from_numpy(rng.uniform(*light.gamma, (n, 1, 1, 1)).astype(np.float32))
+    scale = torch.from_numpy((exposure * cast).astype(np.float32))
+    return tuple(torch.where(on, (x * scale).clamp(0.0, 1.0) ** gamma, x) for x in batches)
