@@ -625,25 +625,28 @@ def test_with_a_known_pose_the_node_is_the_retrieved_one_near_it(scene, monkeypa
     ep = episodes[0]
     obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
     agent = _agent(scene, StraightPolicy(), node_radius=radius)
+    agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+    goal = agent.state.goal_node
     p = memory.graph.positions[:, [0, 2]]
     d = np.linalg.norm(p - np.asarray(ep.start_position)[[0, 2]], axis=1)
-    far, close, nearest = int(np.argmax(d)), int(np.argsort(d)[1]), int(np.argmin(d))
-    assert d[far] > 2.0 and d[close] < 2.0
+    order = [int(n) for n in np.argsort(d) if n != goal]
+    far, close, nearest = order[-1], order[1], int(np.argmin(d))
+    assert d[far] > 2.0 and d[close] < 2.0 and nearest != goal
 
-    def retrieved(*nodes):
+    def update(*nodes):
         c = np.array(nodes, np.int64)
         s = np.linspace(0.9, 0.5, len(c)).astype(np.float32)
         monkeypatch.setattr(agent.graph, "localize", lambda *a, **k: Localization(int(c[0]), float(s[0]), c, s, s, s))
+        agent.scheduler.reset()  # a global update at this step, and no current node to keep
+        agent.act(obs)
+        return agent.state.current_node
 
-    retrieved(far, close)  # retrieval's best is across the scene, its second is where the robot stands
-    agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
-    agent.act(obs)
-    assert agent.state.current_node == (close if near else far)
-    agent.scheduler.reset()
-    retrieved(far)  # nothing near: the node nearest the pose
-    agent.episode.state.current_node = None
-    agent.act(obs)
-    assert agent.state.current_node == (nearest if near else far)
+    # retrieval's best is across the scene, its second is where the robot stands
+    assert update(far, close) == (close if near else far)
+    assert update(far) == (nearest if near else far)  # nothing near: the node nearest the pose
+    assert d[goal] > 2.0  # (this episode's goal node is away from its start)
+    if near:  # a view retrieving the goal's node is believed wherever the pose is
+        assert update(goal, close) == goal
 
 
 def test_node_radius_is_checked():

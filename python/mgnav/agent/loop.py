@@ -365,9 +365,12 @@ class MGNavAgent:
 
     def _near_belief(self, loc, odom) -> tuple[np.ndarray, np.ndarray]:
         """The retrieval candidates (and scores) that agree with a scan-matched map pose: those within
-        `node_radius` of it, or the node nearest to it when none is. Without a measured pose, all of them."""
+        `node_radius` of it, or the node nearest to it when none is. Without a measured pose, all of them, and
+        all of them when the best is the goal's node: a view like the goal's is the sign of arriving that
+        image-goal mode is for (ImageNav's goal node can lie metres from the goal it was retrieved for)."""
         s, radius, pose = self.episode.state, self.config.loop.node_radius, self.episode.pose
-        if radius <= 0 or s.map_from_odom is None or not (pose.measured or pose.oracle):
+        if (radius <= 0 or s.map_from_odom is None or not (pose.measured or pose.oracle)
+                or (s.goal_node is not None and int(loc.candidates[0]) == s.goal_node)):
             return loc.candidates, loc.candidate_scores
         x, z, _ = frames.compose(s.map_from_odom, odom)
         p = self.graph.positions

@@ -6,9 +6,9 @@ plus a smooth-L1 regression of the goal camera's pose for views within 3 m that 
 Both images are mirrored together (the pose with them) and jittered in brightness and contrast apart;
 `--lighting strong` also puts three pairs in four under one draw of the hard world's light. At the
 end the threshold is calibrated on pairs of held-out training scenes (`--val-seeds`, the lowest with the
-target precision) and every figure is measured on pairs of evaluation scenes (`--eval-seeds`). The run folder is
-`mgnav.lab.training`'s; `--resume` continues it, `--init` fine-tunes given weights, and only `--export-to-assets` replaces the
-shipped network.
+target precision) and every figure is measured on pairs of evaluation scenes (`--eval-seeds`), in the scene's light
+and under the hard world's. The run folder is `mgnav.lab.training`'s; `--resume` continues it, `--init` fine-tunes
+given weights, and only `--export-to-assets` replaces the shipped network.
 """
 
 from __future__ import annotations
@@ -248,8 +248,8 @@ def run(args: argparse.Namespace) -> int:
     report = {"steps": step, "wall_s_total": round(elapsed(), 1), "wall_s_data_this_invocation": round(data_s, 1),
               "train_pairs": int(len(train["view"])), "train_seeds": args.scene_seeds, "val_seeds": args.val_seeds,
               "eval_seeds": args.eval_seeds, "settings": asdict(s), "plan": asdict(plan),
-              "precision_target": args.precision, "lighting": args.lighting,
-              "init": None if args.init is None else signature["init"], "validation": figures(predict(model, val), val, threshold),
+              "precision_target": args.precision, "lighting": args.lighting, "init": signature.get("init"),
+              "validation": figures(predict(model, val), val, threshold),
               "evaluation": figures(predict(model, held_out), held_out, threshold)}
     lit = under_hard_light(held_out, s.seed)
     report["evaluation_hard_light"] = figures(predict(model, lit), lit, threshold)
