@@ -28,9 +28,9 @@ from tqdm import tqdm
 from mgnav.embodiment import DEFAULT, PRESETS
 from mgnav.errors import ConfigError
 from mgnav.lab.training import (
-    LIGHTING,
     WEIGHTS,
     RunFolder,
+    add_fine_tune_arguments,
     add_train_arguments,
     check_positive,
     command_of,
@@ -72,13 +72,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--batch-size", type=int, default=s.batch_size)
     parser.add_argument("--lr", type=float, default=s.lr)
     parser.add_argument("--checkpoint-every", type=int, default=200, help="steps between training states")
-    parser.add_argument("--lighting", choices=LIGHTING, default="mild",
-                        help="photometric augmentation: mild (brightness and contrast, the shipped network's) or "
-                             "strong (also the hard world's range of light: exposure 0.6-1.4, gamma 0.8-1.25, a "
-                             "colour cast) on three views in four (default %(default)s)")
-    parser.add_argument("--init", type=Path, default=None, metavar="WEIGHTS",
-                        help="fine-tune from these depth weights (e.g. python/mgnav/assets/depth/depth.safetensors; "
-                             "the same network configuration) instead of training from scratch")
+    add_fine_tune_arguments(parser, "depth", "python/mgnav/assets/depth/depth.safetensors",
+                            "brightness and contrast, the first shipped network's",
+                            "also the hard world's light on three views in four")
     parser.add_argument("--camera-heights", default=f"{DEFAULT.sensor_height:g}", metavar="H|LO-HI",
                         help="camera height of the views (m): one height, or a range each view draws from uniformly "
                              "(default: the built-in robot's, %(default)s)")

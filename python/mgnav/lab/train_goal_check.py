@@ -29,9 +29,9 @@ from tqdm import tqdm
 from mgnav.errors import ConfigError
 from mgnav.lab.goal_check_data import KINDS, PairPlan, ensure_pairs, labels
 from mgnav.lab.training import (
-    LIGHTING,
     WEIGHTS,
     RunFolder,
+    add_fine_tune_arguments,
     add_train_arguments,
     check_positive,
     command_of,
@@ -76,13 +76,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-minutes", type=float, default=None,
                         help="stop training after this many minutes (the cosine schedule runs over --steps)")
     parser.add_argument("--checkpoint-every", type=int, default=250, help="steps between training states")
-    parser.add_argument("--lighting", choices=LIGHTING, default="mild",
-                        help="photometric augmentation: mild (each image's brightness and contrast, the shipped "
-                             "network's first run) or strong (also three pairs in four under one draw of the hard "
-                             "world's light: exposure 0.6-1.4, gamma 0.8-1.25, a colour cast; default %(default)s)")
-    parser.add_argument("--init", type=Path, default=None, metavar="WEIGHTS",
-                        help="fine-tune from these goal-check weights (e.g. python/mgnav/assets/goal-check/"
-                             "goal_check.safetensors; the same network configuration) instead of from scratch")
+    add_fine_tune_arguments(parser, "goal-check", "python/mgnav/assets/goal-check/goal_check.safetensors",
+                            "each image's brightness and contrast, the shipped network's",
+                            "also one draw of the hard world's light on both images of three pairs in four")
 
 
 def _batch(data: dict[str, np.ndarray], index: np.ndarray, size: int, rng: np.random.Generator | None,

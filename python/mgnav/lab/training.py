@@ -68,6 +68,17 @@ def add_train_arguments(parser: argparse.ArgumentParser, model: str, *, scene_se
                              "with this run's (the only way a trainer writes there)")
 
 
+def add_fine_tune_arguments(parser: argparse.ArgumentParser, weights: str, example: str, mild: str, strong: str) -> None:
+    """`--lighting` (`mild`, `strong`: what each augments, in the trainer's words) and `--init` (fine-tune from
+    `weights` of the same configuration, e.g. `example`), for the trainers that take them."""
+    parser.add_argument("--lighting", choices=LIGHTING, default="mild",
+                        help=f"photometric augmentation: mild ({mild}) or strong ({strong}; exposure 0.6-1.4, "
+                             "gamma 0.8-1.25, a colour cast: the hard world's range of light; default %(default)s)")
+    parser.add_argument("--init", type=Path, default=None, metavar="WEIGHTS",
+                        help=f"fine-tune from these {weights} weights (e.g. {example}; the same network "
+                             "configuration) instead of training from scratch")
+
+
 def parse_train_seeds(text: str, flag: str = "--scene-seeds") -> list[int]:
     """A seed range of training scenes (0-999): evaluation scenes are never trained on."""
     from mgnav.sim.seeds import parse_seeds
