@@ -34,6 +34,9 @@ from mgnav.lab.training import (
     add_train_arguments,
     check_positive,
     command_of,
+    fine_tune_signature,
+    hard_light_draws,
+    init_text,
     parse_held_out_seeds,
     parse_train_seeds,
     relight,
@@ -43,7 +46,6 @@ from mgnav.lab.training import (
     save_checkpoint,
     warmup_cosine_lr,
 )
-from mgnav.perception.compact import file_digest
 from mgnav.perception.depth import DepthConfig, MonoDepth, save_depth, shipped_name, to_input
 
 HELP = "train the monocular depth network that places goal images on the scan map"
@@ -173,10 +175,8 @@ def initial_model(path: Path, config: DepthConfig) -> MonoDepth:
 def under_hard_light(data: dict[str, np.ndarray], seed: int) -> dict[str, np.ndarray]:
     """The same views, each under its own draw of the hard world's episode light (`--world hard`; the views
     carry no instance buffer, so no object is repainted)."""
-    from mgnav.sim.profile import WorldProfile
-
-    light, rng = WorldProfile.resolve("hard").lighting, np.random.default_rng([seed, 7919])
-    return {**data, "rgb": np.stack([light.draw(rng, 0).apply(im, None) for im in data["rgb"]])}
+    draws = hard_light_draws(len(data["rgb"]), seed)
+    return {**data, "rgb": np.stack([d.apply(im, None) for d, im in zip(draws, data["rgb"])])}
 
 
 @torch.no_grad()
@@ -217,10 +217,7 @@ def run(args: argparse.Namespace) -> int:
     signature = {"config": asdict(config), "settings": settings, "train_seeds": args.scene_seeds}
     if heights != BUILT_IN_HEIGHTS:
         signature["camera_heights"] = list(heights)
-    if args.lighting != "mild":
-        signature["lighting"] = args.lighting
-    if args.init is not None:
-        signature["init"] = f"{args.init.name}:{file_digest(args.init)}"
+    signature.update(fine_tune_signature(args))
     torch.manual_seed(s.seed)
     model = MonoDepth(config)
     if init is not None:
@@ -265,7 +262,7 @@ def run(args: argparse.Namespace) -> int:
               "train_views": int(len(train["rgb"])), "eval_views": int(len(held_out["rgb"])),
               "train_seeds": args.scene_seeds, "eval_seeds": args.eval_seeds, "settings": asdict(s),
               "camera_heights": list(heights), "lighting": args.lighting,
-              "init": None if args.init is None else signature["init"], **metrics,
+              "init": signature.get("init"), **metrics,
               "under_hard_light": hard_light, "by_camera_height": by_height}
     save_depth(model, run_dir.path, extra={"steps": str(s.steps)}, name=WEIGHTS)
     run_dir.write_results(report, _card(args, report, config, run_dir.weights),
@@ -291,7 +288,7 @@ def _card(args: argparse.Namespace, report: dict, config: DepthConfig, weights: 
     command = command_of(args, "depth")
     return f"""# Monocular depth network (goal placement)
 
-Trained by this project on its own simulator; no pretrained weights were used{_init_text(report)}.
+Trained by this project on its own simulator; no pretrained weights were used{init_text(report)}.
 
 - Command: `{command}`
 - Seed: {args.seed}; {report['steps']} steps of batch {args.batch_size}; wall time {report['wall_s_total'] / 60:.1f} min
@@ -324,10 +321,6 @@ By camera height (held-out views of the same scenes, every view at that height: 
 |---|---|---|
 {height_rows}
 """
-
-
-def _init_text(report: dict) -> str:
-    return f" (fine-tuned from `{report['init']}`, itself trained here)" if report.get("init") else ""
 
 
 def _lighting_text(report: dict) -> str:

@@ -35,6 +35,9 @@ from mgnav.lab.training import (
     add_train_arguments,
     check_positive,
     command_of,
+    fine_tune_signature,
+    hard_light_draws,
+    init_text,
     parse_held_out_seeds,
     parse_train_seeds,
     relight,
@@ -43,7 +46,6 @@ from mgnav.lab.training import (
     save_checkpoint,
     warmup_cosine_lr,
 )
-from mgnav.perception.compact import file_digest
 from mgnav.perception.depth import to_input
 from mgnav.perception.goal_check import WEIGHTS_NAME, GoalCheck, GoalCheckConfig, load_goal_check, save_goal_check
 
@@ -196,10 +198,7 @@ def run(args: argparse.Namespace) -> int:
 
     settings = {k: v for k, v in asdict(s).items() if k != "steps"}
     signature = {"config": asdict(config), "plan": asdict(plan), "settings": settings, "train_seeds": args.scene_seeds}
-    if args.lighting != "mild":
-        signature["lighting"] = args.lighting
-    if args.init is not None:
-        signature["init"] = f"{args.init.name}:{file_digest(args.init)}"
+    signature.update(fine_tune_signature(args))
     torch.manual_seed(s.seed)
     model = GoalCheck(config)
     if init is not None:
@@ -264,10 +263,7 @@ def run(args: argparse.Namespace) -> int:
 def under_hard_light(data: dict[str, np.ndarray], seed: int) -> dict[str, np.ndarray]:
     """The same pairs, each goal image and its views under one draw of the hard world's episode light
     (`--world hard`; no instance buffer, so no object is repainted)."""
-    from mgnav.sim.profile import WorldProfile
-
-    light, rng = WorldProfile.resolve("hard").lighting, np.random.default_rng([seed, 7919])
-    draws = [light.draw(rng, 0) for _ in range(len(data["goal"]))]
+    draws = hard_light_draws(len(data["goal"]), seed)
     return {**data, "goal": np.stack([d.apply(im, None) for d, im in zip(draws, data["goal"])]),
             "view": np.stack([draws[g].apply(im, None) for g, im in zip(data["goal_index"], data["view"])])}
 
@@ -288,7 +284,7 @@ def _card(args: argparse.Namespace, report: dict, config: GoalCheckConfig) -> st
     kinds = ", ".join(f"{k} {p} %" for k, p in e["called_pct_by_kind"].items())
     return f"""# Goal-view check (`load_goal_check()`)
 
-Trained by this project on its own simulator; no pretrained weights were used{_init_text(report)}.
+Trained by this project on its own simulator; no pretrained weights were used{init_text(report)}.
 
 - Command: `{command_of(args, "goal-check")}`
 - Seed: {args.seed}; {report['steps']} steps of batch {args.batch_size}; wall time {report['wall_s_total'] / 60:.1f} min over
@@ -321,10 +317,6 @@ Evaluation views facing within 45 degrees of the goal's heading, called near by 
 
 Called near by kind of view (evaluation): {kinds}.
 """
-
-
-def _init_text(report: dict) -> str:
-    return f" (fine-tuned from `{report['init']}`, itself trained here)" if report.get("init") else ""
 
 
 def _lighting_text(report: dict) -> str:

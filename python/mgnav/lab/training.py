@@ -79,6 +79,35 @@ def add_fine_tune_arguments(parser: argparse.ArgumentParser, weights: str, examp
                              "configuration) instead of training from scratch")
 
 
+def fine_tune_signature(args: argparse.Namespace) -> dict[str, str]:
+    """What `--lighting` and `--init` add to a run's resume signature: nothing at their defaults (runs written
+    before them still resume), else the lighting and the initial weights' name and digest."""
+    from mgnav.perception.compact import file_digest
+
+    out = {}
+    if args.lighting != "mild":
+        out["lighting"] = args.lighting
+    if args.init is not None:
+        out["init"] = f"{args.init.name}:{file_digest(args.init)}"
+    return out
+
+
+def init_text(report: dict) -> str:
+    """The card's words for a run fine-tuned from given weights (its report's "init"), or nothing."""
+    return f" (fine-tuned from `{report['init']}`, itself trained here)" if report.get("init") else ""
+
+
+def hard_light_draws(count: int, seed: int) -> list:
+    """`count` draws of the hard world's episode light (`mgnav.sim.photometric.LightingChange`, no object to
+    repaint), the same for a seed: the light held-out figures are measured under."""
+    import numpy as np
+
+    from mgnav.sim.profile import WorldProfile
+
+    light, rng = WorldProfile.resolve("hard").lighting, np.random.default_rng([seed, 7919])
+    return [light.draw(rng, 0) for _ in range(count)]
+
+
 def parse_train_seeds(text: str, flag: str = "--scene-seeds") -> list[int]:
     """A seed range of training scenes (0-999): evaluation scenes are never trained on."""
     from mgnav.sim.seeds import parse_seeds
