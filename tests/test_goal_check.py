@@ -71,6 +71,21 @@ def test_pairs_of_a_scene_are_fixed_by_its_seed_and_labelled_by_distance_and_hea
     assert t.tolist() == [1, 0, 0, 0, 0] and w.tolist() == [1, 0, 1, 1, 1]  # 1.1 m: neither
 
 
+def test_around_views_stand_past_and_beside_the_goal_and_are_negatives():
+    plan = PairPlan(goals_per_scene=2, near=1, approach=1, turned=1, elsewhere=1, around=3, size=32)
+    a = scene_pairs(1, plan)
+    around = a["kind"] == KINDS.index("around")
+    assert around.sum() == 2 * 3 and len(a["view"]) == 2 * plan.per_goal
+    dist = np.linalg.norm(a["goal_fl"][around], axis=1)  # the goal camera's distance on the floor
+    assert np.all((dist >= 1.2 - 1e-4) & (dist <= 2.5 + 1e-4)) and np.all(a["distance"][around] >= dist - 1e-4)
+    target, weight = labels(a)
+    assert np.all(target[around] == 0) and np.all(weight[around] == 1)  # past 1.3 m: a stop there is wrong
+    # without them, the pairs are the ones drawn before the kind existed
+    plain = scene_pairs(1, PairPlan(goals_per_scene=1, near=1, approach=1, turned=1, elsewhere=1, size=32))
+    assert not (plain["kind"] == KINDS.index("around")).any()
+    assert np.array_equal(plain["view"], a["view"][:4])  # (the first goal's other views come first)
+
+
 def test_the_calibrated_threshold_is_the_lowest_that_keeps_the_precision():
     prob = np.array([0.95, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4])
     target = np.array([1, 1, 1, 0, 1, 0, 0], dtype=np.float32)

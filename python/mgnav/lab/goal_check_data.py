@@ -3,7 +3,9 @@
 Per goal (a pose at the end of a 1-3 m expert path, looking along its last segment give or take 30 degrees, as
 `mgnav policy-eval` draws image-goal approaches), the views are the cases a stop decision meets: near the goal
 facing its way (the positives), on the approach path 0.5-3 m back facing the goal (stopping short), near it
-but turned away, and anywhere else in the scene, half of those facing the goal's way (look-alike places).
+but turned away, anywhere else in the scene, half of those facing the goal's way (look-alike places), and with
+`around` set, 1.2-2.5 m from the goal on any side, half of those facing its way: the same room from past or
+beside the goal camera, where a policy that stops once the goal view fills its image stands.
 Each view carries its geodesic distance to the goal, its turn from the goal's heading and the goal camera's
 pose in its robot frame; `labels` turns those into the check's targets.
 """
@@ -19,7 +21,7 @@ import numpy as np
 from mgnav.lab.training import render_missing_shards
 
 SEEDS_PER_SHARD = 20
-KINDS = ("near", "approach", "turned", "elsewhere")
+KINDS = ("near", "approach", "turned", "elsewhere", "around")
 
 
 @dataclass(frozen=True)
@@ -29,14 +31,20 @@ class PairPlan:
     approach: int = 3
     turned: int = 1
     elsewhere: int = 3
+    around: int = 0  # (0: the shipped network's pairs, drawn exactly as before the kind existed)
     near_radius: float = 0.8  # metres around the goal the "near" and "turned" views stand in
     near_turn_deg: float = 45.0  # ...and how far the "near" ones turn from the goal's heading
     approach_max: float = 3.0  # metres back along the approach path
+    around_range: tuple[float, float] = (1.2, 2.5)  # metres from the goal the "around" views stand
     size: int = 64  # stored side of every image (area resize of the 128 px render)
 
     @property
     def per_goal(self) -> int:
-        return self.near + self.approach + self.turned + self.elsewhere
+        return self.near + self.approach + self.turned + self.elsewhere + self.around
+
+    @property
+    def counts(self) -> tuple[int, ...]:
+        return self.near, self.approach, self.turned, self.elsewhere, self.around
 
 
 def _resize(image: np.ndarray, size: int) -> np.ndarray:
@@ -85,7 +93,7 @@ def scene_pairs(seed: int, plan: PairPlan) -> dict[str, np.ndarray]:
             g = len(goals)
             goals.append(_resize(world.render(float(goal[0]), float(goal[1]), goal_yaw)[0], plan.size))
             poses = []
-            for kind, count in zip(KINDS, (plan.near, plan.approach, plan.turned, plan.elsewhere)):
+            for kind, count in zip(KINDS, plan.counts):
                 for _ in range(count):
                     for _try in range(50):
                         if kind in ("near", "turned"):
@@ -94,6 +102,11 @@ def scene_pairs(seed: int, plan: PairPlan) -> dict[str, np.ndarray]:
                             turn = (math.radians(rng.uniform(-plan.near_turn_deg, plan.near_turn_deg)) if kind == "near"
                                     else math.radians(rng.uniform(90, 180)) * rng.choice([-1.0, 1.0]))
                             yaw = _wrap(goal_yaw + turn)
+                        elif kind == "around":
+                            r, a = rng.uniform(*plan.around_range), rng.uniform(-math.pi, math.pi)
+                            p = goal + r * np.array([math.cos(a), math.sin(a)])
+                            yaw = (_wrap(goal_yaw + math.radians(rng.uniform(-30, 30))) if rng.random() < 0.5
+                                   else float(rng.uniform(-math.pi, math.pi)))
                         elif kind == "approach":
                             p, _ = _point_back(path, float(rng.uniform(0.5, plan.approach_max)))
                             yaw = _wrap(_yaw_toward(goal - p) + math.radians(rng.uniform(-30, 30)))
@@ -120,7 +133,7 @@ def scene_pairs(seed: int, plan: PairPlan) -> dict[str, np.ndarray]:
 def ensure_pairs(folder: Path, seeds: list[int], plan: PairPlan, desc: str) -> dict[str, np.ndarray]:
     """Renders the missing shards (written atomically: an interrupted run resumes), then loads all of them,
     with goal indices made global."""
-    tag = f"g{plan.goals_per_scene}-v{plan.per_goal}-s{plan.size}"
+    tag = f"g{plan.goals_per_scene}-v{plan.per_goal}-s{plan.size}" + (f"-a{plan.around}" if plan.around else "")
     path = lambda b: folder / f"pairs_{b[0]:05d}-{b[-1]:05d}-{tag}.npz"  # noqa: E731
     blocks = render_missing_shards(seeds, SEEDS_PER_SHARD, path, lambda seed: scene_pairs(seed, plan), _concat, desc)
     loaded = []

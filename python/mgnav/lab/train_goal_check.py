@@ -47,10 +47,16 @@ from mgnav.lab.training import (
     warmup_cosine_lr,
 )
 from mgnav.perception.depth import to_input
-from mgnav.perception.goal_check import WEIGHTS_NAME, GoalCheck, GoalCheckConfig, load_goal_check, save_goal_check
+from mgnav.perception.goal_check import (
+    POSE_RANGE_M,
+    WEIGHTS_NAME,
+    GoalCheck,
+    GoalCheckConfig,
+    load_goal_check,
+    save_goal_check,
+)
 
 HELP = "train the goal-view check: was the goal image taken near here, and where is its camera"
-POSE_RANGE_M = 3.0  # views within this geodesic distance (and facing within 90 degrees) learn the goal's pose
 POSE_WEIGHT = 0.5
 
 
@@ -71,6 +77,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "calibrated on (within 0-999, outside --scene-seeds; default %(default)s)")
     parser.add_argument("--eval-seeds", default="1000-1039", help="evaluation scenes (>= 1000) of the figures")
     parser.add_argument("--goals-per-scene", type=int, default=PairPlan.goals_per_scene)
+    parser.add_argument("--around-views", type=int, default=PairPlan.around,
+                        help="views per goal 1.2-2.5 m from it on any side, half facing its way (hard negatives "
+                        "past and beside the goal camera; default %(default)s)")
     parser.add_argument("--batch-size", type=int, default=s.batch_size)
     parser.add_argument("--lr", type=float, default=s.lr)
     parser.add_argument("--precision", type=float, default=0.9,
@@ -164,7 +173,8 @@ def figures(out: np.ndarray, data: dict[str, np.ndarray], threshold: float) -> d
     for lo, hi in ((0, 0.5), (0.5, 1.0), (1.0, 1.5), (1.5, 2.0), (2.0, 3.0), (3.0, np.inf)):
         sel = np.isfinite(d) & (d >= lo) & (d < hi) & (np.degrees(np.abs(data["turn"])) <= 45)
         bands[f"{lo:g}-{hi:g} m"] = {"views": int(sel.sum()), "called_pct": round(100 * float((out[sel, 0] >= threshold).mean()) if sel.any() else 0.0, 1)}
-    kinds = {k: round(100 * float((out[data["kind"] == i, 0] >= threshold).mean()), 1) for i, k in enumerate(KINDS)}
+    kinds = {k: round(100 * float((out[data["kind"] == i, 0] >= threshold).mean()), 1)
+             for i, k in enumerate(KINDS) if (data["kind"] == i).any()}
     return {"pairs": int(len(d)), "weighted": int(keep.sum()), "positives": int(n_pos), "auc": round(auc, 4),
             "threshold": round(threshold, 4), "precision": round(precision, 4), "recall": round(recall, 4),
             "positive_pose_error_m_median": round(float(np.median(err)), 3) if len(err) else None,
@@ -181,7 +191,9 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f"--val-seeds {args.val_seeds} overlap --scene-seeds {args.scene_seeds}: the threshold is "
                           "calibrated on scenes the network never saw")
     check_positive(args, "steps", "batch_size", "goals_per_scene", "checkpoint_every")
-    plan = PairPlan(goals_per_scene=args.goals_per_scene)
+    if args.around_views < 0:
+        raise ConfigError(f"--around-views {args.around_views}: expected a number of views >= 0")
+    plan = PairPlan(goals_per_scene=args.goals_per_scene, around=args.around_views)
     config = GoalCheckConfig(image_size=plan.size)
     init = None if args.init is None else initial_model(args.init, config)  # a bad --init fails before the pairs
     if not 0.0 < args.precision < 1.0:
@@ -292,7 +304,7 @@ Trained by this project on its own simulator; no pretrained weights were used{in
   {report['wall_s_data_this_invocation'] / 60:.1f} min of rendering pairs in the last invocation.
 - Data: {report['train_pairs']} pairs of training scenes {report['train_seeds']}: per scene {args.goals_per_scene} goal views
   (the end of a 1-3 m expert path, its last segment's heading give or take 30 degrees) and per goal views near it
-  facing its way, on the approach 0.5-3 m back, near it turned away, and elsewhere (`mgnav.lab.goal_check_data`);
+  facing its way, on the approach 0.5-3 m back, near it turned away, and elsewhere{_around_text(report)} (`mgnav.lab.goal_check_data`);
   128 px renders of the built-in camera, stored at {config.image_size} px. Both images mirrored together and
   jittered in brightness and contrast apart{_lighting_text(report)}.
 - Target: 1 within 1 m (geodesic) facing within 45 degrees of the goal's heading, 0 beyond 1.3 m or turned past
@@ -317,6 +329,11 @@ Evaluation views facing within 45 degrees of the goal's heading, called near by 
 
 Called near by kind of view (evaluation): {kinds}.
 """
+
+
+def _around_text(report: dict) -> str:
+    n = report["plan"]["around"]
+    return f", and {n} 1.2-2.5 m from it on any side (half facing its way)" if n else ""
 
 
 def _lighting_text(report: dict) -> str:
