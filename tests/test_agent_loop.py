@@ -17,7 +17,7 @@ from mgnav.agent import (
     register_last_leg,
 )
 from mgnav.errors import ConfigError, InvalidInputError
-from mgnav.frames import compose, relative, world_to_robot, yaw_from_quaternion
+from mgnav.frames import compose, relative, yaw_from_quaternion
 from mgnav.memory import SceneMemory, build_memory
 from mgnav.perception import ObjectEmbedder, load_encoder, make_segmenter
 from mgnav.policy import PolicyStep
@@ -524,15 +524,15 @@ class ScriptedCheck:
 
     config = _Config(threshold=0.5)
 
-    def __init__(self, probs, goal_forward_left=(0.0, 0.0)):
-        self.probs, self.asked, self.goal_forward_left = list(probs), 0, goal_forward_left
+    def __init__(self, probs):
+        self.probs, self.asked = list(probs), 0
 
     def check(self, rgb, goal_rgb):
         from mgnav.perception.goal_check import GoalCheckResult
 
         p = self.probs[min(self.asked, len(self.probs) - 1)]
         self.asked += 1
-        return GoalCheckResult(p, self.goal_forward_left, 0.0)
+        return GoalCheckResult(p, (0.0, 0.0), 0.0)
 
 
 def test_the_goal_check_stops_the_agent_in_image_goal_mode_and_vetoes_the_policys_stops(scene):
@@ -562,32 +562,6 @@ def test_the_goal_check_stops_the_agent_in_image_goal_mode_and_vetoes_the_policy
     # above the veto the policy's stop stands
     agent, _, (action, _) = run([0.3], StraightPolicy(), check_stops=False, check_veto_below=0.2)
     assert action == STOP and agent.state.stopped_by == "policy"
-
-
-@pytest.mark.parametrize("hop_beyond, behind, hops", [(0.6, 1.5, 1), (0.0, 1.5, 0), (0.6, 0.3, 0), (0.6, 3.5, 0)])
-def test_a_policy_stop_the_goal_check_puts_metres_from_its_goal_camera_is_a_hop_there(scene, hop_beyond, behind, hops):
-    world, memory, encoder, segmenter, episodes, _ = scene
-    env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
-    ep = episodes[0]
-    # the policy stops at once; the check (above its veto) puts the goal camera `behind` metres behind the robot
-    check = ScriptedCheck([0.5], goal_forward_left=(-behind, 0.0))
-    agent = MGNavAgent(memory, encoder, StraightPolicy(), segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
-                       config=AgentConfig.from_flat(variant="full", last_leg="none", image_goal_hops=99,
-                                                    check_hop_beyond=hop_beyond, check_arrival_below=0.0),
-                       goal_check=check)
-    obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
-    agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
-    action = agent.act(obs)
-    s = agent.state
-    assert len(s.approaches) == hops and agent.episode.check_hops == hops
-    if not hops:  # nearer than hop_beyond, past the pose's 3 m, or told not to: the policy's stop stands
-        assert action == STOP and s.stopped_by == "policy"
-        return
-    assert action != STOP and s.mode == "point-goal" and agent.episode.approaching
-    assert math.dist(s.goal_pose[:2], s.map_pose[:2]) == pytest.approx(behind, abs=1e-6)
-    assert world_to_robot(s.map_pose, np.asarray(s.goal_pose[:2]))[0] < 0  # behind the robot
-    with pytest.raises(ConfigError, match="hop_beyond"):
-        AgentConfig.from_flat(check_hop_beyond=-1.0)
 
 
 def test_the_goal_check_stops_an_object_watch_whose_goal_image_shows_no_object_and_stays_out_of_the_others(scene):

@@ -86,6 +86,20 @@ def test_around_views_stand_past_and_beside_the_goal_and_are_negatives():
     assert np.array_equal(plain["view"], a["view"][:4])  # (the first goal's other views come first)
 
 
+def test_another_robots_pairs_are_its_delivered_camera_and_cached_apart(tmp_path):
+    from mgnav.lab.goal_check_data import ensure_pairs
+    from mgnav.lab.training import delivered_camera
+
+    camera = delivered_camera("habitat-hm3d-iin", (32, 32))
+    plain = PairPlan(goals_per_scene=1, near=1, approach=1, turned=1, elsewhere=1, size=32)
+    tall = PairPlan(goals_per_scene=1, near=1, approach=1, turned=1, elsewhere=1, size=32, camera=camera)
+    a, b = ensure_pairs(tmp_path, [1], plain, "plain"), ensure_pairs(tmp_path, [1], tall, "tall")
+    assert len(list(tmp_path.glob("pairs_*.npz"))) == 2  # one shard each: a camera never reads another's pairs
+    assert a["view"].shape == b["view"].shape == (4, 32, 32, 3)
+    # the goals seen from a 1.31 m camera at 42 degrees
+    assert not np.array_equal(a["goal"], b["goal"])
+
+
 def test_the_calibrated_threshold_is_the_lowest_that_keeps_the_precision():
     prob = np.array([0.95, 0.9, 0.8, 0.7, 0.6, 0.5, 0.4])
     target = np.array([1, 1, 1, 0, 1, 0, 0], dtype=np.float32)

@@ -160,11 +160,11 @@ def test_a_run_started_from_a_checkpoint_starts_at_its_weights_and_refuses_anoth
 def test_another_robots_expert_views_are_its_camera_as_the_policy_gets_it_and_are_kept_apart(tmp_path):
     from mgnav.embodiment import DEFAULT, PRESETS
     from mgnav.lab.sim_expert import WorldExpert
-    from mgnav.lab.train_policy import expert_camera
+    from mgnav.lab.training import delivered_camera
 
     cfg = PolicyConfig()
-    assert expert_camera(DEFAULT.name, cfg) == ""  # the built-in robot's data is what it always was
-    camera = expert_camera("habitat-hm3d-iin", cfg)
+    assert delivered_camera(DEFAULT.name, cfg.obs_size) == ""  # the built-in robot's data is what it always was
+    camera = delivered_camera("habitat-hm3d-iin", cfg.obs_size)
     view = json.loads(camera)
     hm3d = PRESETS["habitat-hm3d-iin"]
     assert (view["rgb_width"], view["rgb_height"]) == cfg.obs_size[::-1]  # its portrait frame cut square

@@ -167,18 +167,13 @@ class StopCheckConfig:
     # from that place (0: the agent stops on arrival unchecked; right arrivals score ~0.99, wrong ones ~0.01)
     reject_radius: float = 2.0  # metres around a rejected place where the goal is neither placed nor hopped to again
     max_rejections: int = 2  # places rejected per episode; the next arrival stops unchecked
-    hop_beyond: float = 0.0  # a policy stop, or an accepted arrival, at a view the check puts the goal camera
-    # farther than this from (and within the 3 m its pose is learned over) is a hop there instead (0: never)
-    max_hops: int = 1  # such hops per episode
 
     def __post_init__(self) -> None:
         if int(self.patience) < 1:
             raise ConfigError(f"goal check patience must be a positive number of decisions, got {self.patience!r}")
-        if int(self.max_rejections) < 0 or int(self.max_hops) < 0 or not float(self.reject_radius) >= 0.0 \
-                or not float(self.hop_beyond) >= 0.0:
-            raise ConfigError(f"goal check max_rejections ({self.max_rejections!r}), max_hops ({self.max_hops!r}), "
-                              f"reject_radius ({self.reject_radius!r}) and hop_beyond ({self.hop_beyond!r}) must "
-                              "not be negative")
+        if int(self.max_rejections) < 0 or not float(self.reject_radius) >= 0.0:
+            raise ConfigError(f"goal check max_rejections ({self.max_rejections!r}) and reject_radius "
+                              f"({self.reject_radius!r}) must not be negative")
         for name in ("threshold", "veto_below", "arrival_below"):
             if not 0.0 <= float(getattr(self, name)) < 1.0:
                 raise ConfigError(f"goal check {name} must be a probability in [0, 1), got {getattr(self, name)!r}")
@@ -271,8 +266,7 @@ FLAT_NAMES: dict[str, tuple[str, ...]] = {
                                                  "approach_range", "standoff", "patience", "patience_similarity")},
     **{f"view_{n}": (f"view.{n}",) for n in ("min_score", "every", "confirm_radius")},
     **{f"check_{n}": (f"check.{n}",) for n in ("stops", "patience", "threshold", "veto_below",
-                                                "arrival_below", "reject_radius", "max_rejections",
-                                                "hop_beyond", "max_hops")},
+                                                "arrival_below", "reject_radius", "max_rejections")},
 }
 _LAST_LEG_SWITCHES = ("map_goal_placement", "goal_object", "goal_view")
 _SECTIONS = {"loop": LoopConfig, "pose": PoseConfig, "progress": ProgressConfig, "last_leg": LastLegConfig,

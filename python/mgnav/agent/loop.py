@@ -273,24 +273,9 @@ class MGNavAgent:
         s.arrival_checks.append((*s.map_pose[:2], seen.probability, *goal[:2]))
         if seen.probability < k.arrival_below and self._reject_goal():
             return None
-        if self._check_hop(seen):
-            return None
+        # (a hop to the camera it estimates gains nothing: at the arrivals it accepts 1-1.7 m short of the goal,
+        # it puts the goal where the agent stands; 200 ImageNav episodes, 89ccd24)
         return self._stop("arrived")
-
-    def _check_hop(self, seen) -> bool:
-        """A hop to the goal camera the goal-view check estimates from this view, when it puts it farther than
-        `check.hop_beyond` (and within the range its pose is learned over); at most `check.max_hops` per
-        episode, each counted against `max_approaches`. True when it did."""
-        from mgnav.perception.goal_check import POSE_RANGE_M
-
-        ep, s, k = self.episode, self.episode.state, self.config.last_leg.check
-        if not k.hop_beyond or seen is None or s.map_pose is None or ep.check_hops >= k.max_hops:
-            return False
-        if not k.hop_beyond < math.hypot(*seen.goal_forward_left) <= POSE_RANGE_M:
-            return False
-        ep.check_hops += 1
-        ep.approaching = False  # a new hop, not a move of the one just ended
-        return self.hop_to(self._checked_goal(seen), seen.probability)
 
     def _checked_goal(self, seen) -> tuple[float, float, float]:
         """The map pose of the goal camera a goal-view check result puts in the current robot frame."""
@@ -478,7 +463,7 @@ class MGNavAgent:
         if s.mode == "image-goal" and step.stop:
             if self._stop_vetoed():  # the check says this is not the goal's view: drive on
                 return waypoints_to_action(step.waypoints, self.tracking)
-            if ep.leg.at_stop(rgb, depth) or (ep.check is not None and self._check_hop(ep.check.last)):
+            if ep.leg.at_stop(rgb, depth):
                 return self._local_step(rgb, depth, True)  # drive the hop (or stop if already there)
             return self._stop("policy")
         return waypoints_to_action(step.waypoints, self.tracking)

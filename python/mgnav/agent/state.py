@@ -74,7 +74,6 @@ class Episode:
     seen: tuple[int, int | None, Any] | None = None  # (step, category asked or None: all, objects of that view)
     last_cls: np.ndarray | None = None  # CLS embedding of the last described view
     approaching: bool = False  # driving a hop to a recognised goal, past the graph
-    check_hops: int = 0  # hops to the goal camera the goal-view check estimated (StopCheckConfig.hop_beyond)
     pose: PoseTracker | None = None
     progress: Progress | None = None
     leg: LastLeg | None = None

@@ -5,19 +5,23 @@ Per goal (a pose at the end of a 1-3 m expert path, looking along its last segme
 facing its way (the positives), on the approach path 0.5-3 m back facing the goal (stopping short), near it
 but turned away, anywhere else in the scene, half of those facing the goal's way (look-alike places), and with
 `around` set, 1.2-2.5 m from the goal on any side, half of those facing its way: the same room from past or
-beside the goal camera, where a policy that stops once the goal view fills its image stands.
+beside the goal camera, where a policy that stops once the goal view fills its image stands. With `camera` set,
+every image is that robot's view as the agent hands it to the check (`mgnav.lab.training.delivered_camera`).
 Each view carries its geodesic distance to the goal, its turn from the goal's heading and the goal camera's
 pose in its robot frame; `labels` turns those into the check's targets.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from mgnav.embodiment import Embodiment
 from mgnav.lab.training import render_missing_shards
 
 SEEDS_PER_SHARD = 20
@@ -37,6 +41,7 @@ class PairPlan:
     approach_max: float = 3.0  # metres back along the approach path
     around_range: tuple[float, float] = (1.2, 2.5)  # metres from the goal the "around" views stand
     size: int = 64  # stored side of every image (area resize of the 128 px render)
+    camera: str = ""  # the camera the pairs are rendered with, as Embodiment JSON ("": the built-in robot's)
 
     @property
     def per_goal(self) -> int:
@@ -80,7 +85,8 @@ def scene_pairs(seed: int, plan: PairPlan) -> dict[str, np.ndarray]:
     from mgnav.lab.sim_expert import WorldExpert, sample_start_goal
 
     rng = np.random.default_rng([seed, 7919])
-    world = WorldExpert.from_seed(seed)
+    camera = Embodiment.from_dict(json.loads(plan.camera)) if plan.camera else None
+    world = WorldExpert.from_seed(seed, embodiment=camera)
     goals, views, meta = [], [], []
     try:
         while len(goals) < plan.goals_per_scene:
@@ -133,7 +139,8 @@ def scene_pairs(seed: int, plan: PairPlan) -> dict[str, np.ndarray]:
 def ensure_pairs(folder: Path, seeds: list[int], plan: PairPlan, desc: str) -> dict[str, np.ndarray]:
     """Renders the missing shards (written atomically: an interrupted run resumes), then loads all of them,
     with goal indices made global."""
-    tag = f"g{plan.goals_per_scene}-v{plan.per_goal}-s{plan.size}" + (f"-a{plan.around}" if plan.around else "")
+    tag = f"g{plan.goals_per_scene}-v{plan.per_goal}-s{plan.size}" + (f"-a{plan.around}" if plan.around else "") \
+        + (f"-c{hashlib.sha256(plan.camera.encode()).hexdigest()[:10]}" if plan.camera else "")
     path = lambda b: folder / f"pairs_{b[0]:05d}-{b[-1]:05d}-{tag}.npz"  # noqa: E731
     blocks = render_missing_shards(seeds, SEEDS_PER_SHARD, path, lambda seed: scene_pairs(seed, plan), _concat, desc)
     loaded = []

@@ -26,6 +26,7 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
+from mgnav.embodiment import DEFAULT, Embodiment
 from mgnav.errors import ConfigError
 from mgnav.lab.goal_check_data import KINDS, PairPlan, ensure_pairs, labels
 from mgnav.lab.training import (
@@ -35,6 +36,7 @@ from mgnav.lab.training import (
     add_train_arguments,
     check_positive,
     command_of,
+    delivered_camera,
     fine_tune_signature,
     hard_light_draws,
     init_text,
@@ -47,17 +49,13 @@ from mgnav.lab.training import (
     warmup_cosine_lr,
 )
 from mgnav.perception.depth import to_input
-from mgnav.perception.goal_check import (
-    POSE_RANGE_M,
-    WEIGHTS_NAME,
-    GoalCheck,
-    GoalCheckConfig,
-    load_goal_check,
-    save_goal_check,
-)
+from mgnav.perception.goal_check import WEIGHTS_NAME, GoalCheck, GoalCheckConfig, load_goal_check, save_goal_check
+from mgnav.policy.navdp import PolicyConfig
 
 HELP = "train the goal-view check: was the goal image taken near here, and where is its camera"
+POSE_RANGE_M = 3.0  # views within this geodesic distance (and facing within 90 degrees) learn the goal's pose
 POSE_WEIGHT = 0.5
+MODEL_INPUT = PolicyConfig().obs_size  # (H, W) of the frames the agent hands its models, the check's among them
 
 
 @dataclass(frozen=True)
@@ -80,6 +78,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--around-views", type=int, default=PairPlan.around,
                         help="views per goal 1.2-2.5 m from it on any side, half facing its way (hard negatives "
                         "past and beside the goal camera; default %(default)s)")
+    parser.add_argument("--embodiment", default=DEFAULT.name, metavar="NAME|FILE",
+                        help="the robot whose camera the pairs are rendered with, as the agent hands its frames to "
+                        "the check (cut to the models' field of view, at their input size): a preset or a JSON "
+                        "file (default: the built-in robot, %(default)s)")
     parser.add_argument("--batch-size", type=int, default=s.batch_size)
     parser.add_argument("--lr", type=float, default=s.lr)
     parser.add_argument("--precision", type=float, default=0.9,
@@ -193,7 +195,8 @@ def run(args: argparse.Namespace) -> int:
     check_positive(args, "steps", "batch_size", "goals_per_scene", "checkpoint_every")
     if args.around_views < 0:
         raise ConfigError(f"--around-views {args.around_views}: expected a number of views >= 0")
-    plan = PairPlan(goals_per_scene=args.goals_per_scene, around=args.around_views)
+    plan = PairPlan(goals_per_scene=args.goals_per_scene, around=args.around_views,
+                    camera=delivered_camera(args.embodiment, MODEL_INPUT))
     config = GoalCheckConfig(image_size=plan.size)
     init = None if args.init is None else initial_model(args.init, config)  # a bad --init fails before the pairs
     if not 0.0 < args.precision < 1.0:
@@ -256,6 +259,7 @@ def run(args: argparse.Namespace) -> int:
               "train_pairs": int(len(train["view"])), "train_seeds": args.scene_seeds, "val_seeds": args.val_seeds,
               "eval_seeds": args.eval_seeds, "settings": asdict(s), "plan": asdict(plan),
               "precision_target": args.precision, "lighting": args.lighting, "init": signature.get("init"),
+              "embodiment": Embodiment.resolve(args.embodiment).name,
               "validation": figures(predict(model, val), val, threshold),
               "evaluation": figures(predict(model, held_out), held_out, threshold)}
     lit = under_hard_light(held_out, s.seed)
@@ -305,7 +309,7 @@ Trained by this project on its own simulator; no pretrained weights were used{in
 - Data: {report['train_pairs']} pairs of training scenes {report['train_seeds']}: per scene {args.goals_per_scene} goal views
   (the end of a 1-3 m expert path, its last segment's heading give or take 30 degrees) and per goal views near it
   facing its way, on the approach 0.5-3 m back, near it turned away, and elsewhere{_around_text(report)} (`mgnav.lab.goal_check_data`);
-  128 px renders of the built-in camera, stored at {config.image_size} px. Both images mirrored together and
+  128 px renders of {_camera_text(report)}, stored at {config.image_size} px. Both images mirrored together and
   jittered in brightness and contrast apart{_lighting_text(report)}.
 - Target: 1 within 1 m (geodesic) facing within 45 degrees of the goal's heading, 0 beyond 1.3 m or turned past
   90 degrees, the rest left out; plus the goal camera's pose (smooth L1) for views within 3 m facing within 90.
@@ -329,6 +333,14 @@ Evaluation views facing within 45 degrees of the goal's heading, called near by 
 
 Called near by kind of view (evaluation): {kinds}.
 """
+
+
+def _camera_text(report: dict) -> str:
+    if not report["plan"]["camera"]:
+        return "the built-in camera"
+    view = json.loads(report["plan"]["camera"])
+    return (f"{report['embodiment']}'s camera as the agent hands its frames to the check ({view['rgb_hfov']:.0f} "
+            f"degrees at {view['sensor_height']} m)")
 
 
 def _around_text(report: dict) -> str:

@@ -34,6 +34,7 @@ from mgnav.lab.training import (
     RunFolder,
     add_train_arguments,
     command_of,
+    delivered_camera,
     load_train_state,
     parse_train_seeds,
     resolve_device,
@@ -478,16 +479,6 @@ def initial_network(path: Path, policy_config: PolicyConfig) -> NavDPNetwork:
     return start
 
 
-def expert_camera(embodiment: str, policy_config: PolicyConfig) -> str:
-    """`ExpertDataConfig.camera` for a robot: its view as the agent delivers it to this policy (its frames cut to
-    the policy's field of view, at the policy's input size), as JSON; "" for the built-in robot."""
-    from mgnav.agent.frames import FramePrep
-
-    robot = Embodiment.resolve(embodiment)
-    view = FramePrep(robot, policy_config.obs_size, DEFAULT.rgb_hfov).view
-    return "" if view == DEFAULT else json.dumps(view.to_dict(), sort_keys=True)
-
-
 def run(args: argparse.Namespace) -> int:
     seeds = parse_train_seeds(args.scene_seeds)
     device = resolve_device(args.device)
@@ -500,7 +491,7 @@ def run(args: argparse.Namespace) -> int:
     policy_config = PolicyConfig(adapter=not args.no_adapter)
     data_config = ExpertDataConfig(
         horizon=policy_config.horizon, step_m=policy_config.step_scale, image_size=policy_config.image_size,
-        samples_per_scene=args.samples_per_scene, camera=expert_camera(args.embodiment, policy_config),
+        samples_per_scene=args.samples_per_scene, camera=delivered_camera(args.embodiment, policy_config.obs_size),
     )
     if args.calibrate_only:
         print(json.dumps(calibrate(args, run_dir, policy_config, data_config)))

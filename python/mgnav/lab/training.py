@@ -339,3 +339,16 @@ def relight(rng, *batches, share: float = 0.75, cast_std: float = 0.08) -> tuple
     gamma = torch.from_numpy(rng.uniform(*light.gamma, (n, 1, 1, 1)).astype(np.float32))
     scale = torch.from_numpy((exposure * cast).astype(np.float32))
     return tuple(torch.where(on, (x * scale).clamp(0.0, 1.0) ** gamma, x) for x in batches)
+
+
+def delivered_camera(embodiment: str, size: tuple[int, int]) -> str:
+    """The camera of a robot's frames as the agent hands them to the shipped models (cut to their field of view,
+    at `size` (H, W)), as the JSON a data generator renders with; "" for the built-in robot, whose data stays
+    what it always was."""
+    import json
+
+    from mgnav.agent.frames import FramePrep
+    from mgnav.embodiment import DEFAULT, Embodiment
+
+    view = FramePrep(Embodiment.resolve(embodiment), size, DEFAULT.rgb_hfov).view
+    return "" if view == DEFAULT else json.dumps(view.to_dict(), sort_keys=True)

@@ -24,8 +24,6 @@ from torch import Tensor, nn
 
 from mgnav.errors import InvalidInputError
 from mgnav.perception.depth import to_input
-
-POSE_RANGE_M = 3.0  # the goal camera's pose is learned from views within this geodesic distance (facing within 90 deg)
 from mgnav.perception.images import IMAGENET_MEAN, IMAGENET_STD
 from mgnav.perception.weights_file import load_weights, save_weights
 
