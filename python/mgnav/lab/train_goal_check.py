@@ -26,12 +26,13 @@ import torch
 import torch.nn.functional as F
 from tqdm import tqdm
 
-from mgnav.embodiment import DEFAULT, Embodiment
+from mgnav.embodiment import Embodiment
 from mgnav.errors import ConfigError
 from mgnav.lab.goal_check_data import KINDS, PairPlan, ensure_pairs, labels
 from mgnav.lab.training import (
     WEIGHTS,
     RunFolder,
+    add_embodiment_argument,
     add_fine_tune_arguments,
     add_train_arguments,
     check_positive,
@@ -75,13 +76,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         "calibrated on (within 0-999, outside --scene-seeds; default %(default)s)")
     parser.add_argument("--eval-seeds", default="1000-1039", help="evaluation scenes (>= 1000) of the figures")
     parser.add_argument("--goals-per-scene", type=int, default=PairPlan.goals_per_scene)
+    lo, hi = PairPlan.around_range
     parser.add_argument("--around-views", type=int, default=PairPlan.around,
-                        help="views per goal 1.2-2.5 m from it on any side, half facing its way (hard negatives "
-                        "past and beside the goal camera; default %(default)s)")
-    parser.add_argument("--embodiment", default=DEFAULT.name, metavar="NAME|FILE",
-                        help="the robot whose camera the pairs are rendered with, as the agent hands its frames to "
-                        "the check (cut to the models' field of view, at their input size): a preset or a JSON "
-                        "file (default: the built-in robot, %(default)s)")
+                        help=f"views per goal {lo:g}-{hi:g} m from it on any side, half facing its way (hard "
+                        "negatives past and beside the goal camera; default %(default)s)")
+    add_embodiment_argument(parser, "check")
     parser.add_argument("--batch-size", type=int, default=s.batch_size)
     parser.add_argument("--lr", type=float, default=s.lr)
     parser.add_argument("--precision", type=float, default=0.9,
@@ -344,8 +343,8 @@ def _camera_text(report: dict) -> str:
 
 
 def _around_text(report: dict) -> str:
-    n = report["plan"]["around"]
-    return f", and {n} 1.2-2.5 m from it on any side (half facing its way)" if n else ""
+    n, (lo, hi) = report["plan"]["around"], report["plan"]["around_range"]
+    return f", and {n} {lo:g}-{hi:g} m from it on any side (half facing its way)" if n else ""
 
 
 def _lighting_text(report: dict) -> str:

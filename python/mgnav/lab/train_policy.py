@@ -25,7 +25,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from mgnav.embodiment import DEFAULT, Embodiment
+from mgnav.embodiment import Embodiment
 from mgnav.errors import ConfigError
 from mgnav.io_utils import atomic_write
 from mgnav.lab.policy_data import IMAGE, POINT, ExpertDataConfig, generate_scene_samples, load_shards, shard_path, write_shard
@@ -33,6 +33,7 @@ from mgnav.lab.training import (
     WEIGHTS,
     RunFolder,
     add_train_arguments,
+    add_embodiment_argument,
     command_of,
     delivered_camera,
     load_train_state,
@@ -430,10 +431,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="only calibrate the stop threshold of the model in --out")
     parser.add_argument("--data-workers", type=int, default=1, metavar="N",
                         help="processes that make the expert data, one scene each at a time (default 1)")
-    parser.add_argument("--embodiment", default=DEFAULT.name, metavar="NAME|FILE",
-                        help="the robot whose camera and body the expert views are rendered with, as the agent hands "
-                             "its frames to the policy (cut to the policy's field of view, at its input size): a "
-                             "preset or a JSON file (default: the built-in robot, %(default)s)")
+    add_embodiment_argument(parser, "policy")
     parser.add_argument("--init", type=Path, default=None, metavar="CHECKPOINT",
                         help="start a new run from these policy weights (fine-tuning; e.g. the shipped policy for "
                              "another robot's camera) instead of random ones")

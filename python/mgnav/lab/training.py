@@ -79,6 +79,17 @@ def add_fine_tune_arguments(parser: argparse.ArgumentParser, weights: str, examp
                              "configuration) instead of training from scratch")
 
 
+def add_embodiment_argument(parser: argparse.ArgumentParser, model: str) -> None:
+    """`--embodiment`: the robot whose camera a trainer renders its data with, as the agent hands its frames to
+    `model`."""
+    from mgnav.embodiment import DEFAULT
+
+    parser.add_argument("--embodiment", default=DEFAULT.name, metavar="NAME|FILE",
+                        help=f"the robot whose camera the data are rendered with, as the agent hands its frames to "
+                             f"the {model} (cut to the models' field of view, at their input size): a preset or a "
+                             "JSON file (default: the built-in robot, %(default)s)")
+
+
 def fine_tune_signature(args: argparse.Namespace) -> dict[str, str]:
     """What `--lighting` and `--init` add to a run's resume signature: nothing at their defaults (runs written
     before them still resume), else the lighting and the initial weights' name and digest."""
