@@ -4,6 +4,7 @@ so a cache shared between users stays readable."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import tempfile
@@ -18,6 +19,15 @@ def current_umask() -> int:
     mask = os.umask(0o022)  # reading the umask means setting it: put it straight back
     os.umask(mask)
     return mask
+
+
+def file_digest(path: str | os.PathLike, n: int) -> str:
+    """The first `n` hex digits of a file's sha256, read in chunks (weights files run to megabytes)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()[:n]
 
 
 def fsync_dir(folder: str | os.PathLike) -> None:

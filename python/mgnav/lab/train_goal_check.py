@@ -307,7 +307,7 @@ Trained by this project on its own simulator; no pretrained weights were used{in
   {report['wall_s_data_this_invocation'] / 60:.1f} min of rendering pairs in the last invocation.
 - Data: {report['train_pairs']} pairs of training scenes {report['train_seeds']}: per scene {args.goals_per_scene} goal views
   (the end of a 1-3 m expert path, its last segment's heading give or take 30 degrees) and per goal views near it
-  facing its way, on the approach 0.5-3 m back, near it turned away, and elsewhere{_around_text(report)} (`mgnav.lab.goal_check_data`);
+  facing its way, on the approach 0.5-3 m back, near it turned away{_around_text(report)} (`mgnav.lab.goal_check_data`);
   128 px renders of {_camera_text(report)}, stored at {config.image_size} px. Both images mirrored together and
   jittered in brightness and contrast apart{_lighting_text(report)}.
 - Target: 1 within 1 m (geodesic) facing within 45 degrees of the goal's heading, 0 beyond 1.3 m or turned past
@@ -344,7 +344,7 @@ def _camera_text(report: dict) -> str:
 
 def _around_text(report: dict) -> str:
     n, (lo, hi) = report["plan"]["around"], report["plan"]["around_range"]
-    return f", and {n} {lo:g}-{hi:g} m from it on any side (half facing its way)" if n else ""
+    return f", elsewhere, and {n} {lo:g}-{hi:g} m from it on any side (half facing its way)" if n else ", and elsewhere"
 
 
 def _lighting_text(report: dict) -> str:

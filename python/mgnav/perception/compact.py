@@ -12,6 +12,7 @@ import torch
 from safetensors.torch import save_file
 
 from mgnav.errors import CheckpointError
+from mgnav import io_utils
 from mgnav.io_utils import atomic_write
 from mgnav.perception.vit import COMPACT_SPEC, VitEncoder, VitSpec, build_vit
 from mgnav.perception.weights_file import read_safetensors
@@ -48,12 +49,9 @@ def read_vit(path: str | os.PathLike) -> tuple[torch.nn.Module, VitSpec, dict]:
     return model, spec, meta
 
 
-def file_digest(path: str | os.PathLike, n: int = 10) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()[:n]
+def file_digest(path: str | os.PathLike) -> str:
+    """The digest an encoder's name carries: the first 10 hex digits of its weights' sha256."""
+    return io_utils.file_digest(path, 10)
 
 
 def load_compact(path: str | os.PathLike | None = None, **kwargs) -> VitEncoder:

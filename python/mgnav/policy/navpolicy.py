@@ -337,13 +337,9 @@ def save_checkpoint(network: NavDPNetwork, path: str | Path, extra: dict[str, An
 
 def file_digest(path: str | Path) -> str:
     """The first 16 hex digits of a file's sha256: how a policy checkpoint names the geometry it was trained on."""
-    import hashlib
+    from mgnav.io_utils import file_digest as digest
 
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()[:16]
+    return digest(path, 16)
 
 
 def read_checkpoint(path: str | Path) -> tuple[PolicyConfig, dict[str, torch.Tensor], dict[str, str]]:
