@@ -587,6 +587,32 @@ def test_the_goal_check_stops_an_object_watch_whose_goal_image_shows_no_object_a
     assert agent.state.goal_object and check.asked == 0 and not agent.checks_arrivals
 
 
+@pytest.mark.parametrize("last_call, minimum, called", [(15, 0.5, True), (0, 0.5, False), (15, 0.95, False)])
+def test_near_its_step_limit_the_agent_stops_at_the_goal_checks_best_sighting(scene, last_call, minimum, called):
+    from mgnav.embodiment import DEFAULT
+
+    world, memory, encoder, segmenter, episodes, _ = scene
+    env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)
+    ep = episodes[0]
+    # the first view scores 0.9, every later one 0.1; the policy turns on the spot and never stops
+    agent = MGNavAgent(memory, encoder, NeverStops(), segmenter=segmenter, object_embedder=ObjectEmbedder(encoder),
+                       config=AgentConfig.from_flat(variant="full", last_leg="none", image_goal_hops=99,
+                                                    check_last_call=last_call, check_last_call_min=minimum),
+                       goal_check=ScriptedCheck([0.9, 0.1]), embodiment=DEFAULT.replace(max_steps=20))
+    obs, _ = env.reset(seed=0, options={"episode": ep, "world": world})
+    agent.reset(obs["imagegoal"], goal_instances=obs["goal_instance"], start_pose=_start_pose(ep))
+    action, steps = _drive(agent, env, obs, 20)
+    e = agent.episode
+    assert e.best_sighting is not None and e.best_sighting[0] == 0.9
+    if not called:  # never asked, or its best view not good enough: it turns on to the limit
+        assert action != STOP and steps == 20 and not e.last_called
+        return
+    # 15 steps before the limit it drives to where the goal camera was estimated (here: where it stood) and stops
+    assert action == STOP and agent.state.stopped_by == "last call" and e.last_called and e.acts == 20 - 15 + 1
+    with pytest.raises(ConfigError, match="last_call"):
+        AgentConfig.from_flat(check_last_call=-1)
+
+
 def test_an_arrival_the_goal_check_rejects_places_the_goal_again_away_from_there(scene):
     world, memory, encoder, segmenter, episodes, _ = scene
     env = NavEnv(task="imagenav", scene_seeds=(1000,), resolution=64)

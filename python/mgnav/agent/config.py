@@ -167,14 +167,17 @@ class StopCheckConfig:
     # from that place (0: the agent stops on arrival unchecked; right arrivals score ~0.99, wrong ones ~0.01)
     reject_radius: float = 2.0  # metres around a rejected place where the goal is neither placed nor hopped to again
     max_rejections: int = 2  # places rejected per episode; the next arrival stops unchecked
+    last_call: int = 0  # robot steps before its step limit at which an agent still going hops to the goal camera
+    # the check estimated from the view it scored highest, and stops there (0: never): running to the limit fails
+    last_call_min: float = 0.5  # probability that view needs
 
     def __post_init__(self) -> None:
         if int(self.patience) < 1:
             raise ConfigError(f"goal check patience must be a positive number of decisions, got {self.patience!r}")
-        if int(self.max_rejections) < 0 or not float(self.reject_radius) >= 0.0:
-            raise ConfigError(f"goal check max_rejections ({self.max_rejections!r}) and reject_radius "
-                              f"({self.reject_radius!r}) must not be negative")
-        for name in ("threshold", "veto_below", "arrival_below"):
+        if int(self.max_rejections) < 0 or int(self.last_call) < 0 or not float(self.reject_radius) >= 0.0:
+            raise ConfigError(f"goal check max_rejections ({self.max_rejections!r}), last_call ({self.last_call!r}) "
+                              f"and reject_radius ({self.reject_radius!r}) must not be negative")
+        for name in ("threshold", "veto_below", "arrival_below", "last_call_min"):
             if not 0.0 <= float(getattr(self, name)) < 1.0:
                 raise ConfigError(f"goal check {name} must be a probability in [0, 1), got {getattr(self, name)!r}")
 
@@ -266,7 +269,8 @@ FLAT_NAMES: dict[str, tuple[str, ...]] = {
                                                  "approach_range", "standoff", "patience", "patience_similarity")},
     **{f"view_{n}": (f"view.{n}",) for n in ("min_score", "every", "confirm_radius")},
     **{f"check_{n}": (f"check.{n}",) for n in ("stops", "patience", "threshold", "veto_below",
-                                                "arrival_below", "reject_radius", "max_rejections")},
+                                                "arrival_below", "reject_radius", "max_rejections", "last_call",
+                                                "last_call_min")},
 }
 _LAST_LEG_SWITCHES = ("map_goal_placement", "goal_object", "goal_view")
 _SECTIONS = {"loop": LoopConfig, "pose": PoseConfig, "progress": ProgressConfig, "last_leg": LastLegConfig,

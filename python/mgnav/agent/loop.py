@@ -164,6 +164,7 @@ class MGNavAgent:
     def act(self, observation: dict[str, Any]) -> int:
         action = self._act(observation)
         self.episode.last_action = action
+        self.episode.acts += 1
         return action
 
     def _act(self, observation: dict[str, Any]) -> int:
@@ -195,6 +196,7 @@ class MGNavAgent:
             local_due = self.scheduler.local_due
         s = ep.state
         self._follow_pose(odom)
+        self._last_call()
         if s.mode == "point-goal":
             ep.progress.advance()
         if ep.leg.watch(rgb, depth, observation.get("instance")):
@@ -225,6 +227,7 @@ class MGNavAgent:
             return False
         with ep.timed("goal check"):
             near = ep.check.update(rgb)
+        self._sighted(ep.check.last)
         if not (near and (self.config.last_leg.check.stops or self._check_role() == CHECK_STOPS)):
             return False
         if s.map_pose is None:
@@ -262,6 +265,8 @@ class MGNavAgent:
         place: the map placement and the view alignment accept some): the goal is placed again away from here
         (`_reject_goal`), and None says to drive on."""
         ep, s, k = self.episode, self.episode.state, self.config.last_leg.check
+        if ep.last_called:
+            return self._stop("last call")
         if not self.checks_arrivals or len(s.rejected) >= k.max_rejections:
             return self._stop("arrived")
         off = frames.wrap_angle(s.goal_pose[2] - s.map_pose[2])
@@ -269,6 +274,7 @@ class MGNavAgent:
             return TURN_LEFT if off > 0 else TURN_RIGHT
         with ep.timed("goal check"):
             seen = self.goal_check.check(rgb, ep.goal_rgb)
+        self._sighted(seen)
         goal = self._checked_goal(seen)
         s.arrival_checks.append((*s.map_pose[:2], seen.probability, *goal[:2]))
         if seen.probability < k.arrival_below and self._reject_goal():
@@ -276,6 +282,23 @@ class MGNavAgent:
         # (a hop to the camera it estimates gains nothing: at the arrivals it accepts 1-1.7 m short of the goal,
         # it puts the goal where the agent stands; 200 ImageNav episodes, 89ccd24)
         return self._stop("arrived")
+
+    def _sighted(self, seen) -> None:
+        """Keeps the goal camera the check estimated from the view it scored highest (`check.last_call`)."""
+        ep, s = self.episode, self.episode.state
+        if s.map_pose is not None and (ep.best_sighting is None or seen.probability > ep.best_sighting[0]):
+            ep.best_sighting = (float(seen.probability), self._checked_goal(seen))
+
+    def _last_call(self) -> None:
+        """`check.last_call` robot steps before the step limit, an agent still going hops to its best sighting,
+        if good enough, and stops on arrival: at the limit the episode fails whatever it was doing."""
+        ep, s, k = self.episode, self.episode.state, self.config.last_leg.check
+        if not k.last_call or ep.last_called or self.embodiment.max_steps - ep.acts > k.last_call \
+                or ep.best_sighting is None or ep.best_sighting[0] < k.last_call_min or s.map_pose is None:
+            return
+        ep.last_called = True
+        ep.progress.forget()
+        s.goal_pose, s.mode, ep.approaching, s.path = ep.best_sighting[1], "point-goal", True, []
 
     def _checked_goal(self, seen) -> tuple[float, float, float]:
         """The map pose of the goal camera a goal-view check result puts in the current robot frame."""

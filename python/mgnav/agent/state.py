@@ -74,6 +74,10 @@ class Episode:
     seen: tuple[int, int | None, Any] | None = None  # (step, category asked or None: all, objects of that view)
     last_cls: np.ndarray | None = None  # CLS embedding of the last described view
     approaching: bool = False  # driving a hop to a recognised goal, past the graph
+    acts: int = 0  # robot steps taken (act() calls), against the embodiment's step limit
+    best_sighting: tuple[float, tuple[float, float, float]] | None = None  # (probability, goal camera map pose)
+    # of the view the goal-view check scored highest so far
+    last_called: bool = False  # the hop of StopCheckConfig.last_call is under way
     pose: PoseTracker | None = None
     progress: Progress | None = None
     leg: LastLeg | None = None
