@@ -167,8 +167,9 @@ class StopCheckConfig:
     # from that place (0: the agent stops on arrival unchecked; right arrivals score ~0.99, wrong ones ~0.01)
     reject_radius: float = 2.0  # metres around a rejected place where the goal is neither placed nor hopped to again
     max_rejections: int = 2  # places rejected per episode; the next arrival stops unchecked
-    last_call: int = 0  # robot steps before its step limit at which an agent still going hops to the goal camera
+    last_call: int = 60  # robot steps before its step limit at which an agent still going hops to the goal camera
     # the check estimated from the view it scored highest, and stops there (0: never): running to the limit fails
+    # for certain (the README's 200 ImageNav episodes: +2.5 +- 1.1 SR, 5 won and none lost; hard world +1.0)
     last_call_min: float = 0.5  # probability that view needs
 
     def __post_init__(self) -> None:
