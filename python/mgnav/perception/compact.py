@@ -11,8 +11,8 @@ from pathlib import Path
 import torch
 from safetensors.torch import save_file
 
-from mgnav.errors import CheckpointError
 from mgnav import io_utils
+from mgnav.errors import CheckpointError
 from mgnav.io_utils import atomic_write
 from mgnav.perception.vit import COMPACT_SPEC, VitEncoder, VitSpec, build_vit
 from mgnav.perception.weights_file import read_safetensors
