@@ -62,6 +62,12 @@ def _wrap(a: float) -> float:
     return (a + math.pi) % (2 * math.pi) - math.pi
 
 
+def _half_facing(rng: np.random.Generator, goal_yaw: float) -> float:
+    """A heading within 30 degrees of the goal's half the time (a look-alike view), else any heading."""
+    return (_wrap(goal_yaw + math.radians(rng.uniform(-30, 30))) if rng.random() < 0.5
+            else float(rng.uniform(-math.pi, math.pi)))
+
+
 def _yaw_toward(d: np.ndarray) -> float:
     return math.atan2(-float(d[0]), -float(d[1]))
 
@@ -111,15 +117,13 @@ def scene_pairs(seed: int, plan: PairPlan) -> dict[str, np.ndarray]:
                         elif kind == "around":
                             r, a = rng.uniform(*plan.around_range), rng.uniform(-math.pi, math.pi)
                             p = goal + r * np.array([math.cos(a), math.sin(a)])
-                            yaw = (_wrap(goal_yaw + math.radians(rng.uniform(-30, 30))) if rng.random() < 0.5
-                                   else float(rng.uniform(-math.pi, math.pi)))
+                            yaw = _half_facing(rng, goal_yaw)
                         elif kind == "approach":
                             p, _ = _point_back(path, float(rng.uniform(0.5, plan.approach_max)))
                             yaw = _wrap(_yaw_toward(goal - p) + math.radians(rng.uniform(-30, 30)))
                         else:
                             p = world.random_free_point(rng)
-                            yaw = (_wrap(goal_yaw + math.radians(rng.uniform(-30, 30))) if rng.random() < 0.5
-                                   else float(rng.uniform(-math.pi, math.pi)))
+                            yaw = _half_facing(rng, goal_yaw)
                         if world.is_free(p):
                             poses.append((kind, p, yaw))
                             break

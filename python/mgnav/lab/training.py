@@ -93,13 +93,13 @@ def add_embodiment_argument(parser: argparse.ArgumentParser, model: str) -> None
 def fine_tune_signature(args: argparse.Namespace) -> dict[str, str]:
     """What `--lighting` and `--init` add to a run's resume signature: nothing at their defaults (runs written
     before them still resume), else the lighting and the initial weights' name and digest."""
-    from mgnav.perception.compact import file_digest
+    from mgnav.io_utils import file_digest
 
     out = {}
     if args.lighting != "mild":
         out["lighting"] = args.lighting
     if args.init is not None:
-        out["init"] = f"{args.init.name}:{file_digest(args.init)}"
+        out["init"] = f"{args.init.name}:{file_digest(args.init, 10)}"
     return out
 
 
