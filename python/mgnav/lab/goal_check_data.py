@@ -64,8 +64,11 @@ def _wrap(a: float) -> float:
 
 def _half_facing(rng: np.random.Generator, goal_yaw: float) -> float:
     """A heading within 30 degrees of the goal's half the time (a look-alike view), else any heading."""
-    return (_wrap(goal_yaw + math.radians(rng.uniform(-30, 30))) if rng.random() < 0.5
-            else float(rng.uniform(-math.pi, math.pi)))
+    if rng.random() < 0.5:
+        yaw = _wrap(goal_yaw + math.radians(rng.uniform(-30, 30)))
+    else:
+        yaw = float(rng.uniform(-math.pi, math.pi))
+    return yaw
 
 
 def _yaw_toward(d: np.ndarray) -> float:
